@@ -1,0 +1,39 @@
+// The one optimisation both estimators reduce to: the rotation of a family
+// that maximises trace(R^T M).
+//
+// Why one function serves both:
+//  - point fit (optimal): with a_i, b_i the centred p1_i, p2_i,
+//      sum |a_i - R b_i|^2 = sum |a_i|^2 + sum |b_i|^2 - 2 trace(R^T M),
+//      M = sum a_i b_i^T  (and t = mean(p1) - R mean(p2) for any R);
+//  - Frobenius projection (paper, eqs. 2-3): |R - M|_F^2 = 3 + |M|_F^2 - 2 trace(R^T M).
+// So the global maximiser of trace(R^T M) over the family is the global
+// optimum of either problem.
+#pragma once
+
+#include <Eigen/Core>
+
+#include "core/model.h"
+
+namespace handclasp {
+
+struct FamilyFit {
+  Eigen::Matrix3d rotation = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d angles_rad = Eigen::Vector3d::Zero();  // first family.free_angles() used
+  double score = 0.0;                                    // trace(R^T M) at the maximum
+  // False when the maximiser is not unique (M carries no information about
+  // some free angle). Callers validate the geometry first; this is the
+  // numerical backstop.
+  bool determined = true;
+};
+
+//   kAboutZ    closed form: with N = M R0^T, theta = atan2(N10 - N01, N00 + N11)
+//              (eqs. 10 and 29 are this formula for R0 = I and R0 = Rx(180));
+//   kFree      Kabsch: M = U S V^T, R = U diag(1, 1, det(U V^T)) V^T;
+//   kKnownTilt for fixed psi the best phi is closed form and leaves
+//              f(psi) = hypot(A(psi), B(psi)) + C(psi), A, B, C linear in
+//              (cos psi, sin psi); f is maximised globally by a dense grid
+//              (tol::kTiltSearchGrid) with golden-section and Newton polish of
+//              every grid-local maximum.
+FamilyFit BestRotationInFamily(const RotationFamily& family, const Eigen::Matrix3d& m);
+
+}  // namespace handclasp

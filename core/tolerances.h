@@ -1,0 +1,35 @@
+// Every numerical threshold of the core, in one place (as Sophus keeps its
+// constants), so that a change of policy is one edit and tests can name them.
+#pragma once
+
+namespace handclasp::tol {
+
+// Input range: no industrial cell is 100 m across; larger values are unit or
+// parsing mistakes (metres read as micrometres and the like).
+inline constexpr double kMaxAbsCoordinate_mm = 100'000.0;
+
+// Two positions closer than this are the same handclasp position.
+inline constexpr double kCoincident_mm = 1e-3;
+
+// Relative rank threshold for point spreads: a direction whose RMS extent is
+// below this fraction of the largest extent carries no information. Chosen
+// well above double rounding of exactly degenerate sets (~1e-13) and well below
+// any real measurement layout (a 1 mm offset over 1 m is 1e-3).
+inline constexpr double kRelativeRank = 1e-9;
+
+// eq. 32 degeneracy: when sqrt(a_x^2 + a_y^2) is below this, the z axes are
+// parallel, phi is set to 0 and the whole rotation about z goes into psi.
+inline constexpr double kEulerDegenerate = 1e-12;
+
+// A 3x3 matrix is accepted as a rotation when |R^T R - I| and |det R - 1| are
+// below this.
+inline constexpr double kRotationCheck = 1e-9;
+
+// Tilt values this close to 0 or 180 degrees select the 1-DOF family.
+inline constexpr double kTiltAxisAligned_rad = 1e-12;
+
+// 1-D global search over psi for the 2-DOF family: grid size and Newton polish.
+inline constexpr int kTiltSearchGrid = 720;
+inline constexpr int kNewtonMaxIterations = 50;
+
+}  // namespace handclasp::tol

@@ -1,0 +1,23 @@
+# The gRPC service: a library with the handlers (for tests) and the
+# `handclaspd` program.
+find_package(OpenSSL REQUIRED)
+
+add_library(handclasp_server
+  names.cc
+  sha256.cc
+  compare.cc
+  status_map.cc
+  convert.cc
+  service.cc
+)
+target_include_directories(handclasp_server PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(handclasp_server
+  PUBLIC handclasp_proto handclasp_core handclasp_db gRPC::grpc++
+  PRIVATE spdlog::spdlog nlohmann_json::nlohmann_json OpenSSL::Crypto)
+handclasp_warnings(handclasp_server)
+
+add_executable(handclaspd main.cc)
+target_link_libraries(handclaspd PRIVATE handclasp_server gRPC::grpc++_reflection
+                      spdlog::spdlog CLI11::CLI11 Threads::Threads)
+handclasp_warnings(handclaspd)
+install(TARGETS handclaspd RUNTIME DESTINATION bin)
