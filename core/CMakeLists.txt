@@ -9,6 +9,11 @@ add_library(handclasp_core
   estimator.cc
   estimators/optimal.cc
   estimators/paper.cc
+  estimators/robust.cc
+  stats.cc
+  uncertainty.cc
+  diagnostics.cc
+  advice.cc
 )
 target_include_directories(handclasp_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(handclasp_core PUBLIC Eigen3::Eigen Ceres::ceres)

@@ -2,17 +2,68 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <string>
 
 #include "core/estimators/estimators.h"
+#include "core/rotation.h"
+#include "core/tolerances.h"
+#include "core/validation.h"
 
 namespace handclasp {
+
+namespace {
+
+std::string Num(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.3g", v);
+  return buf;
+}
+
+// Uncertainty, diagnostics and warnings, on the points the fit used.
+void Finish(const Problem& problem, Solution& solution) {
+  const PointPairs& points = problem.points;
+  std::vector<bool> use(points.size(), true);
+  for (int i : solution.outliers) use[i] = false;
+
+  const RotationFamily family = solution.tilt_prior ? RotationFamily::Free() : problem.model.family;
+  Eigen::MatrixXd prior;
+  if (solution.tilt_prior) {
+    prior = TiltPriorPrecision(problem.model.family, solution.b1_R_b2,
+                               DegToRad(*problem.options.tilt_sigma_deg));
+  }
+  solution.uncertainty =
+      ComputeUncertainty(family, points, use, solution.b1_R_b2, solution.rss_mm2,
+                         problem.options.sigma_mm, solution.tilt_prior ? &prior : nullptr);
+
+  if (solution.robust) {
+    for (int i : solution.outliers) {
+      solution.warnings.push_back(
+          "point " + std::to_string(i + 1) + " left out as an outlier: its residual " +
+          Num(solution.residuals_mm[i]) + " mm is " +
+          Num(solution.residuals_mm[i] / solution.robust->scale_mm) + " times the scale (" +
+          Num(solution.robust->scale_mm) + " mm), beyond the threshold " +
+          Num(solution.robust->threshold_mm) + " mm; re-measure it");
+    }
+  }
+  if (!solution.uncertainty.available) {
+    solution.warnings.push_back("no redundancy to estimate the measurement error (3n - k = " +
+                                std::to_string(static_cast<int>(solution.uncertainty.dof)) +
+                                "): the intervals need more points or an a-priori --sigma-mm");
+  }
+  solution.diagnostics = Diagnose(points, problem.model, use, solution.b1_R_b2,
+                                  problem.options.sigma_mm, solution.warnings);
+}
+
+}  // namespace
 
 StatusOr<EstimatorKind> ParseEstimatorKind(std::string_view name) {
   if (name == "optimal") return EstimatorKind::kOptimal;
   if (name == "paper") return EstimatorKind::kPaper;
-  return InvalidArgument(ErrorKind::kBadOption,
-                         "unknown method '" + std::string(name) + "' (use optimal or paper)");
+  if (name == "robust") return EstimatorKind::kRobust;
+  if (name == "auto") return EstimatorKind::kAuto;
+  return InvalidArgument(ErrorKind::kBadOption, "unknown method '" + std::string(name) +
+                                                    "' (use auto, optimal, robust or paper)");
 }
 
 std::string_view EstimatorName(EstimatorKind kind) {
@@ -21,6 +72,10 @@ std::string_view EstimatorName(EstimatorKind kind) {
       return "optimal";
     case EstimatorKind::kPaper:
       return "paper";
+    case EstimatorKind::kRobust:
+      return "robust";
+    case EstimatorKind::kAuto:
+      return "auto";
   }
   return "?";
 }
@@ -29,14 +84,47 @@ std::unique_ptr<Estimator> MakeEstimator(EstimatorKind kind) {
   switch (kind) {
     case EstimatorKind::kPaper:
       return internal::MakePaperEstimator();
+    case EstimatorKind::kRobust:
+      return internal::MakeRobustEstimator();
     case EstimatorKind::kOptimal:
+    case EstimatorKind::kAuto:
       break;
   }
   return internal::MakeOptimalEstimator();
 }
 
+Status ValidateOptions(const SolveOptions& options) {
+  if (options.sigma_mm &&
+      !(std::isfinite(*options.sigma_mm) && *options.sigma_mm > 0 && *options.sigma_mm <= 1000)) {
+    return InvalidArgument(ErrorKind::kBadOption,
+                           "--sigma-mm must be a positive number of millimetres (at most 1000)");
+  }
+  if (options.tilt_sigma_deg && !(std::isfinite(*options.tilt_sigma_deg) &&
+                                  *options.tilt_sigma_deg > 0 && *options.tilt_sigma_deg <= 90)) {
+    return InvalidArgument(ErrorKind::kBadOption,
+                           "--tilt-sigma-deg must be a positive number of degrees (at most 90)");
+  }
+  return Status::Ok();
+}
+
+EstimatorKind ResolveEstimator(const Problem& problem, EstimatorKind kind) {
+  if (kind != EstimatorKind::kAuto) return kind;
+  const int extra = static_cast<int>(problem.points.size()) - MinimumPoints(problem.model.family);
+  return extra >= tol::kRobustExtraPoints ? EstimatorKind::kRobust : EstimatorKind::kOptimal;
+}
+
 StatusOr<Solution> Solve(const Problem& problem, EstimatorKind kind) {
-  return MakeEstimator(kind)->Solve(problem);
+  if (Status s = ValidateOptions(problem.options); !s.ok()) return s;
+  const EstimatorKind resolved = ResolveEstimator(problem, kind);
+  if (resolved == EstimatorKind::kPaper && problem.options.tilt_sigma_deg) {
+    return InvalidArgument(ErrorKind::kBadOption,
+                           "--tilt-sigma-deg works with the optimal and robust methods, not "
+                           "paper (the paper's constraint is exact)");
+  }
+  auto solution = MakeEstimator(resolved)->Solve(problem);
+  if (!solution.ok()) return solution;
+  Finish(problem, *solution);
+  return solution;
 }
 
 void ComputeResiduals(const PointPairs& points, Solution& solution) {

@@ -10,6 +10,16 @@
 //            Global: closed form for 1-DOF families and SO(3); for the 2-DOF
 //            family a closed form in phi inside a global 1-D search over psi,
 //            refined with Ceres.
+//   robust   `optimal` under a hard-redescending (skipped) loss: a
+//            least-median start from every minimal subset (or 2000 seeded
+//            random ones), a scale from the median residual, points beyond
+//            the chi(3) 99% quantile of that scale treated as outliers, and
+//            the maximum-likelihood fit on the rest, iterated to a fixed point.
+//   auto     robust when the points leave enough redundancy to tell an outlier
+//            from the rest (n >= MinimumPoints + 4), optimal otherwise.
+//
+// Every solution also carries its uncertainty (core/uncertainty.h) and
+// diagnostics (core/diagnostics.h).
 //
 // Usage:
 //   handclasp::Problem problem{points, *handclasp::ParseModel("floor:wall")};
@@ -19,24 +29,47 @@
 
 #include <Eigen/Core>
 #include <memory>
+#include <optional>
 #include <string>
 #include <string_view>
+#include <utility>
 #include <vector>
 
+#include "core/diagnostics.h"
 #include "core/model.h"
 #include "core/point_pair.h"
 #include "core/status.h"
+#include "core/uncertainty.h"
 
 namespace handclasp {
 
-enum class EstimatorKind { kPaper, kOptimal };
+enum class EstimatorKind { kPaper, kOptimal, kRobust, kAuto };
 
 StatusOr<EstimatorKind> ParseEstimatorKind(std::string_view name);
 std::string_view EstimatorName(EstimatorKind kind);
 
+struct SolveOptions {
+  // A-priori per-coordinate tool-tip error of each robot, mm. When given, the
+  // intervals use it (normal quantiles) instead of the residual scale; needed
+  // when 3n - k is near zero.
+  std::optional<double> sigma_mm;
+  // Treat the installation tilt as a soft prior of this standard deviation
+  // (deg) instead of a hard constraint: the fit is over SO(3) with the
+  // relative tilt pulled towards the model's. Ignored for the free family.
+  std::optional<double> tilt_sigma_deg;
+};
+
+// Checks the options (finite, positive) before anything is solved.
+Status ValidateOptions(const SolveOptions& options);
+
 struct Problem {
+  Problem() = default;
+  Problem(PointPairs points_in, Model model_in, SolveOptions options_in = {})
+      : points(std::move(points_in)), model(std::move(model_in)), options(options_in) {}
+
   PointPairs points;
   Model model;
+  SolveOptions options;
 };
 
 struct SolverSummary {
@@ -50,6 +83,13 @@ struct SolverSummary {
   std::string report;       // one line, human readable
 };
 
+// What the robust estimator decided, and why.
+struct RobustInfo {
+  double scale_mm = 0;      // per-coordinate residual scale from the median
+  double threshold_mm = 0;  // residual norms above this are outliers
+  int iterations = 0;
+};
+
 struct Solution {
   Eigen::Matrix3d b1_R_b2 = Eigen::Matrix3d::Identity();
   Eigen::Vector3d b1_t_b2_mm = Eigen::Vector3d::Zero();
@@ -61,8 +101,17 @@ struct Solution {
   int free_parameters = 0;  // rotation angles + 3
   int points_used = 0;
   Model model;
-  EstimatorKind estimator = EstimatorKind::kOptimal;
+  EstimatorKind estimator = EstimatorKind::kOptimal;  // the one that ran (never kAuto)
   SolverSummary summary;
+  // Input indices the fit left out (robust), ascending; empty otherwise.
+  std::vector<int> outliers;
+  std::optional<RobustInfo> robust;
+  // True when a tilt prior replaced the hard constraint (tilt_sigma_deg).
+  bool tilt_prior = false;
+  Uncertainty uncertainty;
+  Diagnostics diagnostics;
+  // Plain-words warnings: outliers, installation, geometry, redundancy.
+  std::vector<std::string> warnings;
 };
 
 class Estimator {
@@ -77,7 +126,11 @@ class Estimator {
 
 std::unique_ptr<Estimator> MakeEstimator(EstimatorKind kind);
 
-// Convenience: MakeEstimator(kind)->Solve(problem).
+// The estimator `auto` resolves to for this problem.
+EstimatorKind ResolveEstimator(const Problem& problem, EstimatorKind kind);
+
+// The whole pipeline: options checked, estimator resolved and run, then
+// uncertainty, diagnostics and warnings filled in.
 StatusOr<Solution> Solve(const Problem& problem, EstimatorKind kind);
 
 // Fills residuals_mm, rss_mm2, rms_mm, max_residual_mm and points_used from

@@ -32,4 +32,17 @@ inline constexpr double kTiltAxisAligned_rad = 1e-12;
 inline constexpr int kTiltSearchGrid = 720;
 inline constexpr int kNewtonMaxIterations = 50;
 
+// Diagnostics: positions this close in both frames are reported as duplicates.
+inline constexpr double kDuplicate_mm = 0.5;
+// Diagnostics: a condition number above this gets a weakest-direction note.
+inline constexpr double kPoorCondition = 10.0;
+
+// Robust estimator: outliers are residuals beyond this quantile of chi(3)
+// times the scale; exhaustive minimal subsets up to this many, else random.
+inline constexpr double kOutlierQuantile = 0.995;
+inline constexpr int kMaxMinimalSubsets = 2000;
+inline constexpr int kRobustMaxIterations = 20;
+// auto: robust needs this many points beyond the family's minimum.
+inline constexpr int kRobustExtraPoints = 4;
+
 }  // namespace handclasp::tol

@@ -9,5 +9,6 @@ namespace handclasp::internal {
 
 std::unique_ptr<Estimator> MakeOptimalEstimator();
 std::unique_ptr<Estimator> MakePaperEstimator();
+std::unique_ptr<Estimator> MakeRobustEstimator();
 
 }  // namespace handclasp::internal

@@ -92,6 +92,40 @@ struct FrobeniusResidual {
   Eigen::Matrix3d m_;
 };
 
+// Soft installation prior (--tilt-sigma-deg), on a free rotation vector w:
+// with z2 = R(w) e_z, robot 2's z axis in robot 1's frame,
+//   tilt 0 or 180:  r = (z2_x, z2_y) / sigma   (the tilt is not smooth there)
+//   other tilts:    r = (atan2(|z2_xy|, z2_z) - tau) / sigma, 0
+struct TiltPriorResidual {
+  TiltPriorResidual(const RotationFamily& family, double sigma_rad)
+      : family_(family), sigma_rad_(sigma_rad) {}
+
+  template <typename T>
+  bool operator()(const T* w, T* residual) const {
+    const T ez[3] = {T(0), T(0), T(1)};
+    T z2[3];
+    ceres::AngleAxisRotatePoint(w, ez, z2);
+    if (family_.kind == FamilyKind::kAboutZ) {
+      residual[0] = z2[0] / sigma_rad_;
+      residual[1] = z2[1] / sigma_rad_;
+    } else {
+      residual[0] =
+          (atan2(sqrt(z2[0] * z2[0] + z2[1] * z2[1]), z2[2]) - family_.tilt_rad) / sigma_rad_;
+      residual[1] = T(0);
+    }
+    return true;
+  }
+
+  static ceres::CostFunction* Create(const RotationFamily& family, double sigma_rad) {
+    return new ceres::AutoDiffCostFunction<TiltPriorResidual, 2, 3>(
+        new TiltPriorResidual(family, sigma_rad));
+  }
+
+ private:
+  RotationFamily family_;
+  double sigma_rad_;
+};
+
 // Options for polishing an already-global solution, silent. The gradient
 // tolerance is absolute: 1e-8 mm^2/rad against a Hessian of ~1e7 mm^2 for
 // metre-sized layouts is an angle step of 1e-15 rad. It lets Ceres stop at

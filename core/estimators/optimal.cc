@@ -1,10 +1,12 @@
 // `optimal`: the global least-squares fit over the rotation family.
+#include <cmath>
 #include <memory>
 
 #include "core/estimator.h"
 #include "core/estimators/estimators.h"
 #include "core/estimators/family_cost.h"
 #include "core/family_fit.h"
+#include "core/rotation.h"
 #include "core/validation.h"
 
 namespace handclasp::internal {
@@ -55,6 +57,57 @@ void Refine(const PointPairs& points, const RotationFamily& family, Eigen::Vecto
   }
 }
 
+// The SO(3) fit with a soft tilt prior, started from the constrained optimum.
+// Points are weighted by the residual scale so that the prior's sigma means
+// what it says.
+Status ApplyTiltPrior(const Problem& problem, Solution& solution) {
+  const RotationFamily& family = problem.model.family;
+  const int n = static_cast<int>(problem.points.size());
+  const double dof = 3.0 * n - family.free_parameters();
+  double sigma_r_mm = 0;
+  if (problem.options.sigma_mm) {
+    sigma_r_mm = std::sqrt(2.0) * *problem.options.sigma_mm;
+  } else if (dof > 0) {
+    sigma_r_mm = std::sqrt(solution.rss_mm2 / dof);
+  }
+  if (!(sigma_r_mm > 0)) {
+    return FailedPrecondition(ErrorKind::kTooFewPoints,
+                              "--tilt-sigma-deg weighs the tilt against the point errors, which "
+                              "these points cannot estimate: add points or give --sigma-mm");
+  }
+  const RotationFamily free_family = RotationFamily::Free();
+  Eigen::Vector3d w = RotationVectorFromMatrix(solution.b1_R_b2);
+  Eigen::Vector3d t = solution.b1_t_b2_mm;
+  ceres::Problem ceres_problem;
+  for (const auto& p : problem.points) {
+    ceres_problem.AddResidualBlock(
+        PointResidual<3>::Create(free_family, p.b1_p_mm, p.b2_p_mm),
+        new ceres::ScaledLoss(nullptr, 1.0 / (sigma_r_mm * sigma_r_mm), ceres::TAKE_OWNERSHIP),
+        w.data(), t.data());
+  }
+  ceres_problem.AddResidualBlock(
+      TiltPriorResidual::Create(family, DegToRad(*problem.options.tilt_sigma_deg)), nullptr,
+      w.data());
+  ceres::Solver::Options options = PolishOptions();
+  options.gradient_tolerance = 1e-12;  // costs are now unitless (~n)
+  ceres::Solver::Summary s;
+  ceres::Solve(options, &ceres_problem, &s);
+  if (!s.IsSolutionUsable()) {
+    return Status::Error(StatusCode::kInternal, ErrorKind::kNone,
+                         "the tilt-prior fit did not converge: " + s.BriefReport());
+  }
+  solution.b1_R_b2 = MatrixFromRotationVector(w);
+  solution.b1_t_b2_mm = t;
+  solution.tilt_prior = true;
+  solution.free_parameters = free_family.free_parameters();
+  solution.summary.method +=
+      " + SO(3) fit with a " + std::to_string(*problem.options.tilt_sigma_deg) + " deg tilt prior";
+  solution.summary.iterations += static_cast<int>(s.iterations.size());
+  solution.summary.converged = s.termination_type == ceres::CONVERGENCE;
+  solution.summary.report = s.BriefReport();
+  return Status::Ok();
+}
+
 class OptimalEstimator final : public Estimator {
  public:
   EstimatorKind kind() const override { return EstimatorKind::kOptimal; }
@@ -101,6 +154,10 @@ class OptimalEstimator final : public Estimator {
     solution.b1_t_b2_mm =
         family.kind == FamilyKind::kKnownTilt ? t_mm : mo.b1_c_mm - solution.b1_R_b2 * mo.b2_c_mm;
     ComputeResiduals(problem.points, solution);
+    if (problem.options.tilt_sigma_deg && family.kind != FamilyKind::kFree) {
+      if (Status s = ApplyTiltPrior(problem, solution); !s.ok()) return s;
+      ComputeResiduals(problem.points, solution);
+    }
     return solution;
   }
 };

@@ -1,0 +1,15 @@
+# The `handclasp` command-line program. The commands live in a library so
+# that tests and later front ends can link them.
+add_library(handclasp_cli_lib STATIC
+  commands.cc
+  solution_json.cc
+  solve_command.cc
+)
+target_include_directories(handclasp_cli_lib PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(handclasp_cli_lib PUBLIC
+  handclasp_core handclasp_io CLI11::CLI11 nlohmann_json::nlohmann_json)
+handclasp_warnings(handclasp_cli_lib)
+
+add_executable(handclasp main.cc)
+target_link_libraries(handclasp PRIVATE handclasp_cli_lib)
+handclasp_warnings(handclasp)

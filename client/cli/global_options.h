@@ -1,0 +1,41 @@
+// Flags shared by every subcommand of `handclasp`. They are defined on the
+// top-level CLI::App and every subcommand is created with fallthrough, so
+// they are accepted before or after the subcommand name:
+//   handclasp --format json solve ...   ==   handclasp solve ... --format json
+#pragma once
+
+#include <CLI/CLI.hpp>
+#include <cstdlib>
+#include <string>
+
+namespace handclasp::cli {
+
+struct GlobalOptions {
+  // host:port of handclaspd; $HANDCLASP_SERVER when set.
+  std::string server = DefaultServer();
+  std::string format = "table";  // "table" | "json"
+  double timeout_s = 10;         // deadline of each server call
+
+  bool json() const { return format == "json"; }
+
+  static std::string DefaultServer() {
+    const char* env = std::getenv("HANDCLASP_SERVER");
+    return env != nullptr && *env != '\0' ? env : "127.0.0.1:50051";
+  }
+};
+
+// Adds --server, --format and --timeout to `app` (the top-level app).
+inline void AddGlobalOptions(CLI::App& app, GlobalOptions& options) {
+  app.add_option("--server", options.server,
+                 "handclaspd address host:port (env HANDCLASP_SERVER)")
+      ->capture_default_str();
+  app.add_option("--format", options.format, "output format")
+      ->check(CLI::IsMember({"table", "json"}))
+      ->capture_default_str();
+  app.add_option("--timeout", options.timeout_s,
+                 "deadline of each server call, seconds")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+}
+
+}  // namespace handclasp::cli

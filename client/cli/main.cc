@@ -1,0 +1,43 @@
+// `handclasp`: the command-line client of the handclasp calibration service.
+//
+// Every subcommand lives in its own file and registers itself through an
+// Add*Command function (commands.h); global flags (global_options.h) are
+// accepted before or after the subcommand. Exit statuses: exit_codes.h.
+#include <CLI/CLI.hpp>
+#include <exception>
+#include <iostream>
+#include <string>
+
+#include "client/cli/commands.h"
+#include "client/cli/exit_codes.h"
+#include "client/cli/global_options.h"
+
+int main(int argc, char** argv) {
+  using namespace handclasp::cli;  // NOLINT(build/namespaces)
+
+  CLI::App app{
+      "handclasp: calibrate the relative base frames of two cooperating "
+      "robots from handclasp points",
+      "handclasp"};
+  app.failure_message([](const CLI::App*, const CLI::Error& e) {
+    return "handclasp: error: " + std::string(e.what()) +
+           "\nRun with --help for more information.\n";
+  });
+  app.require_subcommand(1);
+
+  GlobalOptions global;
+  int exit_code = kExitOk;
+  AddGlobalOptions(app, global);
+  AddSolveCommand(app, global, exit_code);
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    // --help and --version are "errors" with exit status 0.
+    return app.exit(e) == 0 ? kExitOk : kExitInvalidArgument;
+  } catch (const std::exception& e) {
+    PrintError(std::string("internal error: ") + e.what());
+    return kExitOther;
+  }
+  return exit_code;
+}

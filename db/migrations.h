@@ -1,0 +1,28 @@
+// Internal to db/: the numbered schema migrations. Migration N takes
+// PRAGMA user_version from N-1 to N in one BEGIN IMMEDIATE transaction.
+// A file with a user_version above kLatestSchemaVersion is refused.
+#pragma once
+
+#include <sqlite3.h>
+
+#include "db/status.h"
+
+namespace handclasp::db::internal {
+
+// 1: core schema (tables, keys, immutability triggers)
+// 2: indexes for history and "active at T" queries
+// 3: calibrations.label and sessions.description
+inline constexpr int kLatestSchemaVersion = 3;
+
+// PRAGMA application_id of a handclasp file ("HCLP").
+inline constexpr int kApplicationId = 0x48434C50;
+
+// Brings the file to kLatestSchemaVersion. kFailedPrecondition if the file
+// is newer than this binary or is some other application's database.
+Status Migrate(sqlite3* db);
+
+// Test hook: applies migrations up to `version` only (must be between the
+// file's current version and kLatestSchemaVersion), with the same checks.
+Status MigrateTo(sqlite3* db, int version);
+
+}  // namespace handclasp::db::internal

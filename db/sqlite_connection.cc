@@ -1,0 +1,371 @@
+#include "db/sqlite_connection.h"
+
+#include <chrono>
+#include <cstdio>
+#include <string>
+#include <thread>
+#include <utility>
+
+namespace handclasp::db::internal {
+
+Error SqliteError(sqlite3* db, int rc, std::string_view context) {
+  const char* detail = nullptr;
+  if (db != nullptr) detail = sqlite3_errmsg(db);
+  if (detail == nullptr || *detail == '\0') detail = sqlite3_errstr(rc);
+  std::string message(context);
+  message += ": ";
+  message += detail;
+
+  ErrorCode code = ErrorCode::kInternal;
+  switch (rc & 0xff) {
+    case SQLITE_BUSY:
+    case SQLITE_LOCKED:
+      code = ErrorCode::kUnavailable;
+      message += " (the database is locked by another writer; retry)";
+      break;
+    case SQLITE_CONSTRAINT:
+      switch (rc) {
+        case SQLITE_CONSTRAINT_PRIMARYKEY:
+        case SQLITE_CONSTRAINT_UNIQUE:
+          code = ErrorCode::kAlreadyExists;
+          break;
+        case SQLITE_CONSTRAINT_CHECK:
+        case SQLITE_CONSTRAINT_NOTNULL:
+        case SQLITE_CONSTRAINT_DATATYPE:
+          code = ErrorCode::kInvalidArgument;
+          break;
+        default:  // FOREIGNKEY, TRIGGER (immutability guards), ...
+          code = ErrorCode::kFailedPrecondition;
+          break;
+      }
+      break;
+    case SQLITE_FULL:
+      code = ErrorCode::kResourceExhausted;
+      message += " (disk full: free space on the database volume)";
+      break;
+    case SQLITE_NOMEM:
+      code = ErrorCode::kResourceExhausted;
+      break;
+    case SQLITE_CORRUPT:
+    case SQLITE_NOTADB:
+      code = ErrorCode::kDataLoss;
+      message += " (the database file is damaged or not a database)";
+      break;
+    case SQLITE_IOERR:
+    case SQLITE_PROTOCOL:
+    case SQLITE_SCHEMA:
+    case SQLITE_INTERRUPT:
+      code = ErrorCode::kUnavailable;
+      break;
+    case SQLITE_READONLY:
+    case SQLITE_PERM:
+    case SQLITE_CANTOPEN:
+    case SQLITE_AUTH:
+      code = ErrorCode::kFailedPrecondition;
+      break;
+    case SQLITE_TOOBIG:
+      code = ErrorCode::kInvalidArgument;
+      break;
+    default:  // SQLITE_ERROR, MISUSE, RANGE, MISMATCH, INTERNAL, ...
+      code = ErrorCode::kInternal;
+      break;
+  }
+  return Error{code, std::move(message), rc};
+}
+
+// --- Statement -------------------------------------------------------------
+
+Statement::~Statement() {
+  // sqlite3_finalize returns the error of the last step, which was already
+  // reported; the statement is destroyed either way.
+  (void)sqlite3_finalize(stmt_);
+}
+
+namespace {
+Status BindResult(sqlite3* db, int rc, const char* sql, int index) {
+  if (rc == SQLITE_OK) return OkStatus();
+  return SqliteError(db, rc,
+                     "bind parameter " + std::to_string(index) + " of [" +
+                         std::string(sql) + "]");
+}
+}  // namespace
+
+Status Statement::BindOne(int index, int64_t value) {
+  return BindResult(connection_->raw(), sqlite3_bind_int64(stmt_, index, value),
+                    sql_, index);
+}
+
+Status Statement::BindOne(int index, double value) {
+  return BindResult(connection_->raw(),
+                    sqlite3_bind_double(stmt_, index, value), sql_, index);
+}
+
+Status Statement::BindOne(int index, std::string_view value) {
+  // An empty view may have a null data(); bind a real empty string.
+  const char* data = value.empty() ? "" : value.data();
+  return BindResult(connection_->raw(),
+                    sqlite3_bind_text64(stmt_, index, data, value.size(),
+                                        SQLITE_TRANSIENT, SQLITE_UTF8),
+                    sql_, index);
+}
+
+Status Statement::BindOne(int index, TextOrNull value) {
+  if (value.text.empty()) return BindOne(index, std::nullopt);
+  return BindOne(index, value.text);
+}
+
+Status Statement::BindOne(int index, std::nullopt_t) {
+  return BindResult(connection_->raw(), sqlite3_bind_null(stmt_, index), sql_,
+                    index);
+}
+
+Status Statement::BindOne(int index, const std::optional<int64_t>& value) {
+  if (!value.has_value()) return BindOne(index, std::nullopt);
+  return BindOne(index, *value);
+}
+
+Result<bool> Statement::Step() {
+  if (column_error_) {
+    return SqliteError(connection_->raw(), SQLITE_NOMEM,
+                       "read column of [" + std::string(sql_) + "]");
+  }
+  const int rc = sqlite3_step(stmt_);
+  if (rc == SQLITE_ROW) return true;
+  if (rc == SQLITE_DONE) return false;
+  return SqliteError(connection_->raw(), rc,
+                     "execute [" + std::string(sql_) + "]");
+}
+
+Status Statement::Run() {
+  while (true) {
+    Result<bool> row = Step();
+    if (!row.ok()) return row.error();
+    if (!*row) return OkStatus();
+  }
+}
+
+bool Statement::IsNull(int column) const {
+  return sqlite3_column_type(stmt_, column) == SQLITE_NULL;
+}
+
+int64_t Statement::Int64(int column) const {
+  return sqlite3_column_int64(stmt_, column);
+}
+
+double Statement::Double(int column) const {
+  return sqlite3_column_double(stmt_, column);
+}
+
+std::optional<int64_t> Statement::OptionalInt64(int column) const {
+  if (IsNull(column)) return std::nullopt;
+  return Int64(column);
+}
+
+std::string Statement::Text(int column) {
+  const unsigned char* text = sqlite3_column_text(stmt_, column);
+  if (text == nullptr) {
+    if (!IsNull(column)) column_error_ = true;
+    return std::string();
+  }
+  const int bytes = sqlite3_column_bytes(stmt_, column);
+  return std::string(reinterpret_cast<const char*>(text),
+                     static_cast<size_t>(bytes));
+}
+
+Status Statement::CheckColumns() {
+  if (!column_error_) return OkStatus();
+  return SqliteError(connection_->raw(), SQLITE_NOMEM,
+                     "read column of [" + std::string(sql_) + "]");
+}
+
+void Statement::Reset() {
+  // sqlite3_reset repeats the last step's error (already reported);
+  // clear_bindings always returns SQLITE_OK.
+  (void)sqlite3_reset(stmt_);
+  (void)sqlite3_clear_bindings(stmt_);
+  column_error_ = false;
+}
+
+// --- Connection ------------------------------------------------------------
+
+Result<std::unique_ptr<Connection>> Connection::Open(
+    const std::string& path, const ConnectionOptions& options) {
+  int flags = SQLITE_OPEN_READWRITE | SQLITE_OPEN_NOMUTEX;
+  if (options.create_if_missing && !options.reader) flags |= SQLITE_OPEN_CREATE;
+  sqlite3* db = nullptr;
+  const int rc = sqlite3_open_v2(path.c_str(), &db, flags, nullptr);
+  if (rc != SQLITE_OK) {
+    Error error = SqliteError(db, rc, "open database file " + path);
+    (void)sqlite3_close_v2(db);  // safe on null; frees a failed handle
+    return error;
+  }
+  std::unique_ptr<Connection> connection(new Connection(db));
+  Status configured = connection->Configure(options);
+  if (!configured.ok()) {
+    Error error = configured.error();
+    error.message = path + ": " + error.message;
+    return error;
+  }
+  return connection;
+}
+
+Status Connection::Configure(const ConnectionOptions& options) {
+  int rc = sqlite3_extended_result_codes(db_, 1);
+  if (rc != SQLITE_OK) return SqliteError(db_, rc, "enable extended codes");
+  rc = sqlite3_busy_timeout(db_, options.busy_timeout_ms);
+  if (rc != SQLITE_OK) return SqliteError(db_, rc, "set busy timeout");
+
+  if (!options.reader) {
+    // Persistent in the file; must run outside a transaction. Returns the
+    // mode now in effect, which is "wal" only if the file system allows it.
+    // Changing the mode of a new file while another connection opens it can
+    // fail with SQLITE_BUSY without consulting the busy handler, so retry
+    // within the busy timeout.
+    const auto deadline = std::chrono::steady_clock::now() +
+                          std::chrono::milliseconds(options.busy_timeout_ms);
+    std::string mode;
+    while (true) {
+      Error error;
+      {
+        Result<StatementRef> st = Prepare("PRAGMA journal_mode=WAL");
+        if (!st.ok()) {
+          error = st.error();
+        } else {
+          Result<bool> row = (*st)->Step();
+          if (row.ok()) {
+            mode = *row ? (*st)->Text(0) : std::string();
+            break;
+          }
+          error = row.error();
+        }
+      }
+      const int primary = error.sqlite_code & 0xff;
+      if ((primary != SQLITE_BUSY && primary != SQLITE_LOCKED) ||
+          std::chrono::steady_clock::now() >= deadline) {
+        return error;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    }
+    if (mode != "wal") {
+      return MakeError(ErrorCode::kFailedPrecondition,
+                       "cannot enable WAL journal mode (got '" + mode +
+                           "'); put the database on a local file system");
+    }
+  }
+  struct Setting {
+    const char* set;
+    const char* get;
+    int64_t want;
+    const char* what;
+  };
+  const Setting settings[] = {
+      {"PRAGMA foreign_keys=ON", "PRAGMA foreign_keys", 1, "foreign_keys"},
+      {"PRAGMA synchronous=FULL", "PRAGMA synchronous", 2, "synchronous"},
+      {options.reader ? "PRAGMA query_only=ON" : "PRAGMA query_only=OFF",
+       "PRAGMA query_only", options.reader ? 1 : 0, "query_only"},
+  };
+  for (const Setting& s : settings) {
+    Status set = Exec(s.set, s.set);
+    if (!set.ok()) return set;
+    Result<int64_t> got = QueryInt(s.get);
+    if (!got.ok()) return got.error();
+    if (*got != s.want) {
+      return MakeError(ErrorCode::kInternal,
+                       std::string("SQLite did not accept ") + s.set +
+                           " (reads back " + std::to_string(*got) + ")");
+    }
+  }
+  return OkStatus();
+}
+
+Connection::~Connection() {
+  cache_.clear();  // finalize every statement before closing
+  const int rc = sqlite3_close(db_);
+  if (rc != SQLITE_OK) {
+    // Unfinalized statements would be a bug in this file; never leak the
+    // handle silently.
+    std::fprintf(stderr, "handclasp db: sqlite3_close failed: %s\n",
+                 sqlite3_errstr(rc));
+    (void)sqlite3_close_v2(db_);
+  }
+}
+
+Result<StatementRef> Connection::Prepare(const char* sql) {
+  auto it = cache_.find(sql);
+  if (it == cache_.end()) {
+    sqlite3_stmt* stmt = nullptr;
+    const int rc = sqlite3_prepare_v3(db_, sql, -1, SQLITE_PREPARE_PERSISTENT,
+                                      &stmt, nullptr);
+    if (rc != SQLITE_OK) {
+      (void)sqlite3_finalize(stmt);
+      return SqliteError(db_, rc, "prepare [" + std::string(sql) + "]");
+    }
+    if (stmt == nullptr) {
+      return MakeError(ErrorCode::kInternal,
+                       "prepare [" + std::string(sql) + "]: empty statement");
+    }
+    it =
+        cache_.emplace(sql, std::make_unique<Statement>(this, stmt, sql)).first;
+  }
+  return StatementRef(it->second.get());
+}
+
+Status Connection::Exec(const char* sql, std::string_view context) {
+  char* errmsg = nullptr;
+  const int rc = sqlite3_exec(db_, sql, nullptr, nullptr, &errmsg);
+  sqlite3_free(errmsg);  // sqlite3_errmsg(db_) holds the same text
+  if (rc != SQLITE_OK) return SqliteError(db_, rc, context);
+  return OkStatus();
+}
+
+Result<int64_t> Connection::QueryInt(const char* sql) {
+  Result<StatementRef> st = Prepare(sql);
+  if (!st.ok()) return st.error();
+  Result<bool> row = (*st)->Step();
+  if (!row.ok()) return row.error();
+  if (!*row) {
+    return MakeError(ErrorCode::kInternal,
+                     "[" + std::string(sql) + "] returned no row");
+  }
+  return (*st)->Int64(0);
+}
+
+// --- Transaction -----------------------------------------------------------
+
+Result<Transaction> Transaction::Begin(Connection& connection, Mode mode) {
+  const char* sql = mode == Mode::kWrite ? "BEGIN IMMEDIATE" : "BEGIN";
+  Result<StatementRef> st = connection.Prepare(sql);
+  if (!st.ok()) return st.error();
+  Status run = (*st)->Run();
+  if (!run.ok()) return run.error();
+  return Transaction(&connection);
+}
+
+Status Transaction::Commit() {
+  if (connection_ == nullptr) {
+    return MakeError(ErrorCode::kInternal, "commit of a finished transaction");
+  }
+  Status run;
+  {
+    Result<StatementRef> st = connection_->Prepare("COMMIT");
+    if (!st.ok()) return st.error();  // destructor rolls back
+    run = (*st)->Run();
+  }
+  if (!run.ok()) return run;  // destructor rolls back what is left
+  connection_ = nullptr;
+  return OkStatus();
+}
+
+Transaction::~Transaction() {
+  if (connection_ == nullptr) return;
+  sqlite3* db = connection_->raw();
+  // Some errors (SQLITE_FULL, IOERR, NOMEM, BUSY in commit) make SQLite roll
+  // back by itself; then there is nothing to do.
+  if (sqlite3_get_autocommit(db) != 0) return;
+  const int rc = sqlite3_exec(db, "ROLLBACK", nullptr, nullptr, nullptr);
+  if (rc != SQLITE_OK || sqlite3_get_autocommit(db) == 0) {
+    connection_->MarkBroken();
+  }
+}
+
+}  // namespace handclasp::db::internal

@@ -1,0 +1,333 @@
+// The calibration store: cells, sessions, points, immutable calibration
+// versions and the append-only activation history, behind a small interface
+// so another engine can be added later without touching the service.
+//
+// Ids and names (resource names are built by the server):
+//   cells/{cell}                         cell id chosen by the client:
+//                                        [a-z]([a-z0-9-]{0,61}[a-z0-9])?
+//   cells/{cell}/sessions/{session}      int64, 1, 2, 3 ... per cell
+//   .../sessions/{session}/points/{pt}   int64, 1, 2, 3 ... per session
+//   cells/{cell}/calibrations/{version}  int64, 1, 2, 3 ... per cell
+//   activation events                    seq int64, 1, 2, 3 ... per cell
+// Numbers are allocated inside the write transaction, gapless, never reused.
+//
+// Times are int64 microseconds since the Unix epoch, UTC ("*_time_us"),
+// taken from SqliteOptions::clock_us. Per cell, calibration create times and
+// activation times never decrease: if the clock steps back, the new record
+// gets the previous record's time. So version order == time order, and
+// activation seq order == activation time order.
+//
+// Calibration state is derived, never stored or updated:
+//   REJECTED   a rejection record exists (rejected versions cannot be
+//              activated; the active version cannot be rejected)
+//   ACTIVE     it is the version of the cell's latest activation event
+//   SUPERSEDED it was activated before but is no longer active
+//   CANDIDATE  none of the above
+// "Active at time T" is the version of the latest activation event with
+// activated_time_us <= T. Rollback is activating an older version, which
+// appends a new event; nothing is ever overwritten or deleted.
+//
+// Every function runs in exactly one SQLite transaction (writes use
+// BEGIN IMMEDIATE and are durable — synchronous=FULL — once the function
+// returns ok). Nothing is written when a function returns an error.
+// A Store is thread-safe: call it from any number of threads.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "db/status.h"
+
+namespace handclasp::db {
+
+// ---------------------------------------------------------------------------
+// Records. Fields marked "output only" are ignored on create and filled in by
+// the store.
+
+struct Robot {
+  std::string name;   // e.g. "left"
+  std::string model;  // e.g. "ABB IRB 6700"
+  // "floor" | "wall" | "ceiling" | "tilted:<deg>" | "unknown". Must be
+  // non-empty; the store does not parse it (the server validates it).
+  std::string mount;
+  std::array<double, 3> tool_offset_mm{0.0, 0.0, 0.0};  // tool tip in flange
+};
+
+struct Cell {
+  std::string id;  // "c1" in cells/c1
+  std::string display_name;
+  std::string description;
+  Robot robot1;
+  Robot robot2;
+  std::string created_by;
+  int64_t create_time_us = 0;  // output only
+};
+
+enum class SessionState { kOpen = 1, kClosed = 2 };
+
+struct Session {
+  std::string cell_id;
+  int64_t id = 0;                            // output only
+  SessionState state = SessionState::kOpen;  // output only
+  std::string description;
+  // The installation the points were recorded with. On create, an empty
+  // mount copies that robot's mount AND tool offset from the cell.
+  std::string mount1;
+  std::string mount2;
+  std::array<double, 3> tool_offset1_mm{0.0, 0.0, 0.0};
+  std::array<double, 3> tool_offset2_mm{0.0, 0.0, 0.0};
+  std::string opened_by;
+  int64_t open_time_us = 0;              // output only
+  std::optional<int64_t> close_time_us;  // output only
+  std::string closed_by;                 // output only
+  int64_t point_count = 0;               // output only, incl. excluded
+  int64_t excluded_count = 0;            // output only
+};
+
+// One handclasp as pushed by a client.
+struct NewPoint {
+  std::array<double, 3> p1_mm{0.0, 0.0, 0.0};  // tool tip in robot 1's base
+  std::array<double, 3> p2_mm{0.0, 0.0, 0.0};  // same tip in robot 2's base
+  // Optional raw controller poses, JSON text opaque to the store (e.g.
+  // {"convention":"abb","values":[...]}); empty = not given. Must be valid
+  // JSON when given.
+  std::string raw_pose1_json;
+  std::string raw_pose2_json;
+};
+
+struct Point {
+  std::string cell_id;
+  int64_t session_id = 0;
+  int64_t id = 0;
+  std::array<double, 3> p1_mm{0.0, 0.0, 0.0};
+  std::array<double, 3> p2_mm{0.0, 0.0, 0.0};
+  std::string raw_pose1_json;
+  std::string raw_pose2_json;
+  int64_t create_time_us = 0;
+  std::string request_id;  // of the AddPoints batch that created it
+  std::string actor;       // authenticated caller
+  std::string source;      // where it came from: the peer address
+  // Exclusion is a one-way state change recorded in an append-only table.
+  bool excluded = false;
+  std::string exclusion_reason;
+  std::string excluded_by;
+  int64_t exclusion_time_us = 0;
+};
+
+struct AddPointsResult {
+  std::vector<int64_t> point_ids;  // in batch order
+  bool replayed = false;  // true: this request_id had landed before; nothing
+                          // was written and the original ids are returned
+};
+
+enum class CalibrationState {
+  kCandidate = 1,
+  kActive = 2,
+  kSuperseded = 3,
+  kRejected = 4,
+};
+const char* CalibrationStateName(CalibrationState state);  // "CANDIDATE"...
+
+struct Rejection {
+  std::string cell_id;
+  int64_t version = 0;
+  int64_t reject_time_us = 0;
+  std::string actor;
+  std::string reason;
+};
+
+struct Calibration {
+  std::string cell_id;
+  int64_t version = 0;  // output only
+  // The session whose points were solved; nullopt for an imported result
+  // (then point_ids must be empty).
+  std::optional<int64_t> session_id;
+  // b1_T_b2: p1 = R * p2 + t. R row-major, t in mm.
+  std::array<double, 9> b1_R_b2{1, 0, 0, 0, 1, 0, 0, 0, 1};
+  std::array<double, 3> b1_t_b2_mm{0.0, 0.0, 0.0};
+  std::array<double, 4> quaternion_wxyz{1.0, 0.0, 0.0, 0.0};
+  std::array<double, 3> euler_zyz_deg{0.0, 0.0, 0.0};
+  std::string model;         // e.g. "floor:wall"
+  std::string estimator;     // "paper" | "optimal" | "robust"
+  std::string options_json;  // JSON text; empty = none
+  // The exact point set: ids in the session (all must exist), and the
+  // server-computed SHA-256 of their content, 64 lowercase hex digits.
+  std::vector<int64_t> point_ids;
+  std::string point_set_sha256;
+  // Opaque JSON text, empty = none.
+  std::string residuals_json;
+  std::string uncertainty_json;
+  std::string diagnostics_json;
+  std::string solver_summary;  // free text
+  std::string label;           // short free text, e.g. "after crash repair"
+  std::string author;
+  int64_t create_time_us = 0;  // output only
+  // Output only; the CURRENT state (also when read via "active at T").
+  CalibrationState state = CalibrationState::kCandidate;
+  std::optional<Rejection> rejection;  // output only, set when kRejected
+};
+
+struct ActivationEvent {
+  std::string cell_id;
+  int64_t seq = 0;  // 1, 2, 3 ... per cell
+  int64_t version = 0;
+  int64_t activated_time_us = 0;
+  std::string actor;
+  std::string reason;
+  std::optional<int64_t> previous_version;  // nullopt for the first event
+};
+
+struct ActiveCalibration {
+  Calibration calibration;
+  ActivationEvent activation;  // the event that made it active
+};
+
+// kBasic leaves point_ids, residuals_json, uncertainty_json,
+// diagnostics_json and solver_summary empty (cheap listings).
+enum class CalibrationView { kFull, kBasic };
+
+struct CalibrationFilter {
+  std::optional<int64_t> since_us;  // create_time_us >= since
+  std::optional<int64_t> until_us;  // create_time_us <  until
+  std::optional<CalibrationState> state;
+  CalibrationView view = CalibrationView::kFull;
+};
+
+// A page of a list. next_page_token is empty if and only if there are no
+// more items. Tokens are opaque and only valid for the same list call
+// (same parent and filter); otherwise kInvalidArgument.
+template <typename T>
+struct Page {
+  std::vector<T> items;
+  std::string next_page_token;
+};
+
+// page_size: 0 = default (50); larger than 1000 is clamped to 1000;
+// negative = kInvalidArgument.
+inline constexpr int kDefaultPageSize = 50;
+inline constexpr int kMaxPageSize = 1000;
+inline constexpr int kMaxPointsPerBatch = 10000;
+
+struct SqliteOptions {
+  // Wait this long for another writer's lock before kUnavailable.
+  int busy_timeout_ms = 5000;
+  // Reader connections (WAL lets them run beside the single writer). A read
+  // waits when all are in use.
+  int max_readers = 8;
+  // Create the file (and the schema) when it does not exist.
+  bool create_if_missing = true;
+  // Microseconds since the Unix epoch, UTC. Default: the system clock.
+  std::function<int64_t()> clock_us;
+};
+
+// ---------------------------------------------------------------------------
+
+class Store {
+ public:
+  virtual ~Store() = default;
+
+  // Opens (creating if allowed) a SQLite file, applies pending migrations
+  // and refuses a file whose schema is newer than this binary
+  // (kFailedPrecondition) or that is not a handclasp database.
+  // `path` must name a file (":memory:" is not supported).
+  static Result<std::unique_ptr<Store>> OpenSqlite(
+      const std::string& path, const SqliteOptions& options = {});
+
+  // "sqlite 3.40.1, schema 3, /var/lib/handclasp/handclasp.db"
+  virtual std::string Describe() const = 0;
+  // A trivial read; for the health service.
+  virtual Status Ping() = 0;
+
+  // --- cells -------------------------------------------------------------
+  // kInvalidArgument: bad id or empty mount. kAlreadyExists: id taken.
+  virtual Result<Cell> CreateCell(const Cell& cell) = 0;
+  virtual Result<Cell> GetCell(const std::string& cell_id) = 0;
+  // Ordered by id.
+  virtual Result<Page<Cell>> ListCells(int page_size,
+                                       const std::string& page_token) = 0;
+
+  // --- sessions ----------------------------------------------------------
+  // kNotFound: no such cell. Returns the session with its new id.
+  virtual Result<Session> CreateSession(const Session& session) = 0;
+  virtual Result<Session> GetSession(const std::string& cell_id,
+                                     int64_t session_id) = 0;
+  // Newest first.
+  virtual Result<Page<Session>> ListSessions(const std::string& cell_id,
+                                             int page_size,
+                                             const std::string& page_token) = 0;
+  // kFailedPrecondition: already closed.
+  virtual Result<Session> CloseSession(const std::string& cell_id,
+                                       int64_t session_id,
+                                       const std::string& actor) = 0;
+
+  // --- points ------------------------------------------------------------
+  // Exactly once per (cell, session, request_id): a repeat with the same
+  // request_id and identical points returns the original ids with
+  // replayed=true (also after the session was closed); with different
+  // points it is kInvalidArgument. An empty request_id disables that.
+  // kFailedPrecondition: session closed. kInvalidArgument: empty batch,
+  // more than kMaxPointsPerBatch, non-finite coordinate, bad JSON,
+  // request_id longer than 128 chars.
+  virtual Result<AddPointsResult> AddPoints(const std::string& cell_id,
+                                            int64_t session_id,
+                                            const std::string& request_id,
+                                            const std::vector<NewPoint>& points,
+                                            const std::string& actor,
+                                            const std::string& source) = 0;
+  // Ordered by id.
+  virtual Result<Page<Point>> ListPoints(const std::string& cell_id,
+                                         int64_t session_id, int page_size,
+                                         const std::string& page_token) = 0;
+  // All points of a session (excluded ones included, flagged) from one
+  // consistent snapshot: what SolveSession reads.
+  virtual Result<std::vector<Point>> GetAllPoints(const std::string& cell_id,
+                                                  int64_t session_id) = 0;
+  // One-way. Allowed in open and closed sessions. kAlreadyExists: already
+  // excluded. Returns the point with its exclusion.
+  virtual Result<Point> ExcludePoint(const std::string& cell_id,
+                                     int64_t session_id, int64_t point_id,
+                                     const std::string& reason,
+                                     const std::string& actor) = 0;
+
+  // --- calibrations (immutable) ------------------------------------------
+  // Stores a new CANDIDATE version (the next number for the cell) and
+  // returns it as stored. kNotFound: no such cell or session.
+  // kFailedPrecondition: a point id not in the session. kInvalidArgument:
+  // non-finite numbers, bad hash, bad JSON, duplicate point ids.
+  // There is deliberately no update and no delete.
+  virtual Result<Calibration> InsertCalibration(const Calibration& record) = 0;
+  virtual Result<Calibration> GetCalibration(const std::string& cell_id,
+                                             int64_t version) = 0;
+  // at_time_us = nullopt: the active one now. kNotFound when no version was
+  // active at that time (before the first activation) or no such cell.
+  virtual Result<ActiveCalibration> GetActiveCalibration(
+      const std::string& cell_id, std::optional<int64_t> at_time_us) = 0;
+  // Newest (highest version) first.
+  virtual Result<Page<Calibration>> ListCalibrations(
+      const std::string& cell_id, const CalibrationFilter& filter,
+      int page_size, const std::string& page_token) = 0;
+
+  // Appends an activation event making `version` active (also an older
+  // one: rollback). kNotFound: no such version. kFailedPrecondition: the
+  // version is REJECTED. kAlreadyExists: it is already the active one.
+  virtual Result<ActivationEvent> Activate(const std::string& cell_id,
+                                           int64_t version,
+                                           const std::string& actor,
+                                           const std::string& reason) = 0;
+  // Records a rejection. kNotFound: no such version. kFailedPrecondition:
+  // it is the active one. kAlreadyExists: already rejected.
+  virtual Result<Rejection> Reject(const std::string& cell_id, int64_t version,
+                                   const std::string& actor,
+                                   const std::string& reason) = 0;
+  // Events with seq > after_seq, oldest first, at most `limit` (0 = 1000).
+  // For WatchCalibrations: poll with the last seq seen.
+  virtual Result<std::vector<ActivationEvent>> ListActivations(
+      const std::string& cell_id, int64_t after_seq, int limit) = 0;
+};
+
+}  // namespace handclasp::db

@@ -1,0 +1,23 @@
+# Tests of the client's file formats and of the `handclasp` program.
+
+# CSV reader, in process.
+add_executable(cli_points_csv_test points_csv_test.cc)
+target_link_libraries(cli_points_csv_test PRIVATE handclasp_io GTest::gtest_main)
+handclasp_warnings(cli_points_csv_test)
+gtest_discover_tests(cli_points_csv_test TEST_PREFIX "cli.")
+
+# The real `handclasp` binary, run as a child process.
+add_executable(cli_handclasp_test handclasp_cli_test.cc)
+target_link_libraries(cli_handclasp_test PRIVATE
+  Eigen3::Eigen nlohmann_json::nlohmann_json GTest::gtest_main)
+target_compile_definitions(cli_handclasp_test PRIVATE
+  HANDCLASP_BINARY="$<TARGET_FILE:handclasp>"
+  HANDCLASP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(cli_handclasp_test handclasp)
+handclasp_warnings(cli_handclasp_test)
+gtest_discover_tests(cli_handclasp_test TEST_PREFIX "cli.")
+
+# One-off generator of deploy/examples/*.csv (see its header comment).
+add_executable(make_example_points make_example_points.cc)
+target_link_libraries(make_example_points PRIVATE Eigen3::Eigen)
+handclasp_warnings(make_example_points)

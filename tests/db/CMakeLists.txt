@@ -1,0 +1,15 @@
+# Store tests: real SQLite files in a temporary directory, no mocks.
+add_executable(db_store_test
+  migrations_test.cc
+  store_test.cc
+  durability_test.cc
+)
+target_link_libraries(db_store_test PRIVATE handclasp_db GTest::gtest_main)
+handclasp_warnings(db_store_test)
+gtest_discover_tests(db_store_test TEST_PREFIX "db." DISCOVERY_TIMEOUT 60)
+
+# Benchmark program (not a ctest test): 10,000 versions in one cell and a
+# million calibrations in the file. Run: store_bench [--calibrations N] [DIR]
+add_executable(store_bench store_bench.cc)
+target_link_libraries(store_bench PRIVATE handclasp_db)
+handclasp_warnings(store_bench)

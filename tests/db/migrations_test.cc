@@ -1,0 +1,301 @@
+// Migrations: from empty, from each earlier version (data written at that
+// version survives), refusal of newer and foreign files, per-connection
+// settings.
+#include "db/migrations.h"
+
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "db/sqlite_connection.h"
+#include "db/store.h"
+#include "tests/db/test_util.h"
+
+namespace handclasp::db {
+namespace {
+
+using internal::kLatestSchemaVersion;
+using testing::RawDb;
+using testing::TempDir;
+
+// Rows valid at every schema version >= 1 (later migrations only add
+// columns with defaults and indexes).
+constexpr const char* kOldData = R"sql(
+INSERT INTO cells VALUES ('old', 'Old cell', '', 'l', 'IRB', 'floor', 0, 0, 1,
+  'r', 'KR', 'ceiling', 0, 0, 2, 'carol', 100);
+INSERT INTO sessions (cell_id, id, state, mount1, mount2, tool1_x, tool1_y,
+  tool1_z, tool2_x, tool2_y, tool2_z, opened_by, open_time)
+  VALUES ('old', 1, 1, 'floor', 'ceiling', 0, 0, 1, 0, 0, 2, 'carol', 200);
+INSERT INTO points VALUES
+  ('old', 1, 1, 1, 2, 3, 4, 5, 6, NULL, NULL, 'req-1', 'carol', 'ipv4:10.0.0.1', 300),
+  ('old', 1, 2, 7, 8, 9, 10, 11, 12, '{"convention":"abb"}', NULL, 'req-1',
+   'carol', 'ipv4:10.0.0.1', 300);
+INSERT INTO point_requests VALUES ('old', 1, 'req-1', 1, 2, 300);
+INSERT INTO calibrations (cell_id, version, session_id, r11, r12, r13, r21,
+  r22, r23, r31, r32, r33, tx, ty, tz, qw, qx, qy, qz, euler_z1_deg,
+  euler_y_deg, euler_z2_deg, model, estimator, options, point_ids,
+  point_count, point_set_sha256, residuals, uncertainty, diagnostics,
+  solver_summary, author, create_time)
+  VALUES ('old', 1, 1, 1, 0, 0, 0, -1, 0, 0, 0, -1, 10, 20, 30, 0, 1, 0, 0,
+  0, 180, 0, 'floor:ceiling', 'paper', NULL, '[1,2]', 2,
+  '0123456789abcdef0123456789abcdef0123456789abcdef0123456789abcdef',
+  '[0.5,0.25]', NULL, NULL, 'ok', 'carol', 400);
+INSERT INTO activations VALUES ('old', 1, 1, 500, 'carol', 'first', NULL);
+)sql";
+
+TEST(Migrations, FromEmptyCreatesLatestSchemaInWalMode) {
+  TempDir dir;
+  const std::string path = dir.File("h.db");
+  {
+    Result<std::unique_ptr<Store>> store = Store::OpenSqlite(path);
+    ASSERT_TRUE(store.ok()) << store.error().ToString();
+    EXPECT_NE((*store)->Describe().find("schema 3"), std::string::npos);
+  }
+  RawDb raw(path);
+  EXPECT_EQ(raw.Int("PRAGMA user_version"), kLatestSchemaVersion);
+  EXPECT_EQ(raw.Int("PRAGMA application_id"), internal::kApplicationId);
+  EXPECT_EQ(raw.Column("PRAGMA journal_mode"), std::vector<std::string>{"wal"});
+  for (const char* table :
+       {"cells", "sessions", "points", "point_requests", "point_exclusions",
+        "calibrations", "activations", "rejections"}) {
+    EXPECT_EQ(raw.Int(std::string("SELECT count(*) FROM sqlite_schema WHERE "
+                                  "type = 'table' AND name = '") +
+                      table + "'"),
+              1)
+        << table;
+  }
+}
+
+TEST(Migrations, FromEachEarlierVersionKeepsData) {
+  for (int from = 0; from < kLatestSchemaVersion; ++from) {
+    SCOPED_TRACE("from schema version " + std::to_string(from));
+    TempDir dir;
+    const std::string path = dir.File("h.db");
+    {
+      RawDb raw(path);
+      ASSERT_TRUE(internal::MigrateTo(raw.get(), from).ok());
+      ASSERT_EQ(raw.Int("PRAGMA user_version"), from);
+      if (from >= 1) {
+        ASSERT_EQ(raw.Exec(kOldData), SQLITE_OK) << raw.Message();
+      }
+    }
+    Result<std::unique_ptr<Store>> opened = Store::OpenSqlite(path);
+    ASSERT_TRUE(opened.ok()) << opened.error().ToString();
+    Store& store = **opened;
+    {
+      RawDb raw(path);
+      EXPECT_EQ(raw.Int("PRAGMA user_version"), kLatestSchemaVersion);
+    }
+    if (from == 0) {
+      // An empty, unversioned file became a handclasp database.
+      Result<Page<Cell>> cells = store.ListCells(0, "");
+      ASSERT_TRUE(cells.ok());
+      EXPECT_TRUE(cells->items.empty());
+      continue;
+    }
+    Result<Cell> cell = store.GetCell("old");
+    ASSERT_TRUE(cell.ok()) << cell.error().ToString();
+    EXPECT_EQ(cell->robot2.mount, "ceiling");
+    EXPECT_EQ(cell->robot2.tool_offset_mm[2], 2.0);
+    EXPECT_EQ(cell->create_time_us, 100);
+
+    Result<Session> session = store.GetSession("old", 1);
+    ASSERT_TRUE(session.ok()) << session.error().ToString();
+    EXPECT_EQ(session->description, "");  // column added by migration 3
+    EXPECT_EQ(session->point_count, 2);
+
+    Result<std::vector<Point>> points = store.GetAllPoints("old", 1);
+    ASSERT_TRUE(points.ok());
+    ASSERT_EQ(points->size(), 2u);
+    EXPECT_EQ((*points)[1].raw_pose1_json, R"({"convention":"abb"})");
+    EXPECT_EQ((*points)[1].source, "ipv4:10.0.0.1");
+
+    // The exactly-once record of the old batch still holds.
+    std::vector<NewPoint> again(2);
+    again[0].p1_mm = {1, 2, 3};
+    again[0].p2_mm = {4, 5, 6};
+    again[1].p1_mm = {7, 8, 9};
+    again[1].p2_mm = {10, 11, 12};
+    again[1].raw_pose1_json = R"({"convention":"abb"})";
+    Result<AddPointsResult> replay =
+        store.AddPoints("old", 1, "req-1", again, "carol", "x");
+    ASSERT_TRUE(replay.ok()) << replay.error().ToString();
+    EXPECT_TRUE(replay->replayed);
+    EXPECT_EQ(replay->point_ids, (std::vector<int64_t>{1, 2}));
+
+    Result<ActiveCalibration> active = store.GetActiveCalibration("old", {});
+    ASSERT_TRUE(active.ok()) << active.error().ToString();
+    EXPECT_EQ(active->calibration.version, 1);
+    EXPECT_EQ(active->calibration.state, CalibrationState::kActive);
+    EXPECT_EQ(active->calibration.label, "");  // added by migration 3
+    EXPECT_EQ(active->calibration.point_ids, (std::vector<int64_t>{1, 2}));
+    EXPECT_EQ(active->calibration.b1_R_b2[4], -1.0);
+    EXPECT_EQ(active->calibration.residuals_json, "[0.5,0.25]");
+    EXPECT_EQ(active->activation.activated_time_us, 500);
+
+    // And the migrated file takes new versions.
+    Calibration next = testing::MakeCalibration("old", 1, {2});
+    next.label = "after migration";
+    Result<Calibration> stored = store.InsertCalibration(next);
+    ASSERT_TRUE(stored.ok()) << stored.error().ToString();
+    EXPECT_EQ(stored->version, 2);
+    EXPECT_EQ(stored->label, "after migration");
+  }
+}
+
+TEST(Migrations, MigratingAgainIsANoOp) {
+  TempDir dir;
+  const std::string path = dir.File("h.db");
+  ASSERT_TRUE(Store::OpenSqlite(path).ok());
+  ASSERT_TRUE(Store::OpenSqlite(path).ok());
+  RawDb raw(path);
+  EXPECT_TRUE(internal::Migrate(raw.get()).ok());
+  EXPECT_EQ(raw.Int("PRAGMA user_version"), kLatestSchemaVersion);
+}
+
+TEST(Migrations, ConcurrentOpensOfANewFileMigrateOnce) {
+  TempDir dir;
+  const std::string path = dir.File("h.db");
+  std::vector<std::thread> threads;
+  std::vector<int> ok(4, 0);
+  for (int i = 0; i < 4; ++i) {
+    threads.emplace_back([&, i] {
+      Result<std::unique_ptr<Store>> store = Store::OpenSqlite(path);
+      ok[i] = store.ok() ? 1 : 0;
+      if (!store.ok()) ADD_FAILURE() << store.error().ToString();
+    });
+  }
+  for (std::thread& t : threads) t.join();
+  EXPECT_EQ(ok, std::vector<int>(4, 1));
+  RawDb raw(path);
+  EXPECT_EQ(raw.Int("PRAGMA user_version"), kLatestSchemaVersion);
+}
+
+TEST(Migrations, RefusesANewerFileAndLeavesItAlone) {
+  TempDir dir;
+  const std::string path = dir.File("h.db");
+  ASSERT_TRUE(Store::OpenSqlite(path).ok());
+  {
+    RawDb raw(path);
+    ASSERT_EQ(raw.Exec("PRAGMA user_version = 7"), SQLITE_OK);
+  }
+  Result<std::unique_ptr<Store>> store = Store::OpenSqlite(path);
+  ASSERT_FALSE(store.ok());
+  EXPECT_EQ(store.code(), ErrorCode::kFailedPrecondition);
+  EXPECT_NE(store.error().message.find(
+                "database schema version 7 is newer than this handclaspd "
+                "(supports up to 3); upgrade handclaspd"),
+            std::string::npos)
+      << store.error().message;
+  RawDb raw(path);
+  EXPECT_EQ(raw.Int("PRAGMA user_version"), 7);
+}
+
+TEST(Migrations, RefusesAnotherApplicationsDatabase) {
+  TempDir dir;
+  const std::string path = dir.File("other.db");
+  {
+    RawDb raw(path);
+    ASSERT_EQ(raw.Exec("CREATE TABLE t (x)"), SQLITE_OK);
+  }
+  Result<std::unique_ptr<Store>> store = Store::OpenSqlite(path);
+  ASSERT_FALSE(store.ok());
+  EXPECT_EQ(store.code(), ErrorCode::kFailedPrecondition);
+  EXPECT_NE(store.error().message.find("not a handclasp database"),
+            std::string::npos)
+      << store.error().message;
+
+  const std::string tagged = dir.File("tagged.db");
+  {
+    RawDb raw(tagged);
+    ASSERT_EQ(raw.Exec("PRAGMA application_id = 42; PRAGMA user_version = 1;"),
+              SQLITE_OK);
+  }
+  store = Store::OpenSqlite(tagged);
+  ASSERT_FALSE(store.ok());
+  EXPECT_EQ(store.code(), ErrorCode::kFailedPrecondition);
+}
+
+TEST(Migrations, GarbageFileIsDataLoss) {
+  TempDir dir;
+  const std::string path = dir.File("garbage.db");
+  {
+    std::ofstream out(path, std::ios::binary);
+    for (int i = 0; i < 4096; ++i) out.put(static_cast<char>(i * 7 + 3));
+  }
+  Result<std::unique_ptr<Store>> store = Store::OpenSqlite(path);
+  ASSERT_FALSE(store.ok());
+  EXPECT_EQ(store.code(), ErrorCode::kDataLoss) << store.error().ToString();
+}
+
+TEST(Migrations, MissingFileWithoutCreateIsRefused) {
+  TempDir dir;
+  SqliteOptions options;
+  options.create_if_missing = false;
+  Result<std::unique_ptr<Store>> store =
+      Store::OpenSqlite(dir.File("missing.db"), options);
+  ASSERT_FALSE(store.ok());
+  EXPECT_EQ(store.code(), ErrorCode::kFailedPrecondition);
+  EXPECT_EQ(Store::OpenSqlite(":memory:").code(), ErrorCode::kInvalidArgument);
+}
+
+TEST(Connection, EveryConnectionGetsTheDurableSettings) {
+  TempDir dir;
+  const std::string path = dir.File("h.db");
+  ASSERT_TRUE(Store::OpenSqlite(path).ok());
+  for (bool reader : {false, true}) {
+    SCOPED_TRACE(reader ? "reader" : "writer");
+    internal::ConnectionOptions options;
+    options.reader = reader;
+    options.busy_timeout_ms = 1234;
+    Result<std::unique_ptr<internal::Connection>> c =
+        internal::Connection::Open(path, options);
+    ASSERT_TRUE(c.ok()) << c.error().ToString();
+    EXPECT_EQ(*(*c)->QueryInt("PRAGMA synchronous"), 2);  // FULL
+    EXPECT_EQ(*(*c)->QueryInt("PRAGMA foreign_keys"), 1);
+    EXPECT_EQ(*(*c)->QueryInt("PRAGMA busy_timeout"), 1234);
+    EXPECT_EQ(*(*c)->QueryInt("PRAGMA query_only"), reader ? 1 : 0);
+  }
+}
+
+TEST(Connection, SqliteCodesMapToClearErrors) {
+  struct Case {
+    int rc;
+    ErrorCode code;
+    const char* text;
+  };
+  const Case cases[] = {
+      {SQLITE_BUSY, ErrorCode::kUnavailable, "retry"},
+      {SQLITE_BUSY_SNAPSHOT, ErrorCode::kUnavailable, "retry"},
+      {SQLITE_LOCKED, ErrorCode::kUnavailable, "retry"},
+      {SQLITE_CONSTRAINT_PRIMARYKEY, ErrorCode::kAlreadyExists, "constraint"},
+      {SQLITE_CONSTRAINT_UNIQUE, ErrorCode::kAlreadyExists, "constraint"},
+      {SQLITE_CONSTRAINT_FOREIGNKEY, ErrorCode::kFailedPrecondition,
+       "constraint"},
+      {SQLITE_CONSTRAINT_TRIGGER, ErrorCode::kFailedPrecondition, "constraint"},
+      {SQLITE_CONSTRAINT_CHECK, ErrorCode::kInvalidArgument, "constraint"},
+      {SQLITE_CONSTRAINT_NOTNULL, ErrorCode::kInvalidArgument, "constraint"},
+      {SQLITE_FULL, ErrorCode::kResourceExhausted, "disk full"},
+      {SQLITE_NOMEM, ErrorCode::kResourceExhausted, "memory"},
+      {SQLITE_CORRUPT, ErrorCode::kDataLoss, "damaged"},
+      {SQLITE_NOTADB, ErrorCode::kDataLoss, "damaged"},
+      {SQLITE_IOERR_FSYNC, ErrorCode::kUnavailable, "I/O"},
+      {SQLITE_READONLY, ErrorCode::kFailedPrecondition, "readonly"},
+      {SQLITE_CANTOPEN, ErrorCode::kFailedPrecondition, "open"},
+      {SQLITE_MISUSE, ErrorCode::kInternal, "misuse"},
+      {SQLITE_ERROR, ErrorCode::kInternal, "error"},
+  };
+  for (const Case& c : cases) {
+    Error e = internal::SqliteError(nullptr, c.rc, "write cells/c1");
+    EXPECT_EQ(e.code, c.code) << c.rc << " " << e.ToString();
+    EXPECT_EQ(e.sqlite_code, c.rc);
+    EXPECT_EQ(e.message.rfind("write cells/c1: ", 0), 0u) << e.message;
+    EXPECT_NE(e.message.find(c.text), std::string::npos) << e.message;
+  }
+}
+
+}  // namespace
+}  // namespace handclasp::db

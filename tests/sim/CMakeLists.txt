@@ -1,0 +1,15 @@
+# Monte-Carlo simulation of handclasp calibrations (handclasp_sim) and the
+# statistical accuracy tests built on it. Fixed seeds; < 60 s in Release.
+add_library(handclasp_sim simulation.cc simulation.h)
+target_link_libraries(handclasp_sim PUBLIC handclasp_core)
+handclasp_warnings(handclasp_sim)
+
+add_executable(sim_simulation_test simulation_test.cc)
+target_link_libraries(sim_simulation_test PRIVATE handclasp_sim GTest::gtest_main)
+handclasp_warnings(sim_simulation_test)
+gtest_discover_tests(sim_simulation_test TEST_PREFIX "sim." PROPERTIES TIMEOUT 60)
+
+add_executable(sim_accuracy_test accuracy_test.cc)
+target_link_libraries(sim_accuracy_test PRIVATE handclasp_sim GTest::gtest_main)
+handclasp_warnings(sim_accuracy_test)
+gtest_discover_tests(sim_accuracy_test TEST_PREFIX "sim." PROPERTIES TIMEOUT 60)
