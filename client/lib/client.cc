@@ -1,0 +1,231 @@
+#include "client/lib/client.h"
+
+#include <algorithm>
+#include <random>
+#include <thread>
+
+namespace handclasp::client {
+
+using Clock = std::chrono::system_clock;
+
+// --- CalibrationWatch ---------------------------------------------------------
+
+CalibrationWatch::~CalibrationWatch() {
+  if (!finished_ && context_ != nullptr) {
+    context_->TryCancel();
+    if (reader_ != nullptr) {
+      v1::ActivationEvent ignored;
+      while (reader_->Read(&ignored)) {
+      }
+      reader_->Finish().ok();
+    }
+  }
+}
+
+bool CalibrationWatch::Next(v1::ActivationEvent* event) {
+  if (finished_ || reader_ == nullptr) return false;
+  return reader_->Read(event);
+}
+
+void CalibrationWatch::Cancel() {
+  if (context_ != nullptr) context_->TryCancel();
+}
+
+grpc::Status CalibrationWatch::Finish() {
+  if (!finished_ && reader_ != nullptr) {
+    v1::ActivationEvent ignored;
+    while (reader_->Read(&ignored)) {
+    }
+    final_status_ = reader_->Finish();
+    finished_ = true;
+  }
+  return final_status_;
+}
+
+// --- Client -------------------------------------------------------------------
+
+Client::Client(ConnectionOptions options) : options_(std::move(options)) {
+  auto credentials =
+      options_.credentials != nullptr ? options_.credentials : grpc::InsecureChannelCredentials();
+  channel_ = grpc::CreateChannel(options_.target, credentials);
+  stub_ = v1::HandclaspService::NewStub(channel_);
+}
+
+Client::Client(std::shared_ptr<v1::HandclaspService::StubInterface> stub, ConnectionOptions options)
+    : options_(std::move(options)), stub_(std::move(stub)) {}
+
+bool Client::WaitForConnected(std::chrono::milliseconds timeout) {
+  if (channel_ == nullptr) return true;
+  return channel_->WaitForConnected(Clock::now() + timeout);
+}
+
+std::string Client::NewRequestId() {
+  static thread_local std::mt19937_64 rng([] {
+    std::random_device rd;
+    std::seed_seq seq{rd(), rd(), rd(), rd()};
+    return std::mt19937_64(seq);
+  }());
+  static constexpr char kHex[] = "0123456789abcdef";
+  std::string id;
+  for (int word = 0; word < 2; ++word) {
+    uint64_t v = rng();
+    for (int i = 0; i < 16; ++i) {
+      id.push_back(kHex[v & 0xf]);
+      v >>= 4;
+    }
+  }
+  return id;
+}
+
+void Client::Prepare(grpc::ClientContext* context, Clock::time_point deadline) const {
+  context->set_deadline(deadline);
+  if (!options_.actor.empty()) {
+    context->AddMetadata("x-handclasp-actor", options_.actor);
+  }
+}
+
+template <typename Request, typename Response, typename Method>
+StatusOr<Response> Client::Call(const Request& request, bool idempotent, Method method) {
+  const auto deadline = Clock::now() + options_.timeout;
+  const int attempts = idempotent ? std::max(1, options_.retry.max_attempts) : 1;
+  auto backoff = options_.retry.initial_backoff;
+  grpc::Status status;
+  for (int attempt = 1; attempt <= attempts; ++attempt) {
+    grpc::ClientContext context;
+    Prepare(&context, deadline);
+    Response response;
+    status = method(&context, request, &response);
+    if (status.ok()) return response;
+    if (status.error_code() != grpc::StatusCode::UNAVAILABLE || attempt == attempts ||
+        Clock::now() + backoff >= deadline) {
+      break;
+    }
+    std::this_thread::sleep_for(backoff);
+    backoff =
+        std::min(options_.retry.max_backoff, std::chrono::duration_cast<std::chrono::milliseconds>(
+                                                 backoff * options_.retry.backoff_multiplier));
+  }
+  return status;
+}
+
+#define HANDCLASP_CALL(Method, Req, Resp, idempotent)                                            \
+  Call<Req, Resp>(request, idempotent, [this](grpc::ClientContext* c, const Req& r, Resp* out) { \
+    return stub_->Method(c, r, out);                                                             \
+  })
+
+StatusOr<v1::Cell> Client::CreateCell(const std::string& cell_id, const v1::Cell& cell) {
+  v1::CreateCellRequest request;
+  request.set_cell_id(cell_id);
+  *request.mutable_cell() = cell;
+  return HANDCLASP_CALL(CreateCell, v1::CreateCellRequest, v1::Cell, false);
+}
+
+StatusOr<v1::Cell> Client::GetCell(const std::string& name) {
+  v1::GetCellRequest request;
+  request.set_name(name);
+  return HANDCLASP_CALL(GetCell, v1::GetCellRequest, v1::Cell, true);
+}
+
+StatusOr<v1::ListCellsResponse> Client::ListCells(const v1::ListCellsRequest& request) {
+  return HANDCLASP_CALL(ListCells, v1::ListCellsRequest, v1::ListCellsResponse, true);
+}
+
+StatusOr<v1::Session> Client::CreateSession(const std::string& parent, const v1::Session& session) {
+  v1::CreateSessionRequest request;
+  request.set_parent(parent);
+  *request.mutable_session() = session;
+  return HANDCLASP_CALL(CreateSession, v1::CreateSessionRequest, v1::Session, false);
+}
+
+StatusOr<v1::Session> Client::GetSession(const std::string& name) {
+  v1::GetSessionRequest request;
+  request.set_name(name);
+  return HANDCLASP_CALL(GetSession, v1::GetSessionRequest, v1::Session, true);
+}
+
+StatusOr<v1::ListSessionsResponse> Client::ListSessions(const v1::ListSessionsRequest& request) {
+  return HANDCLASP_CALL(ListSessions, v1::ListSessionsRequest, v1::ListSessionsResponse, true);
+}
+
+StatusOr<v1::Session> Client::CloseSession(const std::string& name) {
+  v1::CloseSessionRequest request;
+  request.set_name(name);
+  return HANDCLASP_CALL(CloseSession, v1::CloseSessionRequest, v1::Session, false);
+}
+
+StatusOr<v1::AddPointsResponse> Client::AddPoints(v1::AddPointsRequest request) {
+  if (request.request_id().empty()) request.set_request_id(NewRequestId());
+  return HANDCLASP_CALL(AddPoints, v1::AddPointsRequest, v1::AddPointsResponse, true);
+}
+
+StatusOr<v1::ListPointsResponse> Client::ListPoints(const v1::ListPointsRequest& request) {
+  return HANDCLASP_CALL(ListPoints, v1::ListPointsRequest, v1::ListPointsResponse, true);
+}
+
+StatusOr<v1::Point> Client::ExcludePoint(const std::string& name, const std::string& reason) {
+  v1::ExcludePointRequest request;
+  request.set_name(name);
+  request.set_reason(reason);
+  return HANDCLASP_CALL(ExcludePoint, v1::ExcludePointRequest, v1::Point, false);
+}
+
+StatusOr<v1::Calibration> Client::SolveSession(const v1::SolveSessionRequest& request) {
+  // validate_only writes nothing, so it is safe to repeat.
+  return HANDCLASP_CALL(SolveSession, v1::SolveSessionRequest, v1::Calibration,
+                        request.validate_only());
+}
+
+StatusOr<v1::ListCalibrationsResponse> Client::ListCalibrations(
+    const v1::ListCalibrationsRequest& request) {
+  return HANDCLASP_CALL(ListCalibrations, v1::ListCalibrationsRequest, v1::ListCalibrationsResponse,
+                        true);
+}
+
+StatusOr<v1::Calibration> Client::GetCalibration(const std::string& name) {
+  v1::GetCalibrationRequest request;
+  request.set_name(name);
+  return GetCalibration(request);
+}
+
+StatusOr<v1::Calibration> Client::GetCalibration(const v1::GetCalibrationRequest& request) {
+  return HANDCLASP_CALL(GetCalibration, v1::GetCalibrationRequest, v1::Calibration, true);
+}
+
+StatusOr<v1::Calibration> Client::ActivateCalibration(const std::string& name,
+                                                      const std::string& reason) {
+  v1::ActivateCalibrationRequest request;
+  request.set_name(name);
+  request.set_reason(reason);
+  return HANDCLASP_CALL(ActivateCalibration, v1::ActivateCalibrationRequest, v1::Calibration,
+                        false);
+}
+
+StatusOr<v1::Calibration> Client::RejectCalibration(const std::string& name,
+                                                    const std::string& reason) {
+  v1::RejectCalibrationRequest request;
+  request.set_name(name);
+  request.set_reason(reason);
+  return HANDCLASP_CALL(RejectCalibration, v1::RejectCalibrationRequest, v1::Calibration, false);
+}
+
+StatusOr<v1::CompareCalibrationsResponse> Client::CompareCalibrations(
+    const v1::CompareCalibrationsRequest& request) {
+  return HANDCLASP_CALL(CompareCalibrations, v1::CompareCalibrationsRequest,
+                        v1::CompareCalibrationsResponse, true);
+}
+
+#undef HANDCLASP_CALL
+
+std::unique_ptr<CalibrationWatch> Client::WatchCalibrations(
+    const v1::WatchCalibrationsRequest& request, std::optional<std::chrono::milliseconds> timeout) {
+  std::unique_ptr<CalibrationWatch> watch(new CalibrationWatch());
+  watch->context_ = std::make_unique<grpc::ClientContext>();
+  if (timeout) watch->context_->set_deadline(Clock::now() + *timeout);
+  if (!options_.actor.empty()) {
+    watch->context_->AddMetadata("x-handclasp-actor", options_.actor);
+  }
+  watch->reader_ = stub_->WatchCalibrations(watch->context_.get(), request);
+  return watch;
+}
+
+}  // namespace handclasp::client

@@ -1,0 +1,157 @@
+// The C++ client library of the handclasp service (google-cloud-cpp style):
+// every call has a deadline, returns a StatusOr<T>, and transient failures
+// (UNAVAILABLE) are retried with exponential backoff -- but only for calls
+// that are safe to repeat: Get*, List*, Compare, and AddPoints (which always
+// carries a request_id; the library makes one up when the caller gave none,
+// and reuses it for every retry of that call). Create*, Close, Exclude,
+// Solve, Activate and Reject are never retried.
+//
+//   handclasp::client::ConnectionOptions options;
+//   options.target = "127.0.0.1:50051";
+//   handclasp::client::Client client(options);
+//   auto cell = client.GetCell("cells/c1");
+//   if (!cell.ok()) std::cerr << cell.status().error_message();
+#pragma once
+
+#include <grpcpp/grpcpp.h>
+
+#include <chrono>
+#include <memory>
+#include <optional>
+#include <string>
+#include <utility>
+
+#include "handclasp/v1/handclasp.grpc.pb.h"
+
+namespace handclasp::client {
+
+namespace v1 = ::handclasp::v1;
+
+// A value or the gRPC status explaining why there is none. (Distinct from
+// the core's handclasp::StatusOr, which carries a core Status.)
+template <typename T>
+class StatusOr {
+ public:
+  StatusOr(T value) : value_(std::move(value)) {}               // NOLINT: implicit by design
+  StatusOr(grpc::Status status) : status_(std::move(status)) {  // NOLINT
+    if (status_.ok()) {
+      status_ = grpc::Status(grpc::StatusCode::INTERNAL, "StatusOr constructed from an OK status");
+    }
+  }
+
+  bool ok() const { return value_.has_value(); }
+  const grpc::Status& status() const { return status_; }
+  grpc::StatusCode code() const { return status_.error_code(); }
+  // Precondition: ok().
+  const T& value() const& { return *value_; }
+  T& value() & { return *value_; }
+  T&& value() && { return std::move(*value_); }
+  const T& operator*() const& { return *value_; }
+  T& operator*() & { return *value_; }
+  const T* operator->() const { return &*value_; }
+  T* operator->() { return &*value_; }
+
+ private:
+  grpc::Status status_;
+  std::optional<T> value_;
+};
+
+struct RetryPolicy {
+  int max_attempts = 3;  // 1 = no retry
+  std::chrono::milliseconds initial_backoff{100};
+  double backoff_multiplier = 4.0;  // 100 ms, then 400 ms
+  std::chrono::milliseconds max_backoff{400};
+};
+
+struct ConnectionOptions {
+  std::string target = "127.0.0.1:50051";  // HOST:PORT or any gRPC target
+  // Deadline of each call, counted from its start (retries included).
+  std::chrono::milliseconds timeout{10000};
+  // Sent as metadata "x-handclasp-actor" (who is calling), if non-empty.
+  std::string actor;
+  RetryPolicy retry;
+  // Default: insecure (plain TCP), for loopback and tests.
+  std::shared_ptr<grpc::ChannelCredentials> credentials;
+};
+
+// A WatchCalibrations stream. Not copyable; destroying it cancels the call.
+class CalibrationWatch {
+ public:
+  ~CalibrationWatch();
+  CalibrationWatch(const CalibrationWatch&) = delete;
+  CalibrationWatch& operator=(const CalibrationWatch&) = delete;
+
+  // Blocks until the next event (true) or the end of the stream (false).
+  bool Next(v1::ActivationEvent* event);
+  // Ends the stream from any thread; Next() then returns false.
+  void Cancel();
+  // After Next() returned false: why the stream ended (CANCELLED after
+  // Cancel(), UNAVAILABLE when the server shuts down, ...).
+  grpc::Status Finish();
+
+ private:
+  friend class Client;
+  CalibrationWatch() = default;
+  std::unique_ptr<grpc::ClientContext> context_;
+  std::unique_ptr<grpc::ClientReaderInterface<v1::ActivationEvent>> reader_;
+  bool finished_ = false;
+  grpc::Status final_status_;
+};
+
+class Client {
+ public:
+  explicit Client(ConnectionOptions options);
+  // For tests: any stub (e.g. a mock of v1::HandclaspService::StubInterface).
+  Client(std::shared_ptr<v1::HandclaspService::StubInterface> stub, ConnectionOptions options);
+
+  const ConnectionOptions& options() const { return options_; }
+  // Waits until the channel is connected or the deadline passes.
+  bool WaitForConnected(std::chrono::milliseconds timeout);
+
+  // --- cells
+  StatusOr<v1::Cell> CreateCell(const std::string& cell_id, const v1::Cell& cell);
+  StatusOr<v1::Cell> GetCell(const std::string& name);
+  StatusOr<v1::ListCellsResponse> ListCells(const v1::ListCellsRequest& request);
+
+  // --- sessions
+  StatusOr<v1::Session> CreateSession(const std::string& parent, const v1::Session& session);
+  StatusOr<v1::Session> GetSession(const std::string& name);
+  StatusOr<v1::ListSessionsResponse> ListSessions(const v1::ListSessionsRequest& request);
+  StatusOr<v1::Session> CloseSession(const std::string& name);
+
+  // --- points. request_id empty: a random one is generated for this call.
+  StatusOr<v1::AddPointsResponse> AddPoints(v1::AddPointsRequest request);
+  StatusOr<v1::ListPointsResponse> ListPoints(const v1::ListPointsRequest& request);
+  StatusOr<v1::Point> ExcludePoint(const std::string& name, const std::string& reason);
+
+  // --- calibrations
+  StatusOr<v1::Calibration> SolveSession(const v1::SolveSessionRequest& request);
+  StatusOr<v1::ListCalibrationsResponse> ListCalibrations(
+      const v1::ListCalibrationsRequest& request);
+  // name: ".../calibrations/{version}" or ".../calibrations/active".
+  StatusOr<v1::Calibration> GetCalibration(const std::string& name);
+  StatusOr<v1::Calibration> GetCalibration(const v1::GetCalibrationRequest& request);
+  StatusOr<v1::Calibration> ActivateCalibration(const std::string& name, const std::string& reason);
+  StatusOr<v1::Calibration> RejectCalibration(const std::string& name, const std::string& reason);
+  StatusOr<v1::CompareCalibrationsResponse> CompareCalibrations(
+      const v1::CompareCalibrationsRequest& request);
+
+  // Opens a watch stream; it has no deadline unless `timeout` is given.
+  std::unique_ptr<CalibrationWatch> WatchCalibrations(
+      const v1::WatchCalibrationsRequest& request,
+      std::optional<std::chrono::milliseconds> timeout = std::nullopt);
+
+  // A random 128-bit request id (32 hex digits).
+  static std::string NewRequestId();
+
+ private:
+  void Prepare(grpc::ClientContext* context, std::chrono::system_clock::time_point deadline) const;
+  template <typename Request, typename Response, typename Method>
+  StatusOr<Response> Call(const Request& request, bool idempotent, Method method);
+
+  ConnectionOptions options_;
+  std::shared_ptr<grpc::Channel> channel_;  // null when built from a stub
+  std::shared_ptr<v1::HandclaspService::StubInterface> stub_;
+};
+
+}  // namespace handclasp::client

@@ -1,0 +1,126 @@
+// handclaspd: the handclasp gRPC service.
+//
+//   handclaspd --listen 127.0.0.1:50051 --db ./var/handclasp.db [--log-level info]
+//
+// Prints "listening on HOST:PORT" on stdout once it serves (with the port the
+// OS chose for --listen HOST:0). Logs go to stderr. SIGTERM / SIGINT: health
+// NOT_SERVING, then a graceful Shutdown with a grace period; exit 0.
+// Exit 1 when the database cannot be opened or the address cannot be bound.
+#include <grpcpp/ext/proto_server_reflection_plugin.h>
+#include <grpcpp/grpcpp.h>
+#include <grpcpp/health_check_service_interface.h>
+#include <signal.h>
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
+
+#include <CLI/CLI.hpp>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+#include <memory>
+#include <string>
+
+#include "db/store.h"
+#include "server/service.h"
+
+namespace {
+
+constexpr const char* kServiceName = "handclasp.v1.HandclaspService";
+
+std::string HostOf(const std::string& address) {
+  const size_t colon = address.rfind(':');
+  return colon == std::string::npos ? address : address.substr(0, colon);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"handclaspd: the handclasp calibration service"};
+  std::string listen = "127.0.0.1:50051";
+  std::string db_path = "./var/handclasp.db";
+  std::string log_level = "info";
+  double grace_s = 5.0;
+  app.add_option("--listen", listen, "address to listen on, HOST:PORT (PORT 0 = any free port)")
+      ->capture_default_str();
+  app.add_option("--db", db_path, "SQLite database file (its folder is created)")
+      ->capture_default_str();
+  app.add_option("--log-level", log_level, "trace|debug|info|warn|error|critical|off")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error", "critical", "off"}));
+  app.add_option("--shutdown-grace", grace_s, "seconds in-flight calls get on SIGTERM")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 600.0));
+  CLI11_PARSE(app, argc, argv);
+
+  auto logger = spdlog::stderr_color_mt("handclaspd");
+  spdlog::set_default_logger(logger);
+  spdlog::set_level(spdlog::level::from_str(log_level));
+  spdlog::flush_on(spdlog::level::info);
+
+  // Block the termination signals in every thread (gRPC's threads inherit
+  // this mask); the main thread takes them synchronously with sigwait().
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGTERM);
+  sigaddset(&signals, SIGINT);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+
+  std::error_code ec;
+  const auto db_dir = std::filesystem::path(db_path).parent_path();
+  if (!db_dir.empty()) {
+    std::filesystem::create_directories(db_dir, ec);
+    if (ec) {
+      spdlog::critical("cannot create the database folder {}: {}", db_dir.string(), ec.message());
+      return 1;
+    }
+  }
+  auto store = handclasp::db::Store::OpenSqlite(db_path);
+  if (!store.ok()) {
+    spdlog::critical("cannot open the database {}: {}", db_path, store.error().ToString());
+    return 1;
+  }
+  spdlog::info("store: {}", (*store)->Describe());
+
+  handclasp::server::HandclaspServiceImpl service(store->get());
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  grpc::ServerBuilder builder;
+  int selected_port = 0;
+  // gRPC enables SO_REUSEPORT by default, which would let a second daemon
+  // bind the same port silently; a busy port must be an error instead.
+  builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
+  builder.AddListeningPort(listen, grpc::InsecureServerCredentials(), &selected_port);
+  builder.RegisterService(&service);
+  std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
+  if (server == nullptr || selected_port == 0) {
+    spdlog::critical(
+        "cannot listen on {}: the address is invalid or the port is already in use "
+        "(pick another with --listen HOST:PORT)",
+        listen);
+    return 1;
+  }
+  grpc::HealthCheckServiceInterface* health = server->GetHealthCheckService();
+  if (health != nullptr) {
+    health->SetServingStatus(true);
+    health->SetServingStatus(kServiceName, true);
+  }
+  const std::string bound = HostOf(listen) + ":" + std::to_string(selected_port);
+  spdlog::info("listening on {} (db {})", bound, db_path);
+  std::printf("listening on %s\n", bound.c_str());
+  std::fflush(stdout);
+
+  int sig = 0;
+  while (sigwait(&signals, &sig) != 0) {
+  }
+  spdlog::info("received {}; shutting down (grace {} s)", sig == SIGTERM ? "SIGTERM" : "SIGINT",
+               grace_s);
+  if (health != nullptr) health->SetServingStatus(false);
+  service.BeginShutdown();
+  const auto deadline = std::chrono::system_clock::now() +
+                        std::chrono::milliseconds(static_cast<int64_t>(grace_s * 1000.0));
+  server->Shutdown(deadline);
+  server->Wait();
+  spdlog::info("stopped");
+  return 0;
+}

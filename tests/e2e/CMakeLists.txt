@@ -1,0 +1,11 @@
+# End-to-end tests: the real handclaspd binary, driven by the client library.
+if(TARGET handclaspd AND TARGET handclasp_client)
+  add_executable(e2e_test e2e_test.cc server_process.cc)
+  target_include_directories(e2e_test PRIVATE ${PROJECT_SOURCE_DIR})
+  target_link_libraries(e2e_test PRIVATE handclasp_client handclasp_core handclasp_proto
+                        GTest::gtest_main Threads::Threads)
+  target_compile_definitions(e2e_test PRIVATE HANDCLASPD_PATH="$<TARGET_FILE:handclaspd>")
+  add_dependencies(e2e_test handclaspd)
+  handclasp_warnings(e2e_test)
+  gtest_discover_tests(e2e_test PROPERTIES TIMEOUT 120 DISCOVERY_TIMEOUT 60)
+endif()

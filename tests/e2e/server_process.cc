@@ -1,0 +1,168 @@
+#include "tests/e2e/server_process.h"
+
+#include <fcntl.h>
+#include <grpcpp/grpcpp.h>
+#include <signal.h>
+#include <sys/prctl.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <thread>
+#include <vector>
+
+#include "grpc/health/v1/health.grpc.pb.h"
+
+#ifndef HANDCLASPD_PATH
+#error "HANDCLASPD_PATH must name the handclaspd binary"
+#endif
+
+namespace handclasp::testing {
+namespace {
+
+std::string ReadFile(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+}  // namespace
+
+std::string MakeTempDir() {
+  std::string tmpl = (std::filesystem::temp_directory_path() / "handclasp-e2e-XXXXXX").string();
+  std::vector<char> buf(tmpl.begin(), tmpl.end());
+  buf.push_back('\0');
+  if (mkdtemp(buf.data()) == nullptr) return {};
+  return std::string(buf.data());
+}
+
+void RemoveDir(const std::string& dir) {
+  std::error_code ec;
+  if (!dir.empty()) std::filesystem::remove_all(dir, ec);
+}
+
+ServerProcess::ServerProcess(std::string dir, std::string db_path)
+    : dir_(std::move(dir)), db_path_(std::move(db_path)) {}
+
+ServerProcess::~ServerProcess() {
+  if (running()) Kill9();
+}
+
+bool ServerProcess::Start(std::string* error, const std::string& listen,
+                          std::chrono::milliseconds timeout) {
+  // Unique log names across all instances, created before the fork so that
+  // the parent never reads an older server's "listening on" line.
+  static std::atomic<int> counter{0};
+  const std::string stem = dir_ + "/server" + std::to_string(++counter);
+  out_path_ = stem + ".out";
+  err_path_ = stem + ".err";
+  for (const std::string& path : {out_path_, err_path_}) {
+    const int fd = open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    if (fd >= 0) close(fd);
+  }
+  port_ = 0;
+  const pid_t pid = fork();
+  if (pid < 0) {
+    *error = "fork failed";
+    return false;
+  }
+  if (pid == 0) {
+    const int out = open(out_path_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    const int err = open(err_path_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    if (out < 0 || err < 0) _exit(127);
+    dup2(out, STDOUT_FILENO);
+    dup2(err, STDERR_FILENO);
+    // Die with the test process, even when it crashes.
+    prctl(PR_SET_PDEATHSIG, SIGKILL);
+    // Unblock everything the test runner may have blocked.
+    sigset_t none;
+    sigemptyset(&none);
+    sigprocmask(SIG_SETMASK, &none, nullptr);
+    execl(HANDCLASPD_PATH, HANDCLASPD_PATH, "--listen", listen.c_str(), "--db", db_path_.c_str(),
+          "--log-level", "info", static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  pid_ = pid;
+  const auto deadline = std::chrono::steady_clock::now() + timeout;
+  const std::string marker = "listening on ";
+  while (std::chrono::steady_clock::now() < deadline) {
+    const std::string out = ReadFile(out_path_);
+    const size_t at = out.find(marker);
+    const size_t eol = at == std::string::npos ? at : out.find('\n', at);
+    if (eol != std::string::npos) {
+      const std::string address = out.substr(at + marker.size(), eol - at - marker.size());
+      port_ = std::atoi(address.substr(address.rfind(':') + 1).c_str());
+      return port_ > 0;
+    }
+    int status = 0;
+    if (waitpid(pid_, &status, WNOHANG) == pid_) {
+      pid_ = -1;
+      *error = "handclaspd exited before listening (status " +
+               std::to_string(WIFEXITED(status) ? WEXITSTATUS(status) : -1) +
+               "): " + ReadFile(err_path_);
+      return false;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  *error = "handclaspd did not print 'listening on' in time: " + ReadFile(err_path_);
+  Kill9();
+  return false;
+}
+
+bool ServerProcess::WaitServing(std::chrono::milliseconds timeout) {
+  auto channel = grpc::CreateChannel(target(), grpc::InsecureChannelCredentials());
+  auto stub = grpc::health::v1::Health::NewStub(channel);
+  const auto deadline = std::chrono::system_clock::now() + timeout;
+  while (std::chrono::system_clock::now() < deadline) {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(1));
+    grpc::health::v1::HealthCheckRequest request;
+    grpc::health::v1::HealthCheckResponse response;
+    if (stub->Check(&context, request, &response).ok() &&
+        response.status() == grpc::health::v1::HealthCheckResponse::SERVING) {
+      return true;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  return false;
+}
+
+int ServerProcess::WaitExit(std::chrono::milliseconds timeout) {
+  if (!running()) return -1;
+  const auto deadline = std::chrono::steady_clock::now() + timeout;
+  while (std::chrono::steady_clock::now() < deadline) {
+    int status = 0;
+    const pid_t r = waitpid(pid_, &status, WNOHANG);
+    if (r == pid_) {
+      pid_ = -1;
+      return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  return -1;
+}
+
+int ServerProcess::Terminate(std::chrono::milliseconds timeout) {
+  if (!running()) return -1;
+  kill(pid_, SIGTERM);
+  const int code = WaitExit(timeout);
+  if (running()) Kill9();
+  return code;
+}
+
+void ServerProcess::Kill9() {
+  if (!running()) return;
+  kill(pid_, SIGKILL);
+  int status = 0;
+  waitpid(pid_, &status, 0);
+  pid_ = -1;
+}
+
+std::string ServerProcess::stderr_text() const { return ReadFile(err_path_); }
+
+}  // namespace handclasp::testing

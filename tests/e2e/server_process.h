@@ -1,0 +1,54 @@
+// Runs the real handclaspd binary as a child process for end-to-end tests:
+// loopback only, a port chosen by the server (--listen 127.0.0.1:0, read back
+// from its "listening on HOST:PORT" line), stdout/stderr in files of the test
+// folder. The destructor kills (SIGKILL) and reaps a child still running.
+#pragma once
+
+#include <sys/types.h>
+
+#include <chrono>
+#include <string>
+
+namespace handclasp::testing {
+
+class ServerProcess {
+ public:
+  // `dir`: folder for the logs; `db_path`: the database file.
+  ServerProcess(std::string dir, std::string db_path);
+  ~ServerProcess();
+  ServerProcess(const ServerProcess&) = delete;
+  ServerProcess& operator=(const ServerProcess&) = delete;
+
+  // Starts the server (listen = "127.0.0.1:0" by default) and waits up to
+  // `timeout` for its "listening on" line. False with `error` on failure.
+  bool Start(std::string* error, const std::string& listen = "127.0.0.1:0",
+             std::chrono::milliseconds timeout = std::chrono::seconds(20));
+  // Waits up to `timeout` for the standard health service to say SERVING.
+  bool WaitServing(std::chrono::milliseconds timeout = std::chrono::seconds(10));
+  // SIGTERM, then waits; the exit status (WEXITSTATUS), or -1 on a timeout
+  // or a death by signal (then the child is SIGKILLed).
+  int Terminate(std::chrono::milliseconds timeout = std::chrono::seconds(15));
+  // SIGKILL and reap.
+  void Kill9();
+  // Waits for the child to exit by itself; its exit status or -1.
+  int WaitExit(std::chrono::milliseconds timeout);
+
+  bool running() const { return pid_ > 0; }
+  int port() const { return port_; }
+  std::string target() const { return "127.0.0.1:" + std::to_string(port_); }
+  std::string stderr_text() const;
+
+ private:
+  std::string dir_;
+  std::string db_path_;
+  pid_t pid_ = -1;
+  int port_ = 0;
+  std::string out_path_;
+  std::string err_path_;
+};
+
+// A fresh, empty folder under the system temp dir (removed by the caller).
+std::string MakeTempDir();
+void RemoveDir(const std::string& dir);
+
+}  // namespace handclasp::testing
