@@ -171,17 +171,21 @@ void CheckInstallation(const PointPairs& used, const Model& model, std::optional
 }  // namespace
 
 Diagnostics Diagnose(const PointPairs& points, const Model& model, const std::vector<bool>& use,
-                     const Eigen::Matrix3d& b1_R_b2, std::optional<double> sigma_mm,
-                     std::vector<std::string>& warnings) {
-  PointPairs used;
-  for (size_t i = 0; i < points.size(); ++i) {
-    if (use.empty() || use[i]) used.push_back(points[i]);
-  }
+                     const std::vector<bool>& check_use, const Eigen::Matrix3d& b1_R_b2,
+                     std::optional<double> sigma_mm, std::vector<std::string>& warnings) {
+  const auto select = [&points](const std::vector<bool>& mask) {
+    PointPairs out;
+    for (size_t i = 0; i < points.size(); ++i) {
+      if (mask.empty() || mask[i]) out.push_back(points[i]);
+    }
+    return out;
+  };
+  const PointPairs used = select(use);
   Diagnostics d;
   d.redundancy = 3 * static_cast<int>(used.size()) - model.family.free_parameters();
   if (!used.empty()) Conditioning(used, model.family, b1_R_b2, d, warnings);
   Duplicates(points, d, warnings);
-  CheckInstallation(used, model, sigma_mm, d, warnings);
+  CheckInstallation(select(check_use), model, sigma_mm, d, warnings);
   return d;
 }
 

@@ -38,10 +38,14 @@ struct Diagnostics {
   std::optional<InstallationCheck> installation_check;  // constrained models only
 };
 
-// `use` marks the points the fit used (all when empty). sigma_mm as in
-// SolveOptions. Warnings in plain words are appended to `warnings`.
+// `use` marks the points the fit used (all when empty); `check_use` the
+// points the installation check fits over SO(3) (all when empty). They
+// differ after a robust fit: its outliers were judged under the declared
+// model, and a wrong model makes good points look bad, so the check leaves
+// out only what an SO(3) robust fit rejects. sigma_mm as in SolveOptions.
+// Warnings in plain words are appended to `warnings`.
 Diagnostics Diagnose(const PointPairs& points, const Model& model, const std::vector<bool>& use,
-                     const Eigen::Matrix3d& b1_R_b2, std::optional<double> sigma_mm,
-                     std::vector<std::string>& warnings);
+                     const std::vector<bool>& check_use, const Eigen::Matrix3d& b1_R_b2,
+                     std::optional<double> sigma_mm, std::vector<std::string>& warnings);
 
 }  // namespace handclasp

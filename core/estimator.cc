@@ -36,7 +36,10 @@ void Finish(const Problem& problem, Solution& solution) {
       ComputeUncertainty(family, points, use, solution.b1_R_b2, solution.rss_mm2,
                          problem.options.sigma_mm, solution.tilt_prior ? &prior : nullptr);
 
+  std::vector<bool> check_use;  // the installation check's points; see Diagnose
   if (solution.robust) {
+    const int n = static_cast<int>(points.size());
+    const int left_out = static_cast<int>(solution.outliers.size());
     for (int i : solution.outliers) {
       solution.warnings.push_back(
           "point " + std::to_string(i + 1) + " left out as an outlier: its residual " +
@@ -45,13 +48,29 @@ void Finish(const Problem& problem, Solution& solution) {
           Num(solution.robust->scale_mm) + " mm), beyond the threshold " +
           Num(solution.robust->threshold_mm) + " mm; re-measure it");
     }
+    if (4 * left_out > n) {
+      solution.warnings.push_back(
+          std::to_string(left_out) + " of " + std::to_string(n) +
+          " points were left out: that many outliers usually means the model does not fit "
+          "the data (check the declared mounts, e.g. with --mount general)");
+    }
+    if (problem.model.family.kind != FamilyKind::kFree) {
+      Model free_model = problem.model;
+      free_model.family = RotationFamily::Free();
+      const auto free_fit =
+          internal::MakeRobustEstimator()->Solve(Problem{points, free_model, problem.options});
+      if (free_fit.ok()) {
+        check_use.assign(points.size(), true);
+        for (int i : free_fit->outliers) check_use[i] = false;
+      }
+    }
   }
   if (!solution.uncertainty.available) {
     solution.warnings.push_back("no redundancy to estimate the measurement error (3n - k = " +
                                 std::to_string(static_cast<int>(solution.uncertainty.dof)) +
                                 "): the intervals need more points or an a-priori --sigma-mm");
   }
-  solution.diagnostics = Diagnose(points, problem.model, use, solution.b1_R_b2,
+  solution.diagnostics = Diagnose(points, problem.model, use, check_use, solution.b1_R_b2,
                                   problem.options.sigma_mm, solution.warnings);
 }
 

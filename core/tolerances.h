@@ -42,6 +42,9 @@ inline constexpr double kPoorCondition = 10.0;
 inline constexpr double kOutlierQuantile = 0.995;
 inline constexpr int kMaxMinimalSubsets = 2000;
 inline constexpr int kRobustMaxIterations = 20;
+// Robust estimator: the residual scale is never taken below this (exact or
+// nearly exact data would otherwise make rounding noise look like outliers).
+inline constexpr double kMinRobustScale_mm = 1e-6;
 // auto: robust needs this many points beyond the family's minimum.
 inline constexpr int kRobustExtraPoints = 4;
 

@@ -1,7 +1,9 @@
 # The `handclasp` command-line program. The commands live in a library so
 # that tests and later front ends can link them.
 add_library(handclasp_cli_lib STATIC
+  advise_command.cc
   commands.cc
+  offline_solve.cc
   solution_json.cc
   solve_command.cc
 )
@@ -9,6 +11,13 @@ target_include_directories(handclasp_cli_lib PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(handclasp_cli_lib PUBLIC
   handclasp_core handclasp_io CLI11::CLI11 nlohmann_json::nlohmann_json)
 handclasp_warnings(handclasp_cli_lib)
+# The service commands (cell, session, point, history, ...; service_commands.h).
+if(TARGET handclasp_client)
+  target_sources(handclasp_cli_lib PRIVATE service_commands.cc service_json.cc)
+  target_link_libraries(handclasp_cli_lib PUBLIC handclasp_client)
+else()
+  target_sources(handclasp_cli_lib PRIVATE service_commands_stub.cc)
+endif()
 
 add_executable(handclasp main.cc)
 target_link_libraries(handclasp PRIVATE handclasp_cli_lib)

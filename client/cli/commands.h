@@ -29,4 +29,7 @@ void PrintError(const std::string& message);
 // Offline (--points) and, later, server (--cell/--session) solve.
 void AddSolveCommand(CLI::App& app, GlobalOptions& global, int& exit_code);
 
+// Offline next-point advice (--points): advise_command.h.
+void AddAdviseCommand(CLI::App& app, GlobalOptions& global, int& exit_code);
+
 }  // namespace handclasp::cli

@@ -7,14 +7,13 @@
 namespace handclasp::cli {
 
 inline constexpr int kExitOk = 0;
-inline constexpr int kExitOther = 1;            // internal error, anything else
-inline constexpr int kExitInvalidArgument = 2;  // bad flags, bad input file
-inline constexpr int kExitFailedPrecondition =
-    3;  // valid input, cannot be solved
+inline constexpr int kExitOther = 1;               // internal error, anything else
+inline constexpr int kExitInvalidArgument = 2;     // bad flags, bad input file
+inline constexpr int kExitFailedPrecondition = 3;  // valid input, cannot be solved
 inline constexpr int kExitNotFound = 4;
 inline constexpr int kExitUnavailable = 5;       // server unreachable; retry
 inline constexpr int kExitPermissionDenied = 6;  // also unauthenticated
-inline constexpr int kExitLimitFailed = 10;  // reserved: recalibration limit
+inline constexpr int kExitLimitFailed = 10;      // reserved: recalibration limit
 
 // Exit status for a core status.
 inline int ExitCodeFor(StatusCode code) {

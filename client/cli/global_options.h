@@ -26,14 +26,12 @@ struct GlobalOptions {
 
 // Adds --server, --format and --timeout to `app` (the top-level app).
 inline void AddGlobalOptions(CLI::App& app, GlobalOptions& options) {
-  app.add_option("--server", options.server,
-                 "handclaspd address host:port (env HANDCLASP_SERVER)")
+  app.add_option("--server", options.server, "handclaspd address host:port (env HANDCLASP_SERVER)")
       ->capture_default_str();
   app.add_option("--format", options.format, "output format")
       ->check(CLI::IsMember({"table", "json"}))
       ->capture_default_str();
-  app.add_option("--timeout", options.timeout_s,
-                 "deadline of each server call, seconds")
+  app.add_option("--timeout", options.timeout_s, "deadline of each server call, seconds")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
 }

@@ -11,6 +11,7 @@
 #include "client/cli/commands.h"
 #include "client/cli/exit_codes.h"
 #include "client/cli/global_options.h"
+#include "client/cli/service_commands.h"
 
 int main(int argc, char** argv) {
   using namespace handclasp::cli;  // NOLINT(build/namespaces)
@@ -29,6 +30,8 @@ int main(int argc, char** argv) {
   int exit_code = kExitOk;
   AddGlobalOptions(app, global);
   AddSolveCommand(app, global, exit_code);
+  AddAdviseCommand(app, global, exit_code);
+  AddServiceCommands(app, global, exit_code);
 
   try {
     app.parse(argc, argv);

@@ -4,7 +4,9 @@
 //
 //   model            canonical model name, e.g. "floor:wall"
 //   tilt_deg         relative tilt the model fixes, degrees; null when free
-//   estimator        "optimal" | "paper" | ...
+//   estimator        the estimator that ran: "optimal" | "robust" | "paper"
+//                    (never "auto": auto resolves to robust or optimal)
+//   method_requested what was asked for: "auto" | "optimal" | "robust" | "paper"
 //   rotation         b1_R_b2, 3x3 row-major nested arrays
 //   translation_mm   b1_t_b2, [x, y, z] mm
 //   quaternion_wxyz  [w, x, y, z] of b1_R_b2, w >= 0
@@ -14,9 +16,26 @@
 //   points_used, free_parameters
 //   family           RotationFamily::Describe(), e.g. "Rz(phi)*Ry(90)*Rz(psi)"
 //   solver           {method, iterations, converged, report}
+//   outliers         input indices (0-based, input order) the fit left out
+//   robust           null, or {scale_mm, threshold_mm, iterations,
+//                    outliers: [{index, residual_mm, ratio_to_scale}]}
+//   translation_ci95_mm  [x, y, z] 95% half-widths, mm; null when unavailable
+//   rotation_ci95_deg    95% bound on the rotation error, deg; null when
+//                        unavailable
+//   uncertainty      {available, source ("residuals" | "a-priori sigma"),
+//                    residual_sigma_mm, dof (null when infinite)}
+//   warnings         [plain-words strings]
+//   diagnostics      {redundancy, condition_number, weakest_direction (string
+//                    or null), duplicate_points [[i, j], ...] (0-based),
+//                    installation_check (null or {declared_tilt_deg,
+//                    estimated_tilt_deg, ci95_deg, consistent})}
+//   tilt_prior_sigma_deg  sigma of the soft tilt prior when one replaced the
+//                         hard constraint, deg; null otherwise
 //
-// Callers add context keys of their own (the offline solve adds `input`).
-// Doubles are written with round-trip precision.
+// Callers add context keys of their own (the offline solve adds `input`,
+// `outlier_lines` and `line` in each robust.outliers entry). Doubles are
+// written with round-trip precision; a non-finite double is written as null,
+// so the output is always valid JSON.
 #pragma once
 
 #include <nlohmann/json.hpp>
@@ -25,6 +44,18 @@
 
 namespace handclasp::cli {
 
-nlohmann::json SolutionToJson(const handclasp::Solution& solution);
+// What the caller asked for, which the Solution does not record.
+struct SolveRequestInfo {
+  handclasp::EstimatorKind method_requested = handclasp::EstimatorKind::kAuto;
+  handclasp::SolveOptions options;
+};
+
+nlohmann::json SolutionToJson(const handclasp::Solution& solution, const SolveRequestInfo& request);
+
+// A double, or null when it is NaN or infinite.
+nlohmann::json FiniteOrNull(double value);
+
+// [x, y, z] with non-finite entries as null.
+nlohmann::json Vector3Json(const Eigen::Vector3d& v);
 
 }  // namespace handclasp::cli

@@ -5,13 +5,14 @@
 #include <cstdio>
 #include <iostream>
 #include <memory>
-#include <optional>
 #include <sstream>
 
 #include "client/cli/commands.h"
 #include "client/cli/exit_codes.h"
+#include "client/cli/offline_solve.h"
+#include "client/cli/service_commands.h"
 #include "client/cli/solution_json.h"
-#include "core/model.h"
+#include "client/cli/text_format.h"
 #include "core/rotation.h"
 
 namespace handclasp::cli {
@@ -19,117 +20,41 @@ namespace {
 
 // Flags of `solve`, bound by CLI11; shared with the callback.
 struct SolveFlags {
-  std::string points_path;
-  std::string mount;
-  std::string method = "optimal";
-  double tilt_deg = 0;
-  CLI::Option* points_option = nullptr;
-  CLI::Option* mount_option = nullptr;
-  CLI::Option* tilt_option = nullptr;
-  // The server form will add: std::string cell, session; bool validate_only.
+  OfflineSolveFlags offline;
+  // The server form (service_commands.h).
+  std::string cell, session, label;
+  bool validate_only = false;
 };
 
-std::string Fixed(double value, int decimals) {
-  char buffer[64];
-  std::snprintf(buffer, sizeof(buffer), "%.*f", decimals, value);
-  std::string text = buffer;
-  // "-0.000" after rounding reads as a sign error; print "0.000".
-  if (text[0] == '-' && text.find_first_not_of("-0.") == std::string::npos) {
-    text.erase(0, 1);
+ServiceSolveArgs ServiceSolveArgsFrom(const SolveFlags& flags) {
+  ServiceSolveArgs args;
+  args.cell = flags.cell;
+  args.session = flags.session;
+  args.method = flags.offline.method;
+  if (flags.offline.tilt_option->count() > 0) args.tilt_deg = flags.offline.tilt_deg;
+  if (flags.offline.sigma_option->count() > 0) args.sigma_mm = flags.offline.sigma_mm;
+  if (flags.offline.tilt_sigma_option->count() > 0) {
+    args.tilt_sigma_deg = flags.offline.tilt_sigma_deg;
   }
-  return text;
+  args.validate_only = flags.validate_only;
+  args.label = flags.label;
+  return args;
 }
 
-std::string PadLeft(const std::string& s, size_t width) {
-  return s.size() >= width ? s : std::string(width - s.size(), ' ') + s;
-}
-
-std::string PadRight(const std::string& s, size_t width) {
-  return s.size() >= width ? s : s + std::string(width - s.size(), ' ');
-}
-
-// "x 1303.300   y -102.300   z 1386.300" with the numbers right-aligned to a
-// common width, so the rows of the summary line up.
-std::string LabeledValues(const char* const labels[3], const double values[3],
-                          int decimals) {
-  std::string numbers[3];
-  size_t width = 0;
-  for (int i = 0; i < 3; ++i) {
-    numbers[i] = Fixed(values[i], decimals);
-    width = std::max(width, numbers[i].size());
-  }
-  std::string out;
-  for (int i = 0; i < 3; ++i) {
-    if (i > 0) out += "   ";
-    out += std::string(labels[i]) + " " + PadLeft(numbers[i], width);
-  }
-  return out;
-}
-
-// Message for a core error, pointing into the file when the core names a row.
-std::string DescribeCoreError(const Status& status,
-                              const io::PointsFile& file) {
-  if (status.row() >= 0 &&
-      static_cast<size_t>(status.row()) < file.lines.size()) {
-    std::string message = file.Where(status.row()) + ": ";
-    if (!status.field().empty()) message += "field " + status.field() + ": ";
-    return message + status.message();
-  }
-  return file.source + ": " + status.message();
-}
-
-int RunOfflineSolve(const SolveFlags& flags, const GlobalOptions& global) {
-  if (flags.mount_option->count() == 0) {
-    PrintError(
-        "--mount MODEL is required with --points (e.g. floor:wall, "
-        "floor:floor, general)");
-    return kExitInvalidArgument;
-  }
-  std::optional<double> tilt_override;
-  if (flags.tilt_option->count() > 0) {
-    if (!std::isfinite(flags.tilt_deg)) {
-      PrintError("--tilt-deg must be a finite angle in degrees (0..180)");
-      return kExitInvalidArgument;
-    }
-    tilt_override = flags.tilt_deg;
-  }
-  StatusOr<Model> model = ParseModel(flags.mount, tilt_override);
-  if (!model.ok()) {
-    PrintError("--mount " + flags.mount +
-               (tilt_override ? " --tilt-deg " + Fixed(*tilt_override, 6)
-                              : std::string()) +
-               ": " + model.status().message());
-    return ExitCodeFor(model.status().code());
-  }
-  StatusOr<EstimatorKind> estimator = ParseEstimatorKind(flags.method);
-  if (!estimator.ok()) {
-    PrintError("--method " + flags.method + ": " +
-               estimator.status().message());
-    return ExitCodeFor(estimator.status().code());
-  }
-
-  StatusOr<io::PointsFile> file = io::ReadPointsCsv(flags.points_path);
-  if (!file.ok()) {
-    PrintError(file.status().message());
-    return ExitCodeFor(file.status().code());
-  }
-
-  Problem problem{file->points, *model};
-  StatusOr<Solution> solution = Solve(problem, *estimator);
-  if (!solution.ok()) {
-    PrintError(DescribeCoreError(solution.status(), *file));
-    return ExitCodeFor(solution.status().code());
-  }
+int RunOfflineSolveCommand(const SolveFlags& flags, const GlobalOptions& global) {
+  OfflineSolve solve;
+  if (int code = RunOfflineSolve(flags.offline, solve); code != kExitOk) return code;
 
   if (global.json()) {
-    nlohmann::json j = SolutionToJson(*solution);
-    j["input"] = flags.points_path;
-    std::cout << j.dump(2, ' ', false, nlohmann::json::error_handler_t::replace)
-              << "\n";
-  } else {
-    std::cout << "handclasp solve: " << file->source << "\n\n"
-              << FormatSolutionTable(*solution, &*file);
+    PrintWarnings(solve.solution);
+    if (!PrintJson(OfflineSolutionJson(solve))) {
+      PrintError("cannot write the result to stdout");
+      return kExitOther;
+    }
+    return kExitOk;
   }
+  std::cout << "handclasp solve: " << solve.file.source << "\n\n"
+            << FormatSolutionTable(solve.solution, &solve.file, &solve.request);
   std::cout.flush();
   if (!std::cout) {
     PrintError("cannot write the result to stdout");
@@ -138,46 +63,71 @@ int RunOfflineSolve(const SolveFlags& flags, const GlobalOptions& global) {
   return kExitOk;
 }
 
+std::string PointName(int index, const io::PointsFile* points) {
+  std::string name = "point " + std::to_string(index + 1);
+  if (points != nullptr && index >= 0 && static_cast<size_t>(index) < points->lines.size()) {
+    name += " (line " + std::to_string(points->lines[index]) + ")";
+  }
+  return name;
+}
+
 }  // namespace
 
-std::string FormatSolutionTable(const Solution& solution,
-                                const io::PointsFile* points) {
+std::string FormatSolutionTable(const Solution& solution, const io::PointsFile* points,
+                                const SolveRequestInfo* request) {
   std::ostringstream out;
-  const size_t label_width = 24;
+  const size_t label_width = 26;
   auto row = [&](const std::string& label, const std::string& value) {
     out << PadRight(label, label_width) << value << "\n";
   };
 
   std::string family = solution.model.family.Describe();
-  if (solution.model.tilt_deg) {
-    char tilt[32];
-    std::snprintf(tilt, sizeof(tilt), "%g", *solution.model.tilt_deg);
-    family += ", tilt " + std::string(tilt) + " deg";
-  }
+  if (solution.model.tilt_deg) family += ", tilt " + Short(*solution.model.tilt_deg) + " deg";
   row("model", solution.model.name);
-  row("rotation family", family + " (" +
-                             std::to_string(solution.free_parameters) +
-                             " free parameters)");
-  row("estimator", std::string(EstimatorName(solution.estimator)));
+  row("rotation family",
+      family + " (" + std::to_string(solution.free_parameters) + " free parameters)");
+  std::string estimator(EstimatorName(solution.estimator));
+  if (request != nullptr && request->method_requested != solution.estimator) {
+    estimator += " (requested " + std::string(EstimatorName(request->method_requested)) + ")";
+  }
+  row("estimator", estimator);
+  if (solution.robust) {
+    const RobustInfo& info = *solution.robust;
+    const size_t n = solution.outliers.size();
+    row("robust fit", "scale " + Fixed(info.scale_mm, 3) + " mm, threshold " +
+                          Fixed(info.threshold_mm, 3) + " mm, " + std::to_string(info.iterations) +
+                          (info.iterations == 1 ? " iteration, " : " iterations, ") +
+                          std::to_string(n) + (n == 1 ? " outlier" : " outliers"));
+  }
+  if (solution.tilt_prior) {
+    std::string prior = "soft (fit over SO(3))";
+    if (request != nullptr && request->options.tilt_sigma_deg) {
+      prior = "sigma " + Short(*request->options.tilt_sigma_deg) + " deg about the model's tilt, " +
+              prior;
+    }
+    row("tilt prior", prior);
+  }
   std::string solver = solution.summary.method;
   if (solution.summary.iterations > 0) {
     const int n = solution.summary.iterations;
-    solver +=
-        ", " + std::to_string(n) + (n == 1 ? " iteration" : " iterations");
+    solver += ", " + std::to_string(n) + (n == 1 ? " iteration" : " iterations");
   }
   solver += solution.summary.converged ? ", converged" : ", NOT CONVERGED";
   row("solver", solver);
-  row("points used", std::to_string(solution.points_used));
+  std::string used = std::to_string(solution.points_used);
+  if (static_cast<size_t>(solution.points_used) != solution.residuals_mm.size()) {
+    used += " of " + std::to_string(solution.residuals_mm.size());
+  }
+  row("points used", used);
   out << "\n";
 
+  const char* const xyz[3] = {"x", "y", "z"};
   const Eigen::Vector3d& t = solution.b1_t_b2_mm;
   const double t_values[3] = {t.x(), t.y(), t.z()};
-  const char* const t_labels[3] = {"x", "y", "z"};
-  row("translation (mm)", LabeledValues(t_labels, t_values, 3));
+  row("translation (mm)", LabeledValues(xyz, t_values, 3));
 
   const EulerZyz e = EulerZyzFromMatrix(solution.b1_R_b2);
-  const double e_values[3] = {RadToDeg(e.phi_rad), RadToDeg(e.theta_rad),
-                              RadToDeg(e.psi_rad)};
+  const double e_values[3] = {RadToDeg(e.phi_rad), RadToDeg(e.theta_rad), RadToDeg(e.psi_rad)};
   const char* const e_labels[3] = {"phi", "theta", "psi"};
   row("rotation ZYZ (deg)", LabeledValues(e_labels, e_values, 4));
 
@@ -193,9 +143,8 @@ std::string FormatSolutionTable(const Solution& solution,
   std::string max_residual = Fixed(solution.max_residual_mm, 3);
   const std::vector<double>& residuals = solution.residuals_mm;
   if (!residuals.empty()) {
-    const size_t worst = static_cast<size_t>(
-        std::max_element(residuals.begin(), residuals.end()) -
-        residuals.begin());
+    const size_t worst = static_cast<size_t>(std::max_element(residuals.begin(), residuals.end()) -
+                                             residuals.begin());
     max_residual += "  (point " + std::to_string(worst + 1);
     if (points != nullptr && worst < points->lines.size()) {
       max_residual += ", line " + std::to_string(points->lines[worst]);
@@ -205,14 +154,57 @@ std::string FormatSolutionTable(const Solution& solution,
   row("max residual (mm)", max_residual);
   out << "\n";
 
-  // Per-point residuals, right-aligned under their headers.
-  std::vector<std::string> index_col, line_col, residual_col;
+  // 95% intervals.
+  const Uncertainty& u = solution.uncertainty;
+  if (u.available) {
+    const double ci[3] = {u.translation_ci95_mm.x(), u.translation_ci95_mm.y(),
+                          u.translation_ci95_mm.z()};
+    row("translation 95% +- (mm)", LabeledValues(xyz, ci, 3));
+    row("rotation 95% bound (deg)", Fixed(u.rotation_ci95_deg, 4));
+    std::string source = u.source + ": s " + Fixed(u.residual_sigma_mm, 3) + " mm per coordinate";
+    if (std::isfinite(u.dof)) source += ", " + Short(u.dof) + " degrees of freedom";
+    row("uncertainty from", source);
+  } else {
+    row("translation 95% +- (mm)", "not available (no redundancy: add points or give --sigma-mm)");
+    row("rotation 95% bound (deg)", "not available");
+  }
+
+  // Diagnostics.
+  const Diagnostics& d = solution.diagnostics;
+  row("redundancy (3n - k)", std::to_string(d.redundancy));
+  row("condition number",
+      std::isfinite(d.condition_number) ? Fixed(d.condition_number, 2) : std::string("infinite"));
+  if (d.weakest_direction) row("weakest direction", *d.weakest_direction);
+  if (!d.duplicate_points.empty()) {
+    std::string duplicates;
+    for (const auto& [i, j] : d.duplicate_points) {
+      if (!duplicates.empty()) duplicates += "; ";
+      duplicates += PointName(i, points) + " = " + PointName(j, points);
+    }
+    row("duplicate points", duplicates);
+  }
+  if (d.installation_check) {
+    const InstallationCheck& c = *d.installation_check;
+    row("installation check", "declared tilt " + Fixed(c.declared_tilt_deg, 3) +
+                                  " deg, estimated " + Fixed(c.estimated_tilt_deg, 3) + " +- " +
+                                  Fixed(c.ci95_deg, 3) +
+                                  " deg (95%): " + (c.consistent ? "consistent" : "INCONSISTENT"));
+  }
+  out << "\n";
+
+  // Per-point residuals, right-aligned under their headers. The outlier
+  // column is yes/no when the robust estimator decided, "-" otherwise.
+  std::vector<bool> is_outlier(residuals.size(), false);
+  for (int i : solution.outliers) {
+    if (i >= 0 && static_cast<size_t>(i) < is_outlier.size()) is_outlier[i] = true;
+  }
+  std::vector<std::string> index_col, line_col, residual_col, outlier_col;
   for (size_t i = 0; i < residuals.size(); ++i) {
     index_col.push_back(std::to_string(i + 1));
-    line_col.push_back(points != nullptr && i < points->lines.size()
-                           ? std::to_string(points->lines[i])
-                           : "-");
+    line_col.push_back(
+        points != nullptr && i < points->lines.size() ? std::to_string(points->lines[i]) : "-");
     residual_col.push_back(Fixed(residuals[i], 3));
+    outlier_col.push_back(is_outlier[i] ? "yes" : solution.robust ? "no" : "-");
   }
   auto width_of = [](const std::vector<std::string>& column, size_t header) {
     size_t w = header;
@@ -222,49 +214,44 @@ std::string FormatSolutionTable(const Solution& solution,
   const size_t w_index = width_of(index_col, 1);
   const size_t w_line = width_of(line_col, 4);
   const size_t w_residual = width_of(residual_col, 11);
+  const size_t w_outlier = width_of(outlier_col, 7);
   out << PadLeft("#", w_index) << "  " << PadLeft("line", w_line) << "  "
-      << PadLeft("residual_mm", w_residual) << "\n";
+      << PadLeft("residual_mm", w_residual) << "  " << PadLeft("outlier", w_outlier) << "\n";
   for (size_t i = 0; i < residuals.size(); ++i) {
-    out << PadLeft(index_col[i], w_index) << "  "
-        << PadLeft(line_col[i], w_line) << "  "
-        << PadLeft(residual_col[i], w_residual) << "\n";
+    out << PadLeft(index_col[i], w_index) << "  " << PadLeft(line_col[i], w_line) << "  "
+        << PadLeft(residual_col[i], w_residual) << "  " << PadLeft(outlier_col[i], w_outlier)
+        << "\n";
   }
   if (!solution.summary.report.empty()) {
     out << "\nsolver report: " << solution.summary.report << "\n";
+  }
+  if (!solution.warnings.empty()) {
+    out << "\n";
+    for (const std::string& warning : solution.warnings) out << "warning: " << warning << "\n";
   }
   return out.str();
 }
 
 void AddSolveCommand(CLI::App& app, GlobalOptions& global, int& exit_code) {
   auto flags = std::make_shared<SolveFlags>();
-  CLI::App* command = NewCommand(
-      app, "solve",
-      "Estimate robot 2's base frame in robot 1's (b1_T_b2) from handclasp "
-      "points. Offline: --points FILE.csv --mount MODEL.");
-
-  flags->points_option = command->add_option(
-      "--points", flags->points_path,
-      "CSV of handclasp points with columns p1_x,p1_y,p1_z,p2_x,p2_y,p2_z "
-      "(mm); solves offline, without a server");
-  flags->mount_option = command->add_option(
-      "--mount", flags->mount,
-      "installation model ROBOT1:ROBOT2, each floor|wall|ceiling|"
-      "tilted:<deg>|unknown, or general (e.g. floor:wall)");
-  command
-      ->add_option("--method", flags->method,
-                   "estimator: optimal (least squares over the model's "
-                   "rotation family) or paper (Gan, Dai, Dong 2014)")
-      ->capture_default_str();
-  flags->tilt_option = command->add_option(
-      "--tilt-deg", flags->tilt_deg,
-      "known relative tilt of the two base z axes, degrees (0..180); "
-      "overrides the tilt the mounts imply");
-  // The server form (--cell ID --session SID [--validate-only]) adds its
-  // flags here and its branch in the callback below.
+  CLI::App* command = NewCommand(app, "solve",
+                                 "Estimate robot 2's base frame in robot 1's (b1_T_b2) from "
+                                 "handclasp points. Offline: --points FILE.csv --mount MODEL.");
+  AddOfflineSolveFlags(*command, flags->offline);
+  // The server form: --cell ID --session SID [--validate-only] [--label TEXT].
+  command->add_option("--cell", flags->cell, "solve on the server: the cell id");
+  command->add_option("--session", flags->session, "solve on the server: the session id");
+  command->add_flag("--validate-only", flags->validate_only,
+                    "with --cell/--session: solve but store nothing");
+  command->add_option("--label", flags->label, "with --cell/--session: short note stored");
 
   command->callback([flags, &global, &exit_code] {
-    if (flags->points_option->count() > 0) {
-      exit_code = RunOfflineSolve(*flags, global);
+    if (flags->offline.points_option->count() > 0) {
+      exit_code = RunOfflineSolveCommand(*flags, global);
+      return;
+    }
+    if (!flags->cell.empty() || !flags->session.empty()) {
+      exit_code = RunServiceSolve(ServiceSolveArgsFrom(*flags), global);
       return;
     }
     PrintError(

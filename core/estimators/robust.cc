@@ -141,7 +141,13 @@ class RobustEstimator final : public Estimator {
     const double chi3_cut = std::sqrt(stats::ChiSquareQuantile(tol::kOutlierQuantile, 3.0));
     const double k_params = family.free_parameters();
     std::vector<double> residuals = ResidualNorms(points, best);
-    std::vector<bool> inlier(n, true), previous;
+    // A floor on the scale: on exact data the median residual is rounding
+    // noise, and a threshold of a few 1e-13 mm would reject good points.
+    double extent_mm = 0;
+    for (const auto& p : points) extent_mm = std::max(extent_mm, p.b1_p_mm.cwiseAbs().maxCoeff());
+    const double min_scale_mm = std::max(tol::kMinRobustScale_mm, 1e-12 * extent_mm);
+    std::vector<bool> inlier(n, true);
+    std::vector<std::vector<bool>> seen;
     RobustInfo info;
     StatusOr<Solution> fit_in = Status::Ok();
     for (int it = 0; it < tol::kRobustMaxIterations; ++it) {
@@ -150,7 +156,8 @@ class RobustEstimator final : public Estimator {
       // sqrt(1 - k / 3n). (A scale from the inliers' RSS was tried: it feeds
       // back -- each flagged point shrinks it -- and flags ~4% of good points.)
       const double median = KthSmallest(residuals, static_cast<size_t>(n / 2));
-      const double scale = median / chi3_median * std::sqrt(3.0 * n / (3.0 * n - k_params));
+      const double scale = std::max(
+          min_scale_mm, median / chi3_median * std::sqrt(3.0 * n / (3.0 * n - k_params)));
       const double threshold = chi3_cut * scale;
       std::vector<bool> next(n);
       PointPairs kept;
@@ -165,8 +172,9 @@ class RobustEstimator final : public Estimator {
       fit_in = std::move(candidate);
       info = RobustInfo{scale, threshold, it + 1};
       residuals = ResidualNorms(points, Fit{fit_in->b1_R_b2, fit_in->b1_t_b2_mm});
-      if (inlier == previous) break;
-      previous = inlier;
+      // Stop at a fixed point, or when the sets start to cycle.
+      if (std::find(seen.begin(), seen.end(), inlier) != seen.end()) break;
+      seen.push_back(inlier);
     }
     if (!fit_in.ok() || info.iterations == 0) return optimal->Solve(problem);
 

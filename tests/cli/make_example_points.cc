@@ -1,5 +1,6 @@
 // Writes the example handclasp files of deploy/examples/ to stdout:
 //   make_example_points floor_wall   > deploy/examples/floor_wall_12.csv
+//   make_example_points floor_wall_paper_tilt > deploy/examples/floor_wall_paper_tilt_12.csv
 //   make_example_points floor_floor  > deploy/examples/floor_floor_8.csv
 //
 // The true pose b1_T_b2 is fixed per example; handclasp positions are drawn
@@ -87,7 +88,19 @@ int main(int argc, char** argv) {
     return Write(Example{
         "floor_wall",
         "Example: robot 1 on the floor, robot 2 on a wall (the paper's "
-        "floor:wall installation, Gan, Dai, Dong 2014, Table 1).",
+        "floor:wall pose, Gan, Dai, Dong 2014, Table 1, with the wall robot "
+        "exactly at 90 deg).",
+        180.0, 90.0, -179.997, Eigen::Vector3d(1303.3, -102.3, 1386.3),
+        Eigen::Vector3d(700.0, -50.0, 800.0),
+        Eigen::Vector3d(500.0, 500.0, 400.0), 12, 0.5, 20140412u});
+  }
+  if (which == "floor_wall_paper_tilt") {
+    // The wall robot of the paper really stood at 89.874 deg: solving this
+    // file as floor:wall shows the installation check at work.
+    return Write(Example{
+        "floor_wall_paper_tilt",
+        "Example: the paper's floor:wall pose as measured (Gan, Dai, Dong "
+        "2014, Table 1): the wall robot stands 0.126 deg off 90.",
         180.0, 89.874, -179.997, Eigen::Vector3d(1303.3, -102.3, 1386.3),
         Eigen::Vector3d(700.0, -50.0, 800.0),
         Eigen::Vector3d(500.0, 500.0, 400.0), 12, 0.5, 20140412u});
@@ -101,6 +114,6 @@ int main(int argc, char** argv) {
                 Eigen::Vector3d(900.0, 120.0, 600.0),
                 Eigen::Vector3d(450.0, 450.0, 350.0), 8, 0.5, 20140413u});
   }
-  std::fprintf(stderr, "usage: make_example_points floor_wall|floor_floor\n");
+  std::fprintf(stderr, "usage: make_example_points floor_wall|floor_wall_paper_tilt|floor_floor\n");
   return 2;
 }

@@ -1,6 +1,8 @@
 # Monte-Carlo simulation of handclasp calibrations (handclasp_sim) and the
-# statistical accuracy tests built on it. Fixed seeds; < 60 s in Release.
-add_library(handclasp_sim simulation.cc simulation.h)
+# statistical accuracy and quality tests built on it (experiments.h: the
+# robust, coverage, tilt-prior and advice experiments shared with the
+# benchmark). Fixed seeds; each test binary < 60 s in Release.
+add_library(handclasp_sim simulation.cc simulation.h experiments.cc experiments.h)
 target_link_libraries(handclasp_sim PUBLIC handclasp_core)
 handclasp_warnings(handclasp_sim)
 
@@ -13,3 +15,8 @@ add_executable(sim_accuracy_test accuracy_test.cc)
 target_link_libraries(sim_accuracy_test PRIVATE handclasp_sim GTest::gtest_main)
 handclasp_warnings(sim_accuracy_test)
 gtest_discover_tests(sim_accuracy_test TEST_PREFIX "sim." PROPERTIES TIMEOUT 60)
+
+add_executable(sim_quality_test quality_test.cc)
+target_link_libraries(sim_quality_test PRIVATE handclasp_sim GTest::gtest_main)
+handclasp_warnings(sim_quality_test)
+gtest_discover_tests(sim_quality_test TEST_PREFIX "sim." PROPERTIES TIMEOUT 120)

@@ -11,6 +11,19 @@
 #include "core/model.h"
 
 namespace handclasp::sim {
+
+// Uniform on SO(3): a normalised 4-D Gaussian is a uniform unit quaternion.
+Eigen::Matrix3d RandomRotation(std::mt19937_64& rng) {
+  std::normal_distribution<double> normal(0.0, 1.0);
+  Eigen::Vector4d q;
+  do {
+    q = Eigen::Vector4d(normal(rng), normal(rng), normal(rng), normal(rng));
+  } while (q.norm() < 1e-12);
+  q.normalize();
+  // Eigen::Quaterniond's constructor takes (w, x, y, z).
+  return Eigen::Quaterniond(q[0], q[1], q[2], q[3]).toRotationMatrix();
+}
+
 namespace {
 
 constexpr double kPiLocal = 3.14159265358979323846;
@@ -28,18 +41,6 @@ Eigen::Vector3d RandomUnitVector(std::mt19937_64& rng) {
     v = Eigen::Vector3d(normal(rng), normal(rng), normal(rng));
   } while (v.norm() < 1e-12);
   return v.normalized();
-}
-
-// Uniform on SO(3): a normalised 4-D Gaussian is a uniform unit quaternion.
-Eigen::Matrix3d RandomRotation(std::mt19937_64& rng) {
-  std::normal_distribution<double> normal(0.0, 1.0);
-  Eigen::Vector4d q;
-  do {
-    q = Eigen::Vector4d(normal(rng), normal(rng), normal(rng), normal(rng));
-  } while (q.norm() < 1e-12);
-  q.normalize();
-  // Eigen::Quaterniond's constructor takes (w, x, y, z).
-  return Eigen::Quaterniond(q[0], q[1], q[2], q[3]).toRotationMatrix();
 }
 
 Pose DrawTruth(Family family, const TruthSpec& spec, std::mt19937_64& rng) {
@@ -75,8 +76,7 @@ Pose DrawTruth(Family family, const TruthSpec& spec, std::mt19937_64& rng) {
   }
   if (spec.translation_jitter_mm > 0.0) {
     for (int k = 0; k < 3; ++k) {
-      pose.b1_t_b2_mm[k] +=
-          Uniform(rng, -spec.translation_jitter_mm, spec.translation_jitter_mm);
+      pose.b1_t_b2_mm[k] += Uniform(rng, -spec.translation_jitter_mm, spec.translation_jitter_mm);
     }
   }
   return pose;
@@ -93,8 +93,7 @@ std::uint64_t Mix(std::uint64_t x) {
 }  // namespace
 
 std::vector<Family> AllFamilies() {
-  return {Family::kFloorFloor, Family::kFloorCeiling, Family::kFloorWall,
-          Family::kGeneral};
+  return {Family::kFloorFloor, Family::kFloorCeiling, Family::kFloorWall, Family::kGeneral};
 }
 
 std::string_view ModelName(Family family) {
@@ -111,9 +110,7 @@ std::string_view ModelName(Family family) {
   return "general";
 }
 
-std::ostream& operator<<(std::ostream& os, Family family) {
-  return os << ModelName(family);
-}
+std::ostream& operator<<(std::ostream& os, Family family) { return os << ModelName(family); }
 
 std::string_view TruthModeName(TruthMode mode) {
   switch (mode) {
@@ -140,16 +137,13 @@ std::string_view LayoutKindName(LayoutKind kind) {
 }
 
 Eigen::Matrix3d RotX(double deg) {
-  return Eigen::AngleAxisd(Rad(deg), Eigen::Vector3d::UnitX())
-      .toRotationMatrix();
+  return Eigen::AngleAxisd(Rad(deg), Eigen::Vector3d::UnitX()).toRotationMatrix();
 }
 Eigen::Matrix3d RotY(double deg) {
-  return Eigen::AngleAxisd(Rad(deg), Eigen::Vector3d::UnitY())
-      .toRotationMatrix();
+  return Eigen::AngleAxisd(Rad(deg), Eigen::Vector3d::UnitY()).toRotationMatrix();
 }
 Eigen::Matrix3d RotZ(double deg) {
-  return Eigen::AngleAxisd(Rad(deg), Eigen::Vector3d::UnitZ())
-      .toRotationMatrix();
+  return Eigen::AngleAxisd(Rad(deg), Eigen::Vector3d::UnitZ()).toRotationMatrix();
 }
 Eigen::Matrix3d RotZyz(double phi_deg, double theta_deg, double psi_deg) {
   return RotZ(phi_deg) * RotY(theta_deg) * RotZ(psi_deg);
@@ -178,8 +172,7 @@ Pose PaperTruth(Family family) {
   return pose;
 }
 
-double NearestAboutZAngleDeg(const Eigen::Matrix3d& r,
-                             const Eigen::Matrix3d& offset) {
+double NearestAboutZAngleDeg(const Eigen::Matrix3d& r, const Eigen::Matrix3d& offset) {
   // |Rz(t) O - r|_F^2 is minimal where trace(Rz(t)^T r O^T) is maximal:
   // cos t (m00 + m11) + sin t (m10 - m01) + m22 with m = r O^T.
   const Eigen::Matrix3d m = r * offset.transpose();
@@ -190,12 +183,10 @@ Pose NominalTruth(Family family) {
   Pose pose = PaperTruth(family);
   switch (family) {
     case Family::kFloorFloor:
-      pose.b1_R_b2 = RotZ(
-          NearestAboutZAngleDeg(pose.b1_R_b2, Eigen::Matrix3d::Identity()));
+      pose.b1_R_b2 = RotZ(NearestAboutZAngleDeg(pose.b1_R_b2, Eigen::Matrix3d::Identity()));
       break;
     case Family::kFloorCeiling:
-      pose.b1_R_b2 =
-          RotZ(NearestAboutZAngleDeg(pose.b1_R_b2, RotX(180.0))) * RotX(180.0);
+      pose.b1_R_b2 = RotZ(NearestAboutZAngleDeg(pose.b1_R_b2, RotX(180.0))) * RotX(180.0);
       break;
     case Family::kFloorWall:
       pose.b1_R_b2 = RotZyz(180.0, 90.0, -179.997);
@@ -220,8 +211,7 @@ LayoutSpec RandomBoxLayout(int points) {
   return layout;
 }
 
-LayoutSpec NearlyCoplanarLayout(int points, double out_of_plane_std_mm,
-                                bool tilted_plane) {
+LayoutSpec NearlyCoplanarLayout(int points, double out_of_plane_std_mm, bool tilted_plane) {
   LayoutSpec layout;
   layout.kind = LayoutKind::kNearlyCoplanar;
   layout.points = points;
@@ -246,8 +236,7 @@ Eigen::Vector3d WorkspaceCentre(const Pose& truth) {
   return {0.5 * truth.b1_t_b2_mm.x(), 0.5 * truth.b1_t_b2_mm.y(), 650.0};
 }
 
-std::vector<Eigen::Vector3d> MakeLayout(const LayoutSpec& layout,
-                                        const Eigen::Vector3d& centre_mm,
+std::vector<Eigen::Vector3d> MakeLayout(const LayoutSpec& layout, const Eigen::Vector3d& centre_mm,
                                         std::mt19937_64& rng) {
   std::vector<Eigen::Vector3d> points;
   switch (layout.kind) {
@@ -286,9 +275,8 @@ std::vector<Eigen::Vector3d> MakeLayout(const LayoutSpec& layout,
       std::normal_distribution<double> off(0.0, layout.out_of_plane_std_mm);
       const double half = 0.5 * layout.plane_size_mm;
       for (int i = 0; i < layout.points; ++i) {
-        const Eigen::Vector3d local(
-            Uniform(rng, -half, half), Uniform(rng, -half, half),
-            layout.out_of_plane_std_mm > 0 ? off(rng) : 0.0);
+        const Eigen::Vector3d local(Uniform(rng, -half, half), Uniform(rng, -half, half),
+                                    layout.out_of_plane_std_mm > 0 ? off(rng) : 0.0);
         points.push_back(centre_mm + basis * local);
       }
       break;
@@ -323,8 +311,7 @@ std::vector<int> AddNoise(const NoiseSpec& noise, handclasp::PointPairs& pairs,
   rows.assign(order.begin(), order.begin() + k);
   std::sort(rows.begin(), rows.end());
   for (int row : rows) {
-    const double magnitude =
-        Uniform(rng, noise.gross_min_mm, noise.gross_max_mm);
+    const double magnitude = Uniform(rng, noise.gross_min_mm, noise.gross_max_mm);
     const Eigen::Vector3d error = magnitude * RandomUnitVector(rng);
     if (std::bernoulli_distribution(0.5)(rng)) {
       pairs[row].b1_p_mm += error;
@@ -335,14 +322,12 @@ std::vector<int> AddNoise(const NoiseSpec& noise, handclasp::PointPairs& pairs,
   return rows;
 }
 
-Scenario StandardScenario(Family family, const LayoutSpec& layout,
-                          double sigma_mm) {
+Scenario StandardScenario(Family family, const LayoutSpec& layout, double sigma_mm) {
   Scenario s;
   s.family = family;
   s.layout = layout;
   s.noise = GaussianNoise(sigma_mm);
-  s.truth.mode = family == Family::kGeneral ? TruthMode::kRandomAngles
-                                            : TruthMode::kNominal;
+  s.truth.mode = family == Family::kGeneral ? TruthMode::kRandomAngles : TruthMode::kNominal;
   s.name = std::string(ModelName(family)) + ", " + LayoutName(layout);
   return s;
 }
@@ -351,20 +336,25 @@ std::uint64_t TrialSeed(std::uint64_t seed, int trial_index) {
   return Mix(Mix(seed) ^ static_cast<std::uint64_t>(trial_index));
 }
 
-handclasp::StatusOr<Trial> DrawTrial(const Scenario& scenario,
-                                     std::mt19937_64& rng) {
-  const std::string model_name = scenario.model_name.empty()
-                                     ? std::string(ModelName(scenario.family))
-                                     : scenario.model_name;
+handclasp::StatusOr<Trial> DrawTrial(const Scenario& scenario, std::mt19937_64& rng) {
+  const std::string model_name =
+      scenario.model_name.empty() ? std::string(ModelName(scenario.family)) : scenario.model_name;
   auto model = handclasp::ParseModel(model_name);
   if (!model.ok()) return model.status();
 
-  Trial trial;
-  trial.truth = DrawTruth(scenario.family, scenario.truth, rng);
+  const Pose truth = DrawTruth(scenario.family, scenario.truth, rng);
   const std::vector<Eigen::Vector3d> b1_points =
-      MakeLayout(scenario.layout, WorkspaceCentre(trial.truth), rng);
-  const Eigen::Matrix3d& r = trial.truth.b1_R_b2;
-  const Eigen::Vector3d& t = trial.truth.b1_t_b2_mm;
+      MakeLayout(scenario.layout, WorkspaceCentre(truth), rng);
+  return MakeTrial(truth, *model, b1_points, scenario.noise, rng);
+}
+
+Trial MakeTrial(const Pose& truth, const handclasp::Model& model,
+                const std::vector<Eigen::Vector3d>& b1_points, const NoiseSpec& noise,
+                std::mt19937_64& rng) {
+  Trial trial;
+  trial.truth = truth;
+  const Eigen::Matrix3d& r = truth.b1_R_b2;
+  const Eigen::Vector3d& t = truth.b1_t_b2_mm;
   for (const auto& b1_p : b1_points) {
     handclasp::PointPair pair;
     pair.b1_p_mm = b1_p;
@@ -372,13 +362,13 @@ handclasp::StatusOr<Trial> DrawTrial(const Scenario& scenario,
     trial.exact.push_back(pair);
   }
   trial.problem.points = trial.exact;
-  trial.problem.model = *model;
-  trial.gross_error_rows = AddNoise(scenario.noise, trial.problem.points, rng);
+  trial.problem.model = model;
+  trial.gross_error_rows = AddNoise(noise, trial.problem.points, rng);
   return trial;
 }
 
-handclasp::StatusOr<Trial> DrawTrial(const Scenario& scenario,
-                                     std::uint64_t seed, int trial_index) {
+handclasp::StatusOr<Trial> DrawTrial(const Scenario& scenario, std::uint64_t seed,
+                                     int trial_index) {
   std::mt19937_64 rng(TrialSeed(seed, trial_index));
   return DrawTrial(scenario, rng);
 }
@@ -390,15 +380,12 @@ Method EstimatorMethod(handclasp::EstimatorKind kind, int first_points) {
     method.name += " (first " + std::to_string(first_points) + ")";
   }
   method.first_points = first_points;
-  method.solve = [kind](const Problem& problem) {
-    return handclasp::Solve(problem, kind);
-  };
+  method.solve = [kind](const Problem& problem) { return handclasp::Solve(problem, kind); };
   return method;
 }
 
-handclasp::Status ForEachTrial(
-    const Scenario& scenario, int trials, std::uint64_t seed,
-    const std::function<void(int, const Trial&)>& fn) {
+handclasp::Status ForEachTrial(const Scenario& scenario, int trials, std::uint64_t seed,
+                               const std::function<void(int, const Trial&)>& fn) {
   for (int i = 0; i < trials; ++i) {
     auto trial = DrawTrial(scenario, seed, i);
     if (!trial.ok()) return trial.status();
@@ -407,8 +394,7 @@ handclasp::Status ForEachTrial(
   return handclasp::Status::Ok();
 }
 
-std::vector<MethodErrors> RunTrials(const Scenario& scenario,
-                                    const std::vector<Method>& methods,
+std::vector<MethodErrors> RunTrials(const Scenario& scenario, const std::vector<Method>& methods,
                                     int trials, std::uint64_t seed) {
   std::vector<MethodErrors> out(methods.size());
   for (std::size_t m = 0; m < methods.size(); ++m) {
@@ -426,8 +412,7 @@ std::vector<MethodErrors> RunTrials(const Scenario& scenario,
           }
           const auto solution = methods[m].solve(problem);
           if (!solution.ok()) {
-            if (solution.status().code() ==
-                handclasp::StatusCode::kFailedPrecondition) {
+            if (solution.status().code() == handclasp::StatusCode::kFailedPrecondition) {
               ++errors.refused;
             } else {
               ++errors.errors;
@@ -437,12 +422,11 @@ std::vector<MethodErrors> RunTrials(const Scenario& scenario,
             }
             continue;
           }
-          errors.e_tran_mm.push_back(handclasp::ETran_mm(
-              solution->b1_t_b2_mm, trial.truth.b1_t_b2_mm));
-          errors.geodesic_deg.push_back(handclasp::GeodesicError_deg(
-              solution->b1_R_b2, trial.truth.b1_R_b2));
-          errors.e_rot_deg.push_back(
-              handclasp::ERot_deg(solution->b1_R_b2, trial.truth.b1_R_b2));
+          errors.e_tran_mm.push_back(
+              handclasp::ETran_mm(solution->b1_t_b2_mm, trial.truth.b1_t_b2_mm));
+          errors.geodesic_deg.push_back(
+              handclasp::GeodesicError_deg(solution->b1_R_b2, trial.truth.b1_R_b2));
+          errors.e_rot_deg.push_back(handclasp::ERot_deg(solution->b1_R_b2, trial.truth.b1_R_b2));
         }
       });
   if (!drawn.ok()) {
@@ -457,28 +441,24 @@ std::vector<MethodErrors> RunTrials(const Scenario& scenario,
 double Percentile(std::vector<double> values, double p) {
   if (values.empty()) return std::numeric_limits<double>::quiet_NaN();
   std::sort(values.begin(), values.end());
-  const double pos = std::clamp(p, 0.0, 100.0) / 100.0 *
-                     static_cast<double>(values.size() - 1);
+  const double pos = std::clamp(p, 0.0, 100.0) / 100.0 * static_cast<double>(values.size() - 1);
   const std::size_t lo = static_cast<std::size_t>(std::floor(pos));
   const std::size_t hi = std::min(lo + 1, values.size() - 1);
   const double w = pos - static_cast<double>(lo);
   return (1.0 - w) * values[lo] + w * values[hi];
 }
 
-double Median(std::vector<double> values) {
-  return Percentile(std::move(values), 50.0);
-}
+double Median(std::vector<double> values) { return Percentile(std::move(values), 50.0); }
 
 double Mean(const std::vector<double>& values) {
   if (values.empty()) return std::numeric_limits<double>::quiet_NaN();
-  return std::accumulate(values.begin(), values.end(), 0.0) /
-         static_cast<double>(values.size());
+  return std::accumulate(values.begin(), values.end(), 0.0) / static_cast<double>(values.size());
 }
 
 double FractionAtMost(const std::vector<double>& values, double limit) {
   if (values.empty()) return std::numeric_limits<double>::quiet_NaN();
-  const auto count = std::count_if(values.begin(), values.end(),
-                                   [limit](double v) { return v <= limit; });
+  const auto count =
+      std::count_if(values.begin(), values.end(), [limit](double v) { return v <= limit; });
   return static_cast<double>(count) / static_cast<double>(values.size());
 }
 

@@ -88,8 +88,7 @@ Pose NominalTruth(Family family);
 
 // Frobenius-nearest Rz(theta) * offset to r; offset = I or Rx(180). Returns
 // theta in degrees.
-double NearestAboutZAngleDeg(const Eigen::Matrix3d& r,
-                             const Eigen::Matrix3d& offset);
+double NearestAboutZAngleDeg(const Eigen::Matrix3d& r, const Eigen::Matrix3d& offset);
 
 enum class TruthMode {
   kNominal,       // NominalTruth(family) in every trial
@@ -157,8 +156,7 @@ std::string LayoutName(const LayoutSpec& layout);
 Eigen::Vector3d WorkspaceCentre(const Pose& truth);
 
 // The layout's positions in robot 1's frame around `centre`.
-std::vector<Eigen::Vector3d> MakeLayout(const LayoutSpec& layout,
-                                        const Eigen::Vector3d& centre_mm,
+std::vector<Eigen::Vector3d> MakeLayout(const LayoutSpec& layout, const Eigen::Vector3d& centre_mm,
                                         std::mt19937_64& rng);
 
 // ---------------------------------------------------------------------------
@@ -196,8 +194,7 @@ struct Scenario {
 // family x layout with the paper's noise (3.7 mm). The truth is nominal for
 // the installation families and random per trial (uniform on SO(3)) for
 // kGeneral.
-Scenario StandardScenario(Family family, const LayoutSpec& layout,
-                          double sigma_mm = 3.7);
+Scenario StandardScenario(Family family, const LayoutSpec& layout, double sigma_mm = 3.7);
 
 // One simulated calibration set.
 struct Trial {
@@ -210,10 +207,19 @@ struct Trial {
 std::uint64_t TrialSeed(std::uint64_t seed, int trial_index);
 
 // Draws one trial. Fails only when the scenario's model name does not parse.
-handclasp::StatusOr<Trial> DrawTrial(const Scenario& scenario,
-                                     std::mt19937_64& rng);
-handclasp::StatusOr<Trial> DrawTrial(const Scenario& scenario,
-                                     std::uint64_t seed, int trial_index);
+handclasp::StatusOr<Trial> DrawTrial(const Scenario& scenario, std::mt19937_64& rng);
+handclasp::StatusOr<Trial> DrawTrial(const Scenario& scenario, std::uint64_t seed, int trial_index);
+
+// A trial with a given truth, model and robot-1 positions: the exact pairs
+// through the truth, then `noise` added (as DrawTrial does after drawing its
+// truth and layout). For experiments whose truth or layout is not one of a
+// Scenario's (off-family tilts, custom tilt families, advised points).
+Trial MakeTrial(const Pose& truth, const handclasp::Model& model,
+                const std::vector<Eigen::Vector3d>& b1_points, const NoiseSpec& noise,
+                std::mt19937_64& rng);
+
+// Uniform on SO(3).
+Eigen::Matrix3d RandomRotation(std::mt19937_64& rng);
 
 // Adds the scenario's noise to exact pairs; returns the gross-error rows.
 std::vector<int> AddNoise(const NoiseSpec& noise, handclasp::PointPairs& pairs,
@@ -222,8 +228,7 @@ std::vector<int> AddNoise(const NoiseSpec& noise, handclasp::PointPairs& pairs,
 // ---------------------------------------------------------------------------
 // Running estimators over many trials.
 
-using SolveFn =
-    std::function<handclasp::StatusOr<handclasp::Solution>(const Problem&)>;
+using SolveFn = std::function<handclasp::StatusOr<handclasp::Solution>(const Problem&)>;
 
 struct Method {
   std::string name;  // e.g. "paper", "optimal", "paper (first 4)"
@@ -250,16 +255,14 @@ struct MethodErrors {
 };
 
 // Runs every method on the same `trials` simulated sets.
-std::vector<MethodErrors> RunTrials(const Scenario& scenario,
-                                    const std::vector<Method>& methods,
+std::vector<MethodErrors> RunTrials(const Scenario& scenario, const std::vector<Method>& methods,
                                     int trials, std::uint64_t seed);
 
 // Calls fn(trial_index, trial) for each of `trials` simulated sets; for
 // experiments that need more than the errors (coverage, advice, ...).
 // Returns the first DrawTrial failure, if any.
-handclasp::Status ForEachTrial(
-    const Scenario& scenario, int trials, std::uint64_t seed,
-    const std::function<void(int, const Trial&)>& fn);
+handclasp::Status ForEachTrial(const Scenario& scenario, int trials, std::uint64_t seed,
+                               const std::function<void(int, const Trial&)>& fn);
 
 // ---------------------------------------------------------------------------
 // Statistics. Percentiles interpolate linearly between order statistics

@@ -1,0 +1,51 @@
+// The `handclasp` commands that talk to handclaspd:
+//
+//   cell create --cell ID --mount1 M --mount2 M [--model1 NAME] [--model2 NAME]
+//   cell get --cell ID | cell list
+//   session open --cell ID | session list --cell ID
+//   session get|close --cell ID --session SID
+//   point add --cell ID --session SID --p1 X,Y,Z --p2 X,Y,Z [--request-id R]
+//   point import --cell ID --session SID FILE.csv     (idempotent per file content)
+//   point list --cell ID --session SID
+//   point exclude --point cells/C/sessions/S/points/P --reason TEXT
+//                 (or --cell C --session S --point P)
+//   solve --cell ID --session SID [--method M] [--validate-only]  (solve_command.cc)
+//   history --cell ID [--since T] [--until T] [--state S]
+//   show --cell ID (--version N | --active [--at T])
+//   activate|reject --cell ID --version N --reason TEXT
+//   compare --cell ID --from N --to M [--radius-mm R]
+//   watch --cell ID [--count N] [--after-sequence S]
+//
+// IDs may also be given as full resource names (cells/c1, cells/c1/sessions/3).
+// Times T are RFC 3339 (2024-05-01T12:00:00Z, 2024-05-01T14:00:00+02:00).
+// Exit statuses: ExitCodeForGrpc (service_status.h; exit_codes.h's table).
+// Built without the service (HANDCLASP_BUILD_SERVICE=OFF), these commands
+// are absent and a server solve says so (service_commands_stub.cc).
+#pragma once
+
+#include <CLI/CLI.hpp>
+#include <optional>
+#include <string>
+
+#include "client/cli/global_options.h"
+
+namespace handclasp::cli {
+
+// The server form of `solve`.
+struct ServiceSolveArgs {
+  std::string cell;
+  std::string session;
+  std::string method = "auto";           // optimal | paper | robust | auto (as offline)
+  std::optional<double> tilt_deg;        // SolveOptions.tilt_deg_override
+  std::optional<double> sigma_mm;        // SolveOptions.prior_sigma_mm
+  std::optional<double> tilt_sigma_deg;  // SolveOptions.tilt_sigma_deg
+  bool validate_only = false;
+  std::string label;
+};
+int RunServiceSolve(const ServiceSolveArgs& args, const GlobalOptions& global);
+
+// Registers cell, session, point, history, show, activate, reject, compare
+// and watch.
+void AddServiceCommands(CLI::App& app, GlobalOptions& global, int& exit_code);
+
+}  // namespace handclasp::cli

@@ -1,0 +1,456 @@
+// End-to-end tests of the `handclasp` CLI's service commands: the real
+// handclaspd on a loopback port chosen by the OS with a fresh database, driven
+// by the real `handclasp` binary (--format json), checking JSON, exit
+// statuses and messages.
+#include <arpa/inet.h>
+#include <fcntl.h>
+#include <gtest/gtest.h>
+#include <netinet/in.h>
+#include <signal.h>
+#include <sys/socket.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdlib>
+#include <ctime>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <set>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "tests/e2e/server_process.h"
+
+#ifndef HANDCLASP_CLI_PATH
+#error "HANDCLASP_CLI_PATH must name the handclasp binary"
+#endif
+#ifndef HANDCLASP_EXAMPLE_CSV
+#error "HANDCLASP_EXAMPLE_CSV must name deploy/examples/floor_wall_12.csv"
+#endif
+
+namespace handclasp {
+namespace {
+
+using nlohmann::json;
+using testing::ServerProcess;
+using Clock = std::chrono::steady_clock;
+
+constexpr const char* kExample = HANDCLASP_EXAMPLE_CSV;
+
+std::string ReadAll(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+struct RunResult {
+  int exit_code = -1;
+  std::string out;
+  std::string err;
+};
+
+// A `handclasp` child with stdout/stderr in files of `dir`.
+class CliProcess {
+ public:
+  CliProcess(const std::string& dir, const std::vector<std::string>& args) {
+    static int counter = 0;
+    const std::string stem = dir + "/cli" + std::to_string(++counter);
+    out_path_ = stem + ".out";
+    err_path_ = stem + ".err";
+    pid_ = fork();
+    if (pid_ == 0) {
+      const int out = open(out_path_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+      const int err = open(err_path_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+      if (out < 0 || err < 0) _exit(127);
+      dup2(out, STDOUT_FILENO);
+      dup2(err, STDERR_FILENO);
+      sigset_t none;
+      sigemptyset(&none);
+      sigprocmask(SIG_SETMASK, &none, nullptr);
+      std::vector<char*> argv;
+      argv.push_back(const_cast<char*>(HANDCLASP_CLI_PATH));
+      for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+      argv.push_back(nullptr);
+      execv(HANDCLASP_CLI_PATH, argv.data());
+      _exit(127);
+    }
+  }
+  ~CliProcess() {
+    if (pid_ > 0) {
+      kill(pid_, SIGKILL);
+      waitpid(pid_, nullptr, 0);
+    }
+  }
+  CliProcess(const CliProcess&) = delete;
+  CliProcess& operator=(const CliProcess&) = delete;
+
+  // Waits for the exit (SIGKILL after `timeout`); the result, exit_code -1
+  // on a timeout or a signal.
+  RunResult Wait(std::chrono::milliseconds timeout = std::chrono::seconds(60)) {
+    RunResult result;
+    const auto deadline = Clock::now() + timeout;
+    int status = 0;
+    while (pid_ > 0) {
+      const pid_t done = waitpid(pid_, &status, WNOHANG);
+      if (done == pid_) {
+        result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+        pid_ = -1;
+        break;
+      }
+      if (Clock::now() > deadline) {
+        kill(pid_, SIGKILL);
+        waitpid(pid_, nullptr, 0);
+        pid_ = -1;
+        break;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+    result.out = ReadAll(out_path_);
+    result.err = ReadAll(err_path_);
+    return result;
+  }
+  // Waits until stderr contains `text`.
+  bool WaitStderr(const std::string& text, std::chrono::milliseconds timeout) {
+    const auto deadline = Clock::now() + timeout;
+    while (Clock::now() < deadline) {
+      if (ReadAll(err_path_).find(text) != std::string::npos) return true;
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    return false;
+  }
+  void Signal(int sig) const {
+    if (pid_ > 0) kill(pid_, sig);
+  }
+
+ private:
+  pid_t pid_ = -1;
+  std::string out_path_;
+  std::string err_path_;
+};
+
+// A loopback port nothing listens on (bound, read, closed).
+int UnusedPort() {
+  const int fd = socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  addr.sin_port = 0;
+  bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr));
+  socklen_t len = sizeof(addr);
+  getsockname(fd, reinterpret_cast<sockaddr*>(&addr), &len);
+  const int port = ntohs(addr.sin_port);
+  close(fd);
+  return port;
+}
+
+std::string RfcNow() {
+  const auto now = std::chrono::system_clock::now();
+  const auto us =
+      std::chrono::duration_cast<std::chrono::microseconds>(now.time_since_epoch()).count();
+  const std::time_t seconds = static_cast<std::time_t>(us / 1000000);
+  std::tm utc{};
+  gmtime_r(&seconds, &utc);
+  char text[64];
+  std::strftime(text, sizeof(text), "%Y-%m-%dT%H:%M:%S", &utc);
+  char fraction[16];
+  std::snprintf(fraction, sizeof(fraction), ".%06lldZ", static_cast<long long>(us % 1000000));
+  return std::string(text) + fraction;
+}
+
+class CliE2e : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    setenv("HANDCLASP_ACTOR", "cli-e2e", 1);
+    unsetenv("HANDCLASP_SERVER");
+    dir_ = testing::MakeTempDir();
+    ASSERT_FALSE(dir_.empty());
+    server_ = std::make_unique<ServerProcess>(dir_, dir_ + "/handclasp.db");
+    std::string error;
+    ASSERT_TRUE(server_->Start(&error)) << error;
+    ASSERT_TRUE(server_->WaitServing());
+  }
+  void TearDown() override {
+    if (server_ && server_->running()) {
+      EXPECT_EQ(server_->Terminate(), 0);
+    }
+    server_.reset();
+    testing::RemoveDir(dir_);
+  }
+
+  // handclasp --server S --format json ARGS... (global flags first).
+  RunResult Cli(const std::vector<std::string>& args) {
+    std::vector<std::string> all = {"--server", server_->target(), "--format", "json"};
+    all.insert(all.end(), args.begin(), args.end());
+    return CliProcess(dir_, all).Wait();
+  }
+  // handclasp ARGS... --format json --server S (global flags after).
+  RunResult CliAfter(const std::vector<std::string>& args) {
+    std::vector<std::string> all = args;
+    all.insert(all.end(), {"--format", "json", "--server", server_->target()});
+    return CliProcess(dir_, all).Wait();
+  }
+  // Runs and parses stdout as JSON, expecting exit 0.
+  json Json(const std::vector<std::string>& args) {
+    const RunResult r = Cli(args);
+    EXPECT_EQ(r.exit_code, 0) << r.err;
+    json j = json::parse(r.out, nullptr, false);
+    EXPECT_FALSE(j.is_discarded()) << r.out;
+    return j;
+  }
+
+  // Creates cell c1 (floor:wall) with an open session; its id.
+  std::string CellWithSession() {
+    json cell = Json({"cell", "create", "--cell", "c1", "--mount1", "floor", "--mount2", "wall",
+                      "--model1", "IRB 6700", "--model2", "IRB 4600"});
+    EXPECT_EQ(cell.value("name", ""), "cells/c1");
+    json session = Json({"session", "open", "--cell", "c1"});
+    return session.value("session", "");
+  }
+
+  std::string dir_;
+  std::unique_ptr<ServerProcess> server_;
+};
+
+void ExpectSameTransform(const json& a, const json& b, double tol) {
+  for (int i = 0; i < 3; ++i) {
+    for (int k = 0; k < 3; ++k) {
+      EXPECT_NEAR(a["rotation"][i][k].get<double>(), b["rotation"][i][k].get<double>(), tol);
+    }
+    EXPECT_NEAR(a["translation_mm"][i].get<double>(), b["translation_mm"][i].get<double>(), tol);
+  }
+}
+
+TEST_F(CliE2e, WholeWorkflowThroughTheCli) {
+  // Global flags after the subcommand.
+  RunResult created = CliAfter({"cell", "create", "--cell", "c1", "--mount1", "floor", "--mount2",
+                                "wall", "--model1", "IRB 6700"});
+  ASSERT_EQ(created.exit_code, 0) << created.err;
+  json cell = json::parse(created.out);
+  EXPECT_EQ(cell["name"], "cells/c1");
+  EXPECT_EQ(cell["cell"], "c1");
+  EXPECT_EQ(cell["robot1"]["mount"], "floor");
+  EXPECT_EQ(cell["robot1"]["model"], "IRB 6700");
+  EXPECT_EQ(cell["robot2"]["mount"], "wall");
+  EXPECT_EQ(Json({"cell", "get", "--cell", "c1"})["name"], "cells/c1");
+  EXPECT_EQ(Json({"cell", "list"})["cells"].size(), 1u);
+
+  json session = Json({"session", "open", "--cell", "c1"});
+  const std::string sid = session.value("session", "");
+  ASSERT_FALSE(sid.empty());
+  EXPECT_EQ(session["name"], "cells/c1/sessions/" + sid);
+  EXPECT_EQ(session["state"], "OPEN");
+
+  // Import twice: the second is a replay that stores nothing.
+  json first = Json({"point", "import", "--cell", "c1", "--session", sid, kExample});
+  EXPECT_EQ(first["new_points"], 12);
+  EXPECT_EQ(first["replayed"], false);
+  json second = Json({"point", "import", "--cell", "c1", "--session", sid, kExample});
+  EXPECT_EQ(second["new_points"], 0);
+  EXPECT_EQ(second["replayed"], true);
+  EXPECT_EQ(second["points"].size(), 12u);
+  EXPECT_EQ(second["points"][0]["name"], first["points"][0]["name"]);
+  json points = Json({"point", "list", "--cell", "c1", "--session", sid});
+  ASSERT_EQ(points["points"].size(), 12u);
+  EXPECT_EQ(Json({"session", "get", "--cell", "c1", "--session", sid})["point_count"], 12);
+
+  // The server solve gives the offline solve's result on the same file.
+  json offline =
+      Json({"solve", "--points", kExample, "--mount", "floor:wall", "--method", "optimal"});
+  json v1 = Json({"solve", "--cell", "c1", "--session", sid, "--method", "optimal"});
+  EXPECT_EQ(v1["version"], 1);
+  EXPECT_EQ(v1["state"], "CANDIDATE");
+  EXPECT_EQ(v1["name"], "cells/c1/calibrations/1");
+  EXPECT_EQ(v1["author"], "cli-e2e");
+  EXPECT_EQ(v1["points_used"], 12);
+  ExpectSameTransform(v1, offline, 1e-9);
+  const std::set<std::string> offline_only = {"input", "outlier_lines"};
+  for (const auto& item : offline.items()) {
+    if (offline_only.count(item.key()) > 0) continue;
+    EXPECT_TRUE(v1.contains(item.key())) << "service solve JSON lacks key " << item.key();
+  }
+  EXPECT_NEAR(v1["rms_residual_mm"].get<double>(), offline["rms_residual_mm"].get<double>(), 1e-9);
+  EXPECT_EQ(v1["estimator"], offline["estimator"]);
+
+  // validate-only stores nothing.
+  json dry =
+      Json({"solve", "--cell", "c1", "--session", sid, "--method", "optimal", "--validate-only"});
+  EXPECT_EQ(dry["version"], 0);
+  EXPECT_TRUE(dry["state"].is_null());
+
+  json activated = Json({"activate", "--cell", "c1", "--version", "1", "--reason", "first"});
+  EXPECT_EQ(activated["state"], "ACTIVE");
+  std::this_thread::sleep_for(std::chrono::milliseconds(30));
+  const std::string between = RfcNow();
+  std::this_thread::sleep_for(std::chrono::milliseconds(30));
+
+  json v2 = Json({"solve", "--cell", "c1", "--session", sid, "--method", "paper"});
+  EXPECT_EQ(v2["version"], 2);
+  EXPECT_EQ(v2["estimator"], "paper");
+
+  json history = Json({"history", "--cell", "c1"});
+  ASSERT_EQ(history["calibrations"].size(), 2u);
+  EXPECT_EQ(history["calibrations"][0]["version"], 2);
+  EXPECT_EQ(history["calibrations"][1]["version"], 1);
+  EXPECT_EQ(history["calibrations"][1]["state"], "ACTIVE");
+  EXPECT_EQ(Json({"history", "--cell", "c1", "--state", "active"})["calibrations"].size(), 1u);
+  EXPECT_EQ(Json({"history", "--cell", "c1", "--since", between})["calibrations"].size(), 1u);
+  EXPECT_EQ(Json({"history", "--cell", "c1", "--until", between})["calibrations"].size(), 1u);
+
+  json active = Json({"show", "--cell", "c1", "--active"});
+  EXPECT_EQ(active["version"], 1);
+  ExpectSameTransform(active, v1, 0);
+  EXPECT_EQ(Json({"show", "--cell", "c1", "--version", "2"})["version"], 2);
+
+  json compare =
+      Json({"compare", "--cell", "c1", "--from", "1", "--to", "2", "--radius-mm", "1000"});
+  ASSERT_TRUE(compare["delta_translation_mm"].is_array());
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_NEAR(compare["delta_translation_mm"][i].get<double>(),
+                v2["translation_mm"][i].get<double>() - v1["translation_mm"][i].get<double>(),
+                1e-9);
+  }
+  EXPECT_GE(compare["delta_rotation_deg"].get<double>(), 0.0);
+  EXPECT_GE(compare["max_displacement_mm"].get<double>(),
+            compare["translation_distance_mm"].get<double>() - 1e-9);
+  EXPECT_EQ(compare["workspace_radius_mm"], 1000.0);
+
+  json rejected = Json({"reject", "--cell", "c1", "--version", "2", "--reason", "paper only"});
+  EXPECT_EQ(rejected["state"], "REJECTED");
+  EXPECT_EQ(rejected["rejection"]["reason"], "paper only");
+  RunResult reactivate = Cli({"activate", "--cell", "c1", "--version", "2", "--reason", "x"});
+  EXPECT_EQ(reactivate.exit_code, 3) << reactivate.err;
+  EXPECT_NE(reactivate.err.find("rejected"), std::string::npos) << reactivate.err;
+
+  // Exclude two points, by full name and by --cell/--session/--point.
+  const std::string p1 = points["points"][0]["name"];
+  json excluded = Json({"point", "exclude", "--point", p1, "--reason", "bumped"});
+  EXPECT_EQ(excluded["excluded"], true);
+  EXPECT_EQ(excluded["exclude_reason"], "bumped");
+  const std::string p2 = points["points"][1]["point"];
+  EXPECT_EQ(Json({"point", "exclude", "--cell", "c1", "--session", sid, "--point", p2, "--reason",
+                  "slipped"})["excluded"],
+            true);
+
+  json v3 = Json({"solve", "--cell", "c1", "--session", sid, "--method", "optimal"});
+  EXPECT_EQ(v3["version"], 3);
+  EXPECT_EQ(v3["points_used"], 10);
+  EXPECT_EQ(v3["point_set"]["points"].size(), 10u);
+
+  // A watcher started before the activation sees it.
+  CliProcess watch(dir_, {"watch", "--cell", "c1", "--count", "1", "--format", "json", "--server",
+                          server_->target()});
+  ASSERT_TRUE(watch.WaitStderr("watching", std::chrono::seconds(20)));
+  json v3_active = Json({"activate", "--cell", "c1", "--version", "3", "--reason", "recal"});
+  EXPECT_EQ(v3_active["state"], "ACTIVE");
+  RunResult watched = watch.Wait(std::chrono::seconds(30));
+  ASSERT_EQ(watched.exit_code, 0) << watched.err;
+  std::istringstream lines(watched.out);
+  std::string line;
+  ASSERT_TRUE(std::getline(lines, line));
+  json event = json::parse(line);
+  EXPECT_EQ(event["version"], 3);
+  EXPECT_EQ(event["previous_version"], 1);
+  EXPECT_EQ(event["reason"], "recal");
+  EXPECT_EQ(event["actor"], "cli-e2e");
+  EXPECT_FALSE(std::getline(lines, line) && !line.empty());
+
+  EXPECT_EQ(Json({"show", "--cell", "c1", "--active"})["version"], 3);
+  EXPECT_EQ(Json({"show", "--cell", "c1", "--active", "--at", between})["version"], 1);
+  json final_history = Json({"history", "--cell", "c1"});
+  ASSERT_EQ(final_history["calibrations"].size(), 3u);
+  EXPECT_EQ(final_history["calibrations"][1]["state"], "REJECTED");
+  EXPECT_EQ(final_history["calibrations"][2]["state"], "SUPERSEDED");
+
+  // Session close; the table form works too.
+  EXPECT_EQ(Json({"session", "close", "--cell", "c1", "--session", sid})["state"], "CLOSED");
+  RunResult table =
+      CliProcess(dir_, {"--server", server_->target(), "history", "--cell", "c1"}).Wait();
+  EXPECT_EQ(table.exit_code, 0);
+  EXPECT_NE(table.out.find("rms (mm)"), std::string::npos) << table.out;
+  EXPECT_NE(table.out.find("SUPERSEDED"), std::string::npos) << table.out;
+}
+
+TEST_F(CliE2e, PointAddIsExactlyOnceWithARequestId) {
+  const std::string sid = CellWithSession();
+  const std::vector<std::string> add = {"point",        "add",
+                                        "--cell",       "c1",
+                                        "--session",    sid,
+                                        "--p1",         "-812.5,40.25,630",
+                                        "--p2",         "1034.1,77.9,-25.5",
+                                        "--request-id", "r-1"};
+  json a = Json(add);
+  json b = Json(add);
+  EXPECT_EQ(a["replayed"], false);
+  EXPECT_EQ(b["replayed"], true);
+  EXPECT_EQ(a["name"], b["name"]);
+  EXPECT_EQ(a["b1_p_mm"]["x"], -812.5);
+  // Without --request-id every add is new.
+  json c =
+      Json({"point", "add", "--cell", "c1", "--session", sid, "--p1", "1,2,3", "--p2", "4,5,6"});
+  json d =
+      Json({"point", "add", "--cell", "c1", "--session", sid, "--p1", "1,2,3", "--p2", "4,5,6"});
+  EXPECT_NE(c["name"], d["name"]);
+  EXPECT_EQ(Json({"point", "list", "--cell", "c1", "--session", sid})["points"].size(), 3u);
+}
+
+TEST_F(CliE2e, ExitStatuses) {
+  const std::string sid = CellWithSession();
+
+  RunResult bad_p1 =
+      Cli({"point", "add", "--cell", "c1", "--session", sid, "--p1", "1,2", "--p2", "1,2,3"});
+  EXPECT_EQ(bad_p1.exit_code, 2) << bad_p1.err;
+  EXPECT_NE(bad_p1.err.find("--p1"), std::string::npos) << bad_p1.err;
+  RunResult nan_p2 =
+      Cli({"point", "add", "--cell", "c1", "--session", sid, "--p1", "1,2,3", "--p2", "1,nan,3"});
+  EXPECT_EQ(nan_p2.exit_code, 2) << nan_p2.err;
+  RunResult bad_time = Cli({"history", "--cell", "c1", "--since", "yesterday"});
+  EXPECT_EQ(bad_time.exit_code, 2) << bad_time.err;
+  RunResult missing_flag = Cli({"cell", "create", "--cell", "c2", "--mount1", "floor"});
+  EXPECT_EQ(missing_flag.exit_code, 2) << missing_flag.err;
+  RunResult bad_mount =
+      Cli({"cell", "create", "--cell", "c2", "--mount1", "floor", "--mount2", "sideways"});
+  EXPECT_EQ(bad_mount.exit_code, 2) << bad_mount.err;
+
+  // One point is too few to solve.
+  Json({"point", "add", "--cell", "c1", "--session", sid, "--p1", "1,2,3", "--p2", "4,5,6"});
+  RunResult one_point = Cli({"solve", "--cell", "c1", "--session", sid});
+  EXPECT_EQ(one_point.exit_code, 3) << one_point.err;
+  EXPECT_NE(one_point.err.find("FAILED_PRECONDITION"), std::string::npos) << one_point.err;
+
+  RunResult unknown_cell = Cli({"cell", "get", "--cell", "nope"});
+  EXPECT_EQ(unknown_cell.exit_code, 4) << unknown_cell.err;
+  EXPECT_NE(unknown_cell.err.find("nope"), std::string::npos) << unknown_cell.err;
+  EXPECT_EQ(Cli({"history", "--cell", "nope"}).exit_code, 4);
+  EXPECT_EQ(Cli({"session", "get", "--cell", "c1", "--session", "999"}).exit_code, 4);
+  EXPECT_EQ(Cli({"show", "--cell", "c1", "--active"}).exit_code, 4);
+
+  // Nothing listens: unavailable, quickly.
+  const auto start = Clock::now();
+  RunResult down = CliProcess(dir_, {"--server", "127.0.0.1:" + std::to_string(UnusedPort()),
+                                     "--timeout", "2", "cell", "list"})
+                       .Wait();
+  EXPECT_EQ(down.exit_code, 5) << down.err;
+  EXPECT_NE(down.err.find("is handclaspd running"), std::string::npos) << down.err;
+  EXPECT_LT(Clock::now() - start, std::chrono::seconds(10));
+  RunResult watch_down = CliProcess(dir_, {"watch", "--cell", "c1", "--timeout", "2", "--server",
+                                           "127.0.0.1:" + std::to_string(UnusedPort())})
+                             .Wait(std::chrono::seconds(30));
+  EXPECT_EQ(watch_down.exit_code, 5) << watch_down.err;
+}
+
+TEST_F(CliE2e, WatchEndsWithStatusZeroOnSigint) {
+  CellWithSession();
+  CliProcess watch(dir_, {"--server", server_->target(), "watch", "--cell", "c1"});
+  ASSERT_TRUE(watch.WaitStderr("watching", std::chrono::seconds(20)));
+  watch.Signal(SIGINT);
+  RunResult r = watch.Wait(std::chrono::seconds(20));
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+}
+
+}  // namespace
+}  // namespace handclasp
