@@ -184,4 +184,18 @@ FamilyFit BestRotationInFamily(const RotationFamily& family, const Eigen::Matrix
   return FitFree(m);
 }
 
+PointMoments ComputeMoments(const PointPairs& points) {
+  PointMoments mo;
+  for (const auto& p : points) {
+    mo.b1_c_mm += p.b1_p_mm;
+    mo.b2_c_mm += p.b2_p_mm;
+  }
+  mo.b1_c_mm /= static_cast<double>(points.size());
+  mo.b2_c_mm /= static_cast<double>(points.size());
+  for (const auto& p : points) {
+    mo.m += (p.b1_p_mm - mo.b1_c_mm) * (p.b2_p_mm - mo.b2_c_mm).transpose();
+  }
+  return mo;
+}
+
 }  // namespace handclasp

@@ -13,6 +13,7 @@
 #include <Eigen/Core>
 
 #include "core/model.h"
+#include "core/point_pair.h"
 
 namespace handclasp {
 
@@ -35,5 +36,15 @@ struct FamilyFit {
 //              (tol::kTiltSearchGrid) with golden-section and Newton polish of
 //              every grid-local maximum.
 FamilyFit BestRotationInFamily(const RotationFamily& family, const Eigen::Matrix3d& m);
+
+// Centroids of both frames and the cross-covariance
+// M = sum (p1_i - c1)(p2_i - c2)^T of a non-empty point set. For any R the
+// best translation is c1 - R c2.
+struct PointMoments {
+  Eigen::Vector3d b1_c_mm = Eigen::Vector3d::Zero();
+  Eigen::Vector3d b2_c_mm = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d m = Eigen::Matrix3d::Zero();
+};
+PointMoments ComputeMoments(const PointPairs& points);
 
 }  // namespace handclasp

@@ -6,6 +6,7 @@
 
 #include <Eigen/Core>
 
+#include "core/estimator.h"
 #include "core/model.h"
 
 namespace handclasp::internal {
@@ -144,6 +145,14 @@ inline ceres::Solver::Options PolishOptions() {
   options.minimizer_progress_to_stdout = false;
   options.num_threads = 1;
   return options;
+}
+
+inline void RecordSummary(const ceres::Solver::Summary& s, SolverSummary& out) {
+  out.iterations = static_cast<int>(s.iterations.size());
+  out.initial_cost = s.initial_cost;
+  out.final_cost = s.final_cost;
+  out.converged = s.termination_type == ceres::CONVERGENCE;
+  out.report = s.BriefReport();
 }
 
 }  // namespace handclasp::internal

@@ -12,26 +12,6 @@
 namespace handclasp::internal {
 namespace {
 
-// Centroids and the cross-covariance M = sum (p1_i - c1)(p2_i - c2)^T.
-struct Moments {
-  Eigen::Vector3d b1_c_mm, b2_c_mm;
-  Eigen::Matrix3d m;
-};
-
-Moments ComputeMoments(const PointPairs& points) {
-  Moments mo{Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero(), Eigen::Matrix3d::Zero()};
-  for (const auto& p : points) {
-    mo.b1_c_mm += p.b1_p_mm;
-    mo.b2_c_mm += p.b2_p_mm;
-  }
-  mo.b1_c_mm /= static_cast<double>(points.size());
-  mo.b2_c_mm /= static_cast<double>(points.size());
-  for (const auto& p : points) {
-    mo.m += (p.b1_p_mm - mo.b1_c_mm) * (p.b2_p_mm - mo.b2_c_mm).transpose();
-  }
-  return mo;
-}
-
 template <int kAngles>
 void Refine(const PointPairs& points, const RotationFamily& family, Eigen::Vector3d& angles,
             Eigen::Vector3d& t_mm, SolverSummary& summary) {
@@ -44,11 +24,7 @@ void Refine(const PointPairs& points, const RotationFamily& family, Eigen::Vecto
   }
   ceres::Solver::Summary s;
   ceres::Solve(PolishOptions(), &problem, &s);
-  summary.iterations = static_cast<int>(s.iterations.size());
-  summary.initial_cost = s.initial_cost;
-  summary.final_cost = s.final_cost;
-  summary.converged = s.termination_type == ceres::CONVERGENCE;
-  summary.report = s.BriefReport();
+  RecordSummary(s, summary);
   // The start is already the global optimum; keep the refinement only when
   // it is at least as good (it removes the last rounding of the 1-D search).
   if (s.IsSolutionUsable() && s.final_cost <= s.initial_cost) {
@@ -119,7 +95,7 @@ class OptimalEstimator final : public Estimator {
   StatusOr<Solution> Solve(const Problem& problem) const override {
     if (Status s = Validate(problem); !s.ok()) return s;
     const RotationFamily& family = problem.model.family;
-    const Moments mo = ComputeMoments(problem.points);
+    const PointMoments mo = ComputeMoments(problem.points);
     const FamilyFit fit = BestRotationInFamily(family, mo.m);
     if (!fit.determined) {
       return FailedPrecondition(ErrorKind::kDegenerateGeometry,

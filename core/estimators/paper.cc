@@ -44,11 +44,7 @@ void PolishFrobenius(const RotationFamily& family, const Eigen::Matrix3d& m, Fam
   problem.AddResidualBlock(FrobeniusResidual<2>::Create(family, m), nullptr, a);
   ceres::Solver::Summary s;
   ceres::Solve(PolishOptions(), &problem, &s);
-  summary.iterations = static_cast<int>(s.iterations.size());
-  summary.initial_cost = s.initial_cost;
-  summary.final_cost = s.final_cost;
-  summary.converged = s.termination_type == ceres::CONVERGENCE;
-  summary.report = s.BriefReport();
+  RecordSummary(s, summary);
   if (s.IsSolutionUsable() && s.final_cost <= s.initial_cost) {
     fit.angles_rad = Eigen::Vector3d(a[0], a[1], 0);
     fit.rotation = family.Rotation(a);

@@ -32,21 +32,12 @@ struct Fit {
 
 // The closed/global optimum on a subset, without Ceres polish (fast enough
 // for thousands of subsets; the final fit is polished).
-bool FitSubset(const PointPairs& points, const std::vector<int>& idx, const RotationFamily& family,
-               Fit* fit) {
-  Eigen::Vector3d c1 = Eigen::Vector3d::Zero(), c2 = Eigen::Vector3d::Zero();
-  for (int i : idx) {
-    c1 += points[i].b1_p_mm;
-    c2 += points[i].b2_p_mm;
-  }
-  c1 /= static_cast<double>(idx.size());
-  c2 /= static_cast<double>(idx.size());
-  Eigen::Matrix3d m = Eigen::Matrix3d::Zero();
-  for (int i : idx) m += (points[i].b1_p_mm - c1) * (points[i].b2_p_mm - c2).transpose();
-  const FamilyFit f = BestRotationInFamily(family, m);
+bool FitSubset(const PointPairs& subset, const RotationFamily& family, Fit* fit) {
+  const PointMoments mo = ComputeMoments(subset);
+  const FamilyFit f = BestRotationInFamily(family, mo.m);
   if (!f.determined) return false;
   fit->r = f.rotation;
-  fit->t = c1 - f.rotation * c2;
+  fit->t = mo.b1_c_mm - f.rotation * mo.b2_c_mm;
   return true;
 }
 
@@ -126,7 +117,7 @@ class RobustEstimator final : public Estimator {
       for (int i : subset) sub.push_back(points[i]);
       if (!ValidateForFamily(sub, family).ok()) continue;
       Fit fit;
-      if (!FitSubset(points, subset, family, &fit)) continue;
+      if (!FitSubset(sub, family, &fit)) continue;
       const double score = KthSmallest(ResidualNorms(points, fit), h);
       if (score < best_score) {
         best_score = score;
@@ -156,8 +147,8 @@ class RobustEstimator final : public Estimator {
       // sqrt(1 - k / 3n). (A scale from the inliers' RSS was tried: it feeds
       // back -- each flagged point shrinks it -- and flags ~4% of good points.)
       const double median = KthSmallest(residuals, static_cast<size_t>(n / 2));
-      const double scale = std::max(
-          min_scale_mm, median / chi3_median * std::sqrt(3.0 * n / (3.0 * n - k_params)));
+      const double scale =
+          std::max(min_scale_mm, median / chi3_median * std::sqrt(3.0 * n / (3.0 * n - k_params)));
       const double threshold = chi3_cut * scale;
       std::vector<bool> next(n);
       PointPairs kept;
