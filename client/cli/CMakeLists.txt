@@ -18,6 +18,12 @@ if(TARGET handclasp_client)
 else()
   target_sources(handclasp_cli_lib PRIVATE service_commands_stub.cc)
 endif()
+# The field-workflow commands (export, ...; field_commands.h).
+if(TARGET handclasp_client)
+  target_sources(handclasp_cli_lib PRIVATE field_commands.cc export_command.cc)
+else()
+  target_sources(handclasp_cli_lib PRIVATE field_commands_stub.cc)
+endif()
 
 add_executable(handclasp main.cc)
 target_link_libraries(handclasp PRIVATE handclasp_cli_lib)

@@ -10,6 +10,7 @@
 
 #include "client/cli/commands.h"
 #include "client/cli/exit_codes.h"
+#include "client/cli/field_commands.h"
 #include "client/cli/global_options.h"
 #include "client/cli/service_commands.h"
 
@@ -32,6 +33,7 @@ int main(int argc, char** argv) {
   AddSolveCommand(app, global, exit_code);
   AddAdviseCommand(app, global, exit_code);
   AddServiceCommands(app, global, exit_code);
+  AddFieldCommands(app, global, exit_code);
 
   try {
     app.parse(argc, argv);

@@ -1,0 +1,113 @@
+// `handclasp export`: the base frame of robot 2 in robot 1's frame (b1_T_b2
+// of a stored calibration) in a controller's convention, in the order and
+// units of its base-frame screen, so that it can be keyed in.
+#include <cmath>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "client/cli/field_commands.h"
+#include "client/cli/field_util.h"
+#include "client/cli/service_status.h"
+#include "client/cli/text_format.h"
+#include "core/conventions.h"
+
+namespace handclasp::cli {
+namespace {
+
+struct ExportFlags {
+  std::string cell, convention;
+  int64_t version = 0;
+  bool active = false;
+  CLI::Option* version_option = nullptr;
+};
+
+// Where the values go on the controller, in words.
+std::string ScreenName(Convention c) {
+  switch (c) {
+    case Convention::kAbb:
+      return "ABB work object / base frame: x y z (mm), q1 q2 q3 q4";
+    case Convention::kKuka:
+      return "KUKA BASE data: X Y Z (mm), A B C (deg)";
+    case Convention::kFanuc:
+      return "FANUC user frame: X Y Z (mm), W P R (deg)";
+    case Convention::kYaskawa:
+      return "Yaskawa user frame: X Y Z (mm), Rx Ry Rz (deg)";
+    case Convention::kZyz:
+      return "ZYZ Euler (paper): X Y Z (mm), phi theta psi (deg)";
+  }
+  return "";
+}
+
+int RunExport(const ExportFlags& f, const GlobalOptions& global) {
+  const bool by_version = f.version_option->count() > 0;
+  if (by_version == f.active) {
+    PrintError("export needs exactly one of --version N and --active");
+    return kExitInvalidArgument;
+  }
+  auto convention = ParseConvention(f.convention);
+  if (!convention.ok()) {
+    PrintError("--convention: " + convention.status().message());
+    return kExitInvalidArgument;
+  }
+  const std::string name =
+      field::CalibrationName(f.cell, by_version ? std::to_string(f.version) : "active");
+  client::Client client(field::Connection(global));
+  auto calibration = client.GetCalibration(name);
+  if (!calibration.ok()) return ReportGrpcError("export " + name, calibration.status(), global);
+  const auto& m = calibration->b1_r_b2().matrix_row_major();
+  if (m.size() != 9) {
+    PrintError(calibration->name() + " has no rotation matrix (" + std::to_string(m.size()) +
+               " entries)");
+    return kExitOther;
+  }
+  Pose pose;
+  for (int i = 0; i < 3; ++i) {
+    for (int k = 0; k < 3; ++k) pose.rotation(i, k) = m[3 * i + k];
+  }
+  const auto& t = calibration->b1_t_b2_mm();
+  pose.position_mm = Eigen::Vector3d(t.x(), t.y(), t.z());
+  const std::vector<double> values = ControllerFromPose(*convention, pose);
+  const std::vector<std::string> names = ConventionValueNames(*convention);
+
+  nlohmann::json json = {{"convention", std::string(ConventionName(*convention))},
+                         {"values", values},
+                         {"names", names},
+                         {"version", calibration->version()},
+                         {"name", calibration->name()},
+                         {"state", StateName(calibration->state())},
+                         {"frame", "robot 2 base in robot 1 base (b1_T_b2)"}};
+  std::vector<std::vector<std::string>> rows;
+  for (size_t i = 0; i < values.size(); ++i) {
+    // mm to 3 decimals, degrees to 4, quaternion components to 6.
+    const int decimals = i < 3 ? 3 : (*convention == Convention::kAbb ? 6 : 4);
+    const std::string unit = i < 3 ? "mm" : (*convention == Convention::kAbb ? "" : "deg");
+    rows.push_back({names[i], Fixed(values[i], decimals), unit});
+  }
+  const std::string table = calibration->name() + " (" + StateName(calibration->state()) +
+                            "): robot 2's base frame in robot 1's frame\n" +
+                            ScreenName(*convention) + "\n\n" +
+                            FormatTable({"field", "value", "unit"}, rows, {false, true, false});
+  return field::Emit(global, json, table);
+}
+
+}  // namespace
+
+void AddExportCommand(CLI::App& app, GlobalOptions& global, int& exit_code) {
+  auto f = std::make_shared<ExportFlags>();
+  CLI::App* command = NewCommand(
+      app, "export",
+      "Print robot 2's base frame in robot 1's frame (a stored calibration) in a controller's "
+      "convention, in the order and units of its base-frame screen, to key it in.");
+  command->add_option("--cell", f->cell, "cell id")->required();
+  f->version_option = command->add_option("--version", f->version, "version number 1, 2, ...");
+  command->add_flag("--active", f->active, "the active calibration");
+  command
+      ->add_option("--convention", f->convention,
+                   "abb (x y z q1..q4), kuka (X Y Z A B C), fanuc (X Y Z W P R), "
+                   "yaskawa (X Y Z Rx Ry Rz) or zyz (X Y Z phi theta psi)")
+      ->required();
+  command->callback([f, &global, &exit_code] { exit_code = RunExport(*f, global); });
+}
+
+}  // namespace handclasp::cli

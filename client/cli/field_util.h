@@ -1,0 +1,74 @@
+// Small helpers of the field-workflow commands (export, recalibrate, pose
+// input; field_commands.h). They mirror helpers private to
+// service_commands.cc so that those files stay untouched; once both land they
+// can share one header.
+#pragma once
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdlib>
+#include <iostream>
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "client/cli/commands.h"
+#include "client/cli/exit_codes.h"
+#include "client/cli/global_options.h"
+#include "client/cli/service_json.h"
+#include "client/lib/client.h"
+
+namespace handclasp::cli::field {
+
+// $HANDCLASP_ACTOR, else $USER, else "".
+inline std::string Actor() {
+  for (const char* var : {"HANDCLASP_ACTOR", "USER"}) {
+    const char* value = std::getenv(var);
+    if (value != nullptr && *value != '\0') return value;
+  }
+  return {};
+}
+
+inline client::ConnectionOptions Connection(const GlobalOptions& global) {
+  client::ConnectionOptions options;
+  options.target = global.server;
+  options.timeout =
+      std::chrono::milliseconds(std::max<long long>(1, std::llround(global.timeout_s * 1000.0)));
+  options.actor = Actor();
+  return options;
+}
+
+inline bool StartsWith(const std::string& s, const std::string& prefix) {
+  return s.rfind(prefix, 0) == 0;
+}
+
+// "c1" or "cells/c1" -> "cells/c1".
+inline std::string CellName(const std::string& cell) {
+  return StartsWith(cell, "cells/") ? cell : "cells/" + cell;
+}
+
+// SID or "cells/c1/sessions/SID" -> "cells/c1/sessions/SID".
+inline std::string SessionName(const std::string& cell, const std::string& session) {
+  return StartsWith(session, "cells/") ? session : CellName(cell) + "/sessions/" + session;
+}
+
+inline std::string CalibrationName(const std::string& cell, const std::string& version) {
+  return CellName(cell) + "/calibrations/" + version;
+}
+
+// Prints JSON or the table; kExitOther when stdout cannot be written.
+inline int Emit(const GlobalOptions& global, const nlohmann::json& json, const std::string& table) {
+  if (global.json()) {
+    std::cout << Dump(json) << "\n";
+  } else {
+    std::cout << table;
+  }
+  std::cout.flush();
+  if (!std::cout) {
+    PrintError("cannot write the result to stdout");
+    return kExitOther;
+  }
+  return kExitOk;
+}
+
+}  // namespace handclasp::cli::field
