@@ -20,7 +20,7 @@ else()
 endif()
 # The field-workflow commands (export, ...; field_commands.h).
 if(TARGET handclasp_client)
-  target_sources(handclasp_cli_lib PRIVATE field_commands.cc export_command.cc)
+  target_sources(handclasp_cli_lib PRIVATE field_commands.cc export_command.cc pose_input.cc)
 else()
   target_sources(handclasp_cli_lib PRIVATE field_commands_stub.cc)
 endif()

@@ -21,6 +21,7 @@
 
 #include "client/cli/commands.h"
 #include "client/cli/exit_codes.h"
+#include "client/cli/field_commands.h"
 #include "client/cli/service_json.h"
 #include "client/cli/service_status.h"
 #include "client/io/points_csv.h"
@@ -457,21 +458,16 @@ void AddSessionCommands(CLI::App& app, GlobalOptions& global, int& exit_code) {
 
 struct PointFlags {
   std::string cell, session, point, p1, p2, request_id, file, reason, source;
+  PointPoseFlags poses;  // --pose1/--convention1/--tool1, ... (pose_input.h)
 };
 
 int RunPointAdd(const PointFlags& f, const GlobalOptions& global) {
   v1::AddPointsRequest request;
   request.set_parent(SessionName(f.cell, f.session));
   v1::Point* point = request.add_points();
-  if (!ParseXyz(f.p1, point->mutable_b1_p_mm())) {
-    PrintError("--p1 \"" + f.p1 +
-               "\": expected X,Y,Z in mm (three finite numbers, e.g. 812.5,-40,630)");
-    return kExitInvalidArgument;
-  }
-  if (!ParseXyz(f.p2, point->mutable_b2_p_mm())) {
-    PrintError("--p2 \"" + f.p2 +
-               "\": expected X,Y,Z in mm (three finite numbers, e.g. 812.5,-40,630)");
-    return kExitInvalidArgument;
+  if (int code = FillPointPositions(f.p1, f.p2, f.poses, request.parent(), global, point);
+      code != kExitOk) {
+    return code;
   }
   request.set_request_id(f.request_id.empty() ? client::Client::NewRequestId() : f.request_id);
   request.set_source(f.source);
@@ -490,11 +486,13 @@ int RunPointAdd(const PointFlags& f, const GlobalOptions& global) {
 }
 
 int RunPointImport(const PointFlags& f, const GlobalOptions& global) {
-  auto file = io::ReadPointsCsv(f.file);
-  if (!file.ok()) {
-    PrintError(file.status().message());
-    return ExitCodeFor(file.status().code());
+  PosePointsFile pose_file;  // p1_*/p2_* and/or pose columns (pose_input.h)
+  if (int code =
+          LoadImportFile(f.file, f.poses, SessionName(f.cell, f.session), global, &pose_file);
+      code != kExitOk) {
+    return code;
   }
+  const PosePointsFile* file = &pose_file;
   if (file->points.empty()) {
     PrintError(f.file + ": no points to import");
     return kExitInvalidArgument;
@@ -533,6 +531,7 @@ int RunPointImport(const PointFlags& f, const GlobalOptions& global) {
       point->mutable_b2_p_mm()->set_x(p.b2_p_mm.x());
       point->mutable_b2_p_mm()->set_y(p.b2_p_mm.y());
       point->mutable_b2_p_mm()->set_z(p.b2_p_mm.z());
+      SetImportPoses(*file, i, point);
     }
     auto added = client.AddPoints(request);
     if (!added.ok()) {
@@ -609,8 +608,10 @@ void AddPointCommands(CLI::App& app, GlobalOptions& global, int& exit_code) {
   CLI::App* add = NewCommand(*point, "add", "Add one handclasp point (exactly once).");
   add->add_option("--cell", f->cell, "cell id")->required();
   add->add_option("--session", f->session, "session id or name")->required();
-  add->add_option("--p1", f->p1, "tool tip in robot 1's base frame, X,Y,Z mm")->required();
-  add->add_option("--p2", f->p2, "the same position in robot 2's base frame, X,Y,Z mm")->required();
+  add->add_option("--p1", f->p1, "tool tip in robot 1's base frame, X,Y,Z mm (or --pose1)");
+  add->add_option("--p2", f->p2,
+                  "the same position in robot 2's base frame, X,Y,Z mm (or --pose2)");
+  AddPointPoseOptions(add, &f->poses);
   add->add_option("--request-id", f->request_id,
                   "idempotency key: a retry with the same id stores nothing new (default: random)");
   add->add_option("--source", f->source, "where the point comes from (default: peer address)");
@@ -622,8 +623,14 @@ void AddPointCommands(CLI::App& app, GlobalOptions& global, int& exit_code) {
       "points again stores nothing new.");
   import->add_option("--cell", f->cell, "cell id")->required();
   import->add_option("--session", f->session, "session id or name")->required();
-  import->add_option("file", f->file, "CSV with columns p1_x,p1_y,p1_z,p2_x,p2_y,p2_z (mm)")
+  import
+      ->add_option("file", f->file,
+                   "CSV with columns p1_x,p1_y,p1_z,p2_x,p2_y,p2_z (mm), or per robot k pose "
+                   "columns posek_x,posek_y,posek_z + posek_a,_b,_c (kuka) | posek_w,_p,_r "
+                   "(fanuc) | posek_rx,_ry,_rz (yaskawa) | posek_phi,_theta,_psi (zyz) | "
+                   "posek_q1.._q4 (abb), conventionk, optional toolk_x,_y,_z (pose_input.h)")
       ->required();
+  AddImportPoseOptions(import, &f->poses);
   import->add_option("--source", f->source, "where the points come from");
   import->callback([f, &global, &exit_code] { exit_code = RunPointImport(*f, global);
 });
