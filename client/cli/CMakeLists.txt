@@ -18,9 +18,10 @@ if(TARGET handclasp_client)
 else()
   target_sources(handclasp_cli_lib PRIVATE service_commands_stub.cc)
 endif()
-# The field-workflow commands (export, ...; field_commands.h).
+# The field-workflow commands (export, pose input, recalibrate; field_commands.h).
 if(TARGET handclasp_client)
-  target_sources(handclasp_cli_lib PRIVATE field_commands.cc export_command.cc pose_input.cc)
+  target_sources(handclasp_cli_lib PRIVATE field_commands.cc export_command.cc pose_input.cc
+    recalibrate_command.cc)
 else()
   target_sources(handclasp_cli_lib PRIVATE field_commands_stub.cc)
 endif()

@@ -5,6 +5,7 @@
 #include <sstream>
 
 #include "client/cli/field_util.h"
+#include "client/cli/point_pose_input.h"
 #include "client/cli/service_status.h"
 #include "client/cli/text_format.h"
 
@@ -113,6 +114,7 @@ void AddPointConvertCommand(CLI::App& point, GlobalOptions& global, int& exit_co
 
 void AddFieldCommands(CLI::App& app, GlobalOptions& global, int& exit_code) {
   AddExportCommand(app, global, exit_code);
+  AddRecalibrateCommand(app, global, exit_code);
   try {
     AddPointConvertCommand(*app.get_subcommand("point"), global, exit_code);
   } catch (const CLI::OptionNotFound&) {

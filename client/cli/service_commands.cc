@@ -21,7 +21,7 @@
 
 #include "client/cli/commands.h"
 #include "client/cli/exit_codes.h"
-#include "client/cli/field_commands.h"
+#include "client/cli/point_pose_input.h"
 #include "client/cli/service_json.h"
 #include "client/cli/service_status.h"
 #include "client/io/points_csv.h"

@@ -9,6 +9,7 @@
 #include <unistd.h>
 
 #include <Eigen/Core>
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
@@ -476,6 +477,192 @@ TEST_F(FieldE2e, PointImportWithPoseColumnsGivesTheSameCalibration) {
                 .exit_code,
             2);
   EXPECT_EQ(Json({"point", "list", "--cell", "c1", "--session", fanuc_sid})["points"].size(), 1u);
+}
+
+// ---------------------------------------------------------------------------
+// recalibrate
+
+// The example file with every robot-1 coordinate shifted by `shift` mm: the
+// solve's translation moves by `shift`, the rotation and residuals stay.
+std::string ShiftedExample(const std::string& path, const Eigen::Vector3d& shift) {
+  std::ifstream in(kExample);
+  std::ofstream out(path);
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.empty() || line[0] == '#' || line.rfind("point", 0) == 0) {
+      out << line << "\n";
+      continue;
+    }
+    std::vector<std::string> fields;
+    std::stringstream s(line);
+    std::string field;
+    while (std::getline(s, field, ',')) fields.push_back(field);
+    for (int a = 0; a < 3; ++a) {
+      char text[40];
+      std::snprintf(text, sizeof(text), "%.17g", std::stod(fields[1 + a]) + shift[a]);
+      fields[1 + a] = text;
+    }
+    for (size_t i = 0; i < fields.size(); ++i) out << (i > 0 ? "," : "") << fields[i];
+    out << "\n";
+  }
+  return path;
+}
+
+int Lines(const std::string& text, const std::string& needle) {
+  int count = 0;
+  std::stringstream s(text);
+  std::string line;
+  while (std::getline(s, line)) count += line.find(needle) != std::string::npos ? 1 : 0;
+  return count;
+}
+
+const json* LimitOf(const json& report, const std::string& flag) {
+  for (const auto& l : report["limits"]) {
+    if (l["flag"] == flag) return &l;
+  }
+  return nullptr;
+}
+
+TEST_F(FieldE2e, RecalibrateActivatesWithinLimitsAndKeepsCandidateOtherwise) {
+  const std::string sid = CellWithSession();
+  Json({"point", "import", "--cell", "c1", "--session", sid, kExample});
+
+  // The cell's first calibration: the drift limits are not applicable.
+  const std::vector<std::string> limits = {"--max-rms-mm",   "2", "--max-ci-mm",     "5",
+                                           "--max-drift-mm", "1", "--max-drift-deg", "0.1"};
+  std::vector<std::string> args = {"recalibrate", "--cell", "c1", "--session", sid, "--activate"};
+  args.insert(args.end(), limits.begin(), limits.end());
+  RunResult r = Cli(args);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  json first = json::parse(r.out);
+  EXPECT_EQ(first["verdict"], "ACTIVATED");
+  EXPECT_EQ(first["version"], 1);
+  EXPECT_EQ(first["state"], "ACTIVE");
+  EXPECT_TRUE(first["active_before"].is_null());
+  ASSERT_NE(LimitOf(first, "--max-drift-mm"), nullptr);
+  EXPECT_TRUE((*LimitOf(first, "--max-drift-mm"))["value"].is_null());
+  EXPECT_TRUE((*LimitOf(first, "--max-drift-mm"))["ok"].get<bool>());
+  EXPECT_EQ(Json({"show", "--cell", "c1", "--active"})["version"], 1);
+
+  // Re-solving the same points: every limit holds, --activate -> version 2 active.
+  r = Cli(args);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  json second = json::parse(r.out);
+  EXPECT_EQ(second["verdict"], "ACTIVATED");
+  EXPECT_EQ(second["version"], 2);
+  EXPECT_EQ(second["active_before"], 1);
+  EXPECT_EQ(second["failed"].size(), 0u);
+  ASSERT_EQ(second["limits"].size(), 4u);
+  for (const auto& l : second["limits"]) {
+    EXPECT_TRUE(l["ok"].get<bool>()) << l.dump();
+    EXPECT_TRUE(l["value"].is_number()) << l.dump();
+    EXPECT_TRUE(l["threshold"].is_number()) << l.dump();
+  }
+  const double rms = (*LimitOf(second, "--max-rms-mm"))["value"].get<double>();
+  EXPECT_NEAR(rms, second["rms_mm"].get<double>(), 0);
+  EXPECT_NEAR((*LimitOf(second, "--max-drift-mm"))["value"].get<double>(), 0, 1e-6);
+  const json active = Json({"show", "--cell", "c1", "--active"});
+  EXPECT_EQ(active["version"], 2);
+  EXPECT_EQ(active["state"], "ACTIVE");
+  EXPECT_NEAR(active["rms_residual_mm"].get<double>(), rms, 1e-12);
+
+  // Within limits without --activate: exit 0, stays CANDIDATE.
+  args.erase(std::find(args.begin(), args.end(), "--activate"));
+  r = Cli(args);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(json::parse(r.out)["verdict"], "WITHIN_LIMITS");
+  EXPECT_EQ(Json({"show", "--cell", "c1", "--version", "3"})["state"], "CANDIDATE");
+  EXPECT_EQ(Json({"show", "--cell", "c1", "--active"})["version"], 2);
+
+  // The rms limit fails, but by less than 2x: exit 10, CANDIDATE, not activated.
+  const double tight = rms / 1.5;
+  char tight_text[32];
+  std::snprintf(tight_text, sizeof(tight_text), "%.6f", tight);
+  r = Cli({"recalibrate", "--cell", "c1", "--session", sid, "--activate", "--max-rms-mm",
+           tight_text, "--max-drift-mm", "1"});
+  EXPECT_EQ(r.exit_code, 10) << r.err;
+  json failed = json::parse(r.out);
+  EXPECT_EQ(failed["verdict"], "CANDIDATE");
+  EXPECT_EQ(failed["version"], 4);
+  EXPECT_EQ(failed["state"], "CANDIDATE");
+  EXPECT_FALSE(failed["activated"].get<bool>());
+  EXPECT_EQ(failed["failed"], json::array({"--max-rms-mm"}));
+  const json* rms_limit = LimitOf(failed, "--max-rms-mm");
+  ASSERT_NE(rms_limit, nullptr);
+  EXPECT_FALSE((*rms_limit)["ok"].get<bool>());
+  EXPECT_FALSE((*rms_limit)["exceeded_2x"].get<bool>());
+  EXPECT_NEAR((*rms_limit)["threshold"].get<double>(), std::stod(tight_text), 1e-12);
+  EXPECT_TRUE((*LimitOf(failed, "--max-drift-mm"))["ok"].get<bool>());
+  EXPECT_EQ(Lines(r.err, "limit failed"), 1) << r.err;
+  EXPECT_NE(r.err.find("--max-rms-mm"), std::string::npos) << r.err;
+  EXPECT_EQ(Json({"show", "--cell", "c1", "--version", "4"})["state"], "CANDIDATE");
+  EXPECT_EQ(Json({"show", "--cell", "c1", "--active"})["version"], 2);
+
+  // The table form: exit 10 as well, the failed limit marked.
+  r = Cli({"recalibrate", "--cell", "c1", "--session", sid, "--max-rms-mm", tight_text}, "table");
+  EXPECT_EQ(r.exit_code, 10) << r.err;
+  EXPECT_NE(r.out.find("FAILED"), std::string::npos) << r.out;
+}
+
+TEST_F(FieldE2e, RecalibrateRejectsWhenALimitIsExceededMoreThanTwice) {
+  const std::string sid = CellWithSession();
+  Json({"point", "import", "--cell", "c1", "--session", sid, kExample});
+  Json({"solve", "--cell", "c1", "--session", sid, "--method", "optimal"});
+  Json({"activate", "--cell", "c1", "--version", "1", "--reason", "baseline"});
+
+  // After a "crash": robot 2's base moved 10 mm along x of robot 1.
+  const std::string moved_sid = Json({"session", "open", "--cell", "c1"}).value("session", "");
+  const std::string moved = ShiftedExample(dir_ + "/moved.csv", Eigen::Vector3d(10, 0, 0));
+  Json({"point", "import", "--cell", "c1", "--session", moved_sid, moved});
+
+  // 10 mm > 2 x 4 mm: REJECTED; 10 mm in (5, 10] would only fail.
+  RunResult r = Cli({"recalibrate", "--cell", "c1", "--session", moved_sid, "--activate",
+                     "--max-drift-mm", "4", "--max-drift-deg", "0.01", "--max-rms-mm", "0.5"});
+  EXPECT_EQ(r.exit_code, 10) << r.err;
+  json report = json::parse(r.out);
+  EXPECT_EQ(report["verdict"], "REJECTED");
+  EXPECT_EQ(report["state"], "REJECTED");
+  EXPECT_EQ(report["version"], 2);
+  const json* drift = LimitOf(report, "--max-drift-mm");
+  ASSERT_NE(drift, nullptr);
+  EXPECT_NEAR((*drift)["value"].get<double>(), 10, 1e-6);
+  EXPECT_EQ((*drift)["threshold"], 4.0);
+  EXPECT_TRUE((*drift)["exceeded_2x"].get<bool>());
+  EXPECT_TRUE((*LimitOf(report, "--max-drift-deg"))["ok"].get<bool>());
+  // rms ~1.02 mm > 2 x 0.5 mm too: two failed limits, one line each.
+  EXPECT_EQ(report["failed"], json::array({"--max-rms-mm", "--max-drift-mm"}));
+  EXPECT_EQ(Lines(r.err, "limit failed"), 2) << r.err;
+
+  const json stored = Json({"show", "--cell", "c1", "--version", "2"});
+  EXPECT_EQ(stored["state"], "REJECTED");
+  const std::string reason = stored["rejection"]["reason"];
+  EXPECT_NE(reason.find("--max-drift-mm"), std::string::npos) << reason;
+  EXPECT_NE(reason.find("--max-rms-mm"), std::string::npos) << reason;
+  EXPECT_EQ(stored["rejection"]["actor"], "field-e2e");
+  EXPECT_EQ(Json({"show", "--cell", "c1", "--active"})["version"], 1);
+
+  // Exceeded by less than 2x (10 mm against 6 mm): only CANDIDATE.
+  r = Cli(
+      {"recalibrate", "--cell", "c1", "--session", moved_sid, "--activate", "--max-drift-mm", "6"});
+  EXPECT_EQ(r.exit_code, 10) << r.err;
+  EXPECT_EQ(json::parse(r.out)["verdict"], "CANDIDATE");
+  EXPECT_EQ(Json({"show", "--cell", "c1", "--version", "3"})["state"], "CANDIDATE");
+  EXPECT_EQ(Json({"show", "--cell", "c1", "--active"})["version"], 1);
+}
+
+TEST_F(FieldE2e, RecalibrateErrorsUseTheCommonExitStatuses) {
+  const std::string sid = CellWithSession();
+  // Bad limits: exit 2, nothing solved.
+  EXPECT_EQ(Cli({"recalibrate", "--cell", "c1", "--session", sid, "--max-rms-mm", "-1"}).exit_code,
+            2);
+  EXPECT_EQ(Cli({"recalibrate", "--cell", "c1", "--session", sid, "--max-rms-mm", "nan"}).exit_code,
+            2);
+  EXPECT_EQ(Cli({"recalibrate", "--cell", "c1", "--session", sid, "--method", "x"}).exit_code, 2);
+  // An empty session cannot be solved: FAILED_PRECONDITION, exit 3.
+  EXPECT_EQ(Cli({"recalibrate", "--cell", "c1", "--session", sid, "--max-rms-mm", "1"}).exit_code,
+            3);
+  EXPECT_EQ(Cli({"recalibrate", "--cell", "nope", "--session", "1"}).exit_code, 4);
+  EXPECT_EQ(Json({"history", "--cell", "c1"})["calibrations"].size(), 0u);
 }
 
 }  // namespace
