@@ -108,7 +108,7 @@ void AddPointConvertCommand(CLI::App& point, GlobalOptions& global, int& exit_co
       point, "convert",
       "Offline: the handclasp point (flange position + R * tool) of controller poses, as "
       "`point add --pose1 ...` would send it. No server.");
-  AddPointPoseOptions(convert, &f->poses);
+  AddPointPoseOptions(convert, &f->poses, "0");
   convert->callback([f, &global, &exit_code] { exit_code = RunPointConvert(*f, global); });
 }
 

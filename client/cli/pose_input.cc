@@ -56,7 +56,8 @@ const char* const kAxes[3] = {"x", "y", "z"};
 
 }  // namespace
 
-void AddPointPoseOptions(CLI::App* command, PointPoseFlags* flags) {
+void AddPointPoseOptions(CLI::App* command, PointPoseFlags* flags,
+                         const std::string& tool_default) {
   for (int k = 0; k < 2; ++k) {
     const std::string n = std::to_string(k + 1);
     command->add_option("--pose" + n, flags->robot[k].pose,
@@ -67,7 +68,7 @@ void AddPointPoseOptions(CLI::App* command, PointPoseFlags* flags) {
                         "convention of --pose" + n + ": abb|kuka|fanuc|yaskawa|zyz");
     command->add_option("--tool" + n, flags->robot[k].tool,
                         "tool-tip offset of robot " + n +
-                            " in its flange frame, DX,DY,DZ mm (default: the session's)");
+                            " in its flange frame, DX,DY,DZ mm (default: " + tool_default + ")");
   }
 }
 

@@ -59,7 +59,9 @@ struct PointPoseFlags {
 };
 
 // Adds --pose1/--convention1/--tool1 and --pose2/--convention2/--tool2.
-void AddPointPoseOptions(CLI::App* command, PointPoseFlags* flags);
+// `tool_default` ends the --toolk help, e.g. "the session's".
+void AddPointPoseOptions(CLI::App* command, PointPoseFlags* flags,
+                         const std::string& tool_default = "the session's");
 // Adds only --convention1/2 and --tool1/2 (file-wide defaults of an import).
 void AddImportPoseOptions(CLI::App* command, PointPoseFlags* flags);
 
