@@ -21,3 +21,11 @@ gtest_discover_tests(cli_handclasp_test TEST_PREFIX "cli.")
 add_executable(make_example_points make_example_points.cc)
 target_link_libraries(make_example_points PRIVATE Eigen3::Eigen)
 handclasp_warnings(make_example_points)
+
+# Controller-pose input of point add / import (client/cli/pose_input.h), in process.
+if(TARGET handclasp_client)
+  add_executable(cli_pose_input_test pose_input_test.cc)
+  target_link_libraries(cli_pose_input_test PRIVATE handclasp_cli_lib GTest::gtest_main)
+  handclasp_warnings(cli_pose_input_test)
+  gtest_discover_tests(cli_pose_input_test TEST_PREFIX "cli.")
+endif()
