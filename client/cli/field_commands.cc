@@ -1,5 +1,6 @@
 #include "client/cli/field_commands.h"
 
+#include <cstdio>
 #include <fstream>
 #include <memory>
 #include <sstream>
@@ -209,6 +210,26 @@ int LoadImportFile(const std::string& path, const PointPoseFlags& defaults,
   }
   *out = std::move(*file);
   return kExitOk;
+}
+
+std::string PoseHashText(const PosePointsFile& file) {
+  std::string text;
+  for (int k = 0; k < 2; ++k) {
+    for (size_t row = 0; row < file.pose[k].size(); ++row) {
+      if (!file.pose[k][row]) continue;
+      const Pose& p = *file.pose[k][row];
+      char line[512];
+      std::snprintf(line, sizeof(line),
+                    "pose%d %zu %.17g,%.17g,%.17g %.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,"
+                    "%.17g\n",
+                    k + 1, row, p.position_mm.x(), p.position_mm.y(), p.position_mm.z(),
+                    p.rotation(0, 0), p.rotation(0, 1), p.rotation(0, 2), p.rotation(1, 0),
+                    p.rotation(1, 1), p.rotation(1, 2), p.rotation(2, 0), p.rotation(2, 1),
+                    p.rotation(2, 2));
+      text += line;
+    }
+  }
+  return text;
 }
 
 void SetImportPoses(const PosePointsFile& file, size_t row, v1::Point* point) {

@@ -26,6 +26,10 @@ int FillPointPositions(const std::string& p1, const std::string& p2, const Point
 int LoadImportFile(const std::string& path, const PointPoseFlags& defaults,
                    const std::string& session_name, const GlobalOptions& global,
                    PosePointsFile* out);
+// The raw flange poses of the file as text for the import's content-derived
+// request id ("" when the file has none), so that a corrected pose is a new
+// import even where the tip point did not change.
+std::string PoseHashText(const PosePointsFile& file);
 // Sets robot1_pose / robot2_pose of `point` from row `row` when given.
 void SetImportPoses(const PosePointsFile& file, size_t row, v1::Point* point);
 

@@ -506,6 +506,7 @@ int RunPointImport(const PointFlags& f, const GlobalOptions& global) {
                   p.b1_p_mm.y(), p.b1_p_mm.z(), p.b2_p_mm.x(), p.b2_p_mm.y(), p.b2_p_mm.z());
     content += line;
   }
+  content += PoseHashText(*file);  // "" for a file without poses
   const std::string base_id = "import-" + ContentHash(content);
   constexpr size_t kBatch = 1000;
   const size_t batches = (file->points.size() + kBatch - 1) / kBatch;

@@ -477,6 +477,23 @@ TEST_F(FieldE2e, PointImportWithPoseColumnsGivesTheSameCalibration) {
                 .exit_code,
             2);
   EXPECT_EQ(Json({"point", "list", "--cell", "c1", "--session", fanuc_sid})["points"].size(), 1u);
+
+  // The same pose file again is a replay; with the orientation corrected (the
+  // tip unchanged, no tool) it is a new import that stores the new pose.
+  const std::string zero_tool =
+      WriteFile("zero.csv",
+                "pose1_x,pose1_y,pose1_z,pose1_w,pose1_p,pose1_r,p2_x,p2_y,p2_z\n"
+                "100,200,300,0,0,90,1,2,3\n");
+  const std::vector<std::string> import_zero = {"point",     "import",  "--cell",  "c1",
+                                                "--session", fanuc_sid, zero_tool, "--convention1",
+                                                "fanuc",     "--tool1", "0,0,0"};
+  EXPECT_EQ(Json(import_zero)["new_points"], 1);
+  EXPECT_EQ(Json(import_zero)["replayed"], true);
+  WriteFile("zero.csv",
+            "pose1_x,pose1_y,pose1_z,pose1_w,pose1_p,pose1_r,p2_x,p2_y,p2_z\n"
+            "100,200,300,0,0,-90,1,2,3\n");
+  EXPECT_EQ(Json(import_zero)["new_points"], 1);
+  EXPECT_EQ(Json({"point", "list", "--cell", "c1", "--session", fanuc_sid})["points"].size(), 3u);
 }
 
 // ---------------------------------------------------------------------------
