@@ -18,6 +18,13 @@ if(TARGET handclasp_client)
 else()
   target_sources(handclasp_cli_lib PRIVATE service_commands_stub.cc)
 endif()
+# The field-workflow commands (export, pose input, recalibrate; field_commands.h).
+if(TARGET handclasp_client)
+  target_sources(handclasp_cli_lib PRIVATE field_commands.cc export_command.cc pose_input.cc
+    recalibrate_command.cc)
+else()
+  target_sources(handclasp_cli_lib PRIVATE field_commands_stub.cc)
+endif()
 
 add_executable(handclasp main.cc)
 target_link_libraries(handclasp PRIVATE handclasp_cli_lib)
