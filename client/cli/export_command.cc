@@ -7,8 +7,8 @@
 #include <vector>
 
 #include "client/cli/field_commands.h"
-#include "client/cli/field_util.h"
 #include "client/cli/service_status.h"
+#include "client/cli/service_util.h"
 #include "client/cli/text_format.h"
 #include "core/conventions.h"
 
@@ -51,8 +51,8 @@ int RunExport(const ExportFlags& f, const GlobalOptions& global) {
     return kExitInvalidArgument;
   }
   const std::string name =
-      field::CalibrationName(f.cell, by_version ? std::to_string(f.version) : "active");
-  client::Client client(field::Connection(global));
+      CalibrationName(f.cell, by_version ? std::to_string(f.version) : "active");
+  client::Client client(Connection(global));
   auto calibration = client.GetCalibration(name);
   if (!calibration.ok()) return ReportGrpcError("export " + name, calibration.status(), global);
   const auto& m = calibration->b1_r_b2().matrix_row_major();
@@ -88,7 +88,7 @@ int RunExport(const ExportFlags& f, const GlobalOptions& global) {
                             "): robot 2's base frame in robot 1's frame\n" +
                             ScreenName(*convention) + "\n\n" +
                             FormatTable({"field", "value", "unit"}, rows, {false, true, false});
-  return field::Emit(global, json, table);
+  return Emit(global, json, table);
 }
 
 }  // namespace

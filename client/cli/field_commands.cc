@@ -5,9 +5,9 @@
 #include <memory>
 #include <sstream>
 
-#include "client/cli/field_util.h"
 #include "client/cli/point_pose_input.h"
 #include "client/cli/service_status.h"
+#include "client/cli/service_util.h"
 #include "client/cli/text_format.h"
 
 namespace handclasp::cli {
@@ -16,7 +16,7 @@ namespace {
 // The session's tool offsets (robot 1, robot 2); exit status on failure.
 int SessionTools(const std::string& session_name, const GlobalOptions& global,
                  Eigen::Vector3d tools[2]) {
-  client::Client client(field::Connection(global));
+  client::Client client(Connection(global));
   auto session = client.GetSession(session_name);
   if (!session.ok()) {
     return ReportGrpcError("session get " + session_name + " (for its tool offsets)",
@@ -95,10 +95,9 @@ int RunPointConvert(const ConvertFlags& f, const GlobalOptions& global) {
     PrintError("point convert needs --pose1 (with --convention1) and/or --pose2");
     return kExitInvalidArgument;
   }
-  return field::Emit(
-      global, json,
-      FormatTable({"", "flange x, y, z (mm)", "tool (mm)", "handclasp point x, y, z (mm)"}, rows,
-                  {false, true, true, true}));
+  return Emit(global, json,
+              FormatTable({"", "flange x, y, z (mm)", "tool (mm)", "handclasp point x, y, z (mm)"},
+                          rows, {false, true, true, true}));
 }
 
 }  // namespace

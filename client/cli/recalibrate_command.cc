@@ -30,8 +30,8 @@
 #include <vector>
 
 #include "client/cli/field_commands.h"
-#include "client/cli/field_util.h"
 #include "client/cli/service_status.h"
+#include "client/cli/service_util.h"
 #include "client/cli/text_format.h"
 
 namespace handclasp::cli {
@@ -99,11 +99,11 @@ int RunRecalibrate(const RecalibrateFlags& f, const GlobalOptions& global) {
     return kExitInvalidArgument;
   }
 
-  client::Client client(field::Connection(global));
-  const std::string session = field::SessionName(f.cell, f.session);
-  const std::string cell = field::StartsWith(session, "cells/")
+  client::Client client(Connection(global));
+  const std::string session = SessionName(f.cell, f.session);
+  const std::string cell = StartsWith(session, "cells/")
                                ? session.substr(0, session.find("/sessions/"))
-                               : field::CellName(f.cell);
+                               : CellName(f.cell);
 
   // 1. The active calibration (none is fine: a cell's first calibration).
   std::optional<v1::Calibration> active;
@@ -261,7 +261,7 @@ int RunRecalibrate(const RecalibrateFlags& f, const GlobalOptions& global) {
   } else {
     table += "no limits given\n";
   }
-  if (int code = field::Emit(global, json, table); code != kExitOk) return code;
+  if (int code = Emit(global, json, table); code != kExitOk) return code;
   return exit_code;
 }
 

@@ -24,6 +24,7 @@
 #include "client/cli/point_pose_input.h"
 #include "client/cli/service_json.h"
 #include "client/cli/service_status.h"
+#include "client/cli/service_util.h"
 #include "client/io/points_csv.h"
 #include "client/lib/client.h"
 
@@ -117,54 +118,6 @@ namespace {
 
 // ---------------------------------------------------------------------------
 // Helpers.
-
-std::string Actor() {
-  for (const char* var : {"HANDCLASP_ACTOR", "USER"}) {
-    const char* value = std::getenv(var);
-    if (value != nullptr && *value != '\0') return value;
-  }
-  return {};
-}
-
-client::ConnectionOptions Connection(const GlobalOptions& global) {
-  client::ConnectionOptions options;
-  options.target = global.server;
-  options.timeout =
-      std::chrono::milliseconds(std::max<long long>(1, std::llround(global.timeout_s * 1000.0)));
-  options.actor = Actor();
-  return options;
-}
-
-bool StartsWith(const std::string& s, const std::string& prefix) { return s.rfind(prefix, 0) == 0; }
-
-// "c1" or "cells/c1" -> "cells/c1".
-std::string CellName(const std::string& cell) {
-  return StartsWith(cell, "cells/") ? cell : "cells/" + cell;
-}
-
-// SID or "cells/c1/sessions/SID" -> "cells/c1/sessions/SID".
-std::string SessionName(const std::string& cell, const std::string& session) {
-  return StartsWith(session, "cells/") ? session : CellName(cell) + "/sessions/" + session;
-}
-
-std::string CalibrationName(const std::string& cell, const std::string& version) {
-  return CellName(cell) + "/calibrations/" + version;
-}
-
-// Prints JSON or the table; an error when stdout cannot be written.
-int Emit(const GlobalOptions& global, const nlohmann::json& json, const std::string& table) {
-  if (global.json()) {
-    std::cout << Dump(json) << "\n";
-  } else {
-    std::cout << table;
-  }
-  std::cout.flush();
-  if (!std::cout) {
-    PrintError("cannot write the result to stdout");
-    return kExitOther;
-  }
-  return kExitOk;
-}
 
 // "X,Y,Z" (mm) -> vector; false when not three finite numbers.
 bool ParseXyz(const std::string& text, v1::Vector3* out) {

@@ -1,7 +1,5 @@
-// Small helpers of the field-workflow commands (export, recalibrate, pose
-// input; field_commands.h). They mirror helpers private to
-// service_commands.cc so that those files stay untouched; once both land they
-// can share one header.
+// Helpers shared by the commands that talk to handclaspd (service_commands.cc
+// and the field workflows: export, recalibrate, pose input).
 #pragma once
 
 #include <algorithm>
@@ -18,7 +16,7 @@
 #include "client/cli/service_json.h"
 #include "client/lib/client.h"
 
-namespace handclasp::cli::field {
+namespace handclasp::cli {
 
 // $HANDCLASP_ACTOR, else $USER, else "".
 inline std::string Actor() {
@@ -71,4 +69,4 @@ inline int Emit(const GlobalOptions& global, const nlohmann::json& json, const s
   return kExitOk;
 }
 
-}  // namespace handclasp::cli::field
+}  // namespace handclasp::cli
