@@ -4,6 +4,7 @@ find_package(OpenSSL REQUIRED)
 
 add_library(handclasp_server
   names.cc
+  auth.cc
   sha256.cc
   compare.cc
   status_map.cc
