@@ -1,6 +1,13 @@
 // handclaspd: the handclasp gRPC service.
 //
 //   handclaspd --listen 127.0.0.1:50051 --db ./var/handclasp.db [--log-level info]
+//              [--tls-cert FILE --tls-key FILE [--tls-client-ca FILE]]
+//              [--allow-insecure]
+//
+// Security: --tls-cert/--tls-key serve TLS; --tls-client-ca also requires and
+// verifies a client certificate (mutual TLS). Without TLS only a loopback
+// address may be bound, unless --allow-insecure is given (logged as a
+// warning); the refusal happens before anything is bound (exit 2).
 //
 // Prints "listening on HOST:PORT" on stdout once it serves (with the port the
 // OS chose for --listen HOST:0). Logs go to stderr. SIGTERM / SIGINT: health
@@ -17,11 +24,14 @@
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <iostream>
 #include <memory>
+#include <sstream>
 #include <string>
 
 #include "db/store.h"
+#include "server/auth.h"
 #include "server/service.h"
 
 namespace {
@@ -31,6 +41,15 @@ constexpr const char* kServiceName = "handclasp.v1.HandclaspService";
 std::string HostOf(const std::string& address) {
   const size_t colon = address.rfind(':');
   return colon == std::string::npos ? address : address.substr(0, colon);
+}
+
+bool ReadWholeFile(const std::string& path, std::string* out) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return false;
+  std::stringstream ss;
+  ss << in.rdbuf();
+  *out = ss.str();
+  return true;
 }
 
 }  // namespace
@@ -51,12 +70,62 @@ int main(int argc, char** argv) {
   app.add_option("--shutdown-grace", grace_s, "seconds in-flight calls get on SIGTERM")
       ->capture_default_str()
       ->check(CLI::Range(0.0, 600.0));
+  std::string tls_cert, tls_key, tls_client_ca;
+  bool allow_insecure = false;
+  auto* cert_opt =
+      app.add_option("--tls-cert", tls_cert, "PEM server certificate (chain): serve TLS")
+          ->check(CLI::ExistingFile);
+  auto* key_opt = app.add_option("--tls-key", tls_key, "PEM private key of --tls-cert")
+                      ->check(CLI::ExistingFile);
+  cert_opt->needs(key_opt);
+  key_opt->needs(cert_opt);
+  app.add_option("--tls-client-ca", tls_client_ca,
+                 "PEM CA bundle: require and verify client certificates (mutual TLS)")
+      ->check(CLI::ExistingFile)
+      ->needs(cert_opt);
+  app.add_flag("--allow-insecure", allow_insecure,
+               "allow a non-loopback address without TLS (warned)");
   CLI11_PARSE(app, argc, argv);
 
   auto logger = spdlog::stderr_color_mt("handclaspd");
   spdlog::set_default_logger(logger);
   spdlog::set_level(spdlog::level::from_str(log_level));
   spdlog::flush_on(spdlog::level::info);
+
+  // Refuse an insecure non-loopback address before opening or binding anything.
+  const bool tls = !tls_cert.empty();
+  const bool loopback = handclasp::server::IsLoopbackAddress(listen);
+  if (!loopback && !tls) {
+    if (!allow_insecure) {
+      spdlog::critical(
+          "refusing to listen on {}: it is not a loopback address and TLS (--tls-cert/--tls-key) "
+          "is not configured; configure TLS, listen on 127.0.0.1, or pass --allow-insecure",
+          listen);
+      return 2;
+    }
+    spdlog::warn(
+        "--allow-insecure: listening on the non-loopback address {} without TLS; anyone on the "
+        "network can read and change calibrations",
+        listen);
+  }
+
+  std::shared_ptr<grpc::ServerCredentials> credentials = grpc::InsecureServerCredentials();
+  if (tls) {
+    grpc::SslServerCredentialsOptions ssl(
+        tls_client_ca.empty() ? GRPC_SSL_DONT_REQUEST_CLIENT_CERTIFICATE
+                              : GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY);
+    grpc::SslServerCredentialsOptions::PemKeyCertPair pair;
+    if (!ReadWholeFile(tls_key, &pair.private_key) || !ReadWholeFile(tls_cert, &pair.cert_chain) ||
+        (!tls_client_ca.empty() && !ReadWholeFile(tls_client_ca, &ssl.pem_root_certs))) {
+      spdlog::critical("cannot read the TLS files (--tls-cert, --tls-key, --tls-client-ca)");
+      return 2;
+    }
+    ssl.pem_key_cert_pairs.push_back(std::move(pair));
+    credentials = grpc::SslServerCredentials(ssl);
+    spdlog::info("TLS on{}", tls_client_ca.empty() ? "" : ", client certificates required (mTLS)");
+  } else {
+    spdlog::info("TLS off: plaintext{}", loopback ? " on loopback" : "");
+  }
 
   // Block the termination signals in every thread (gRPC's threads inherit
   // this mask); the main thread takes them synchronously with sigwait().
@@ -90,7 +159,7 @@ int main(int argc, char** argv) {
   // gRPC enables SO_REUSEPORT by default, which would let a second daemon
   // bind the same port silently; a busy port must be an error instead.
   builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
-  builder.AddListeningPort(listen, grpc::InsecureServerCredentials(), &selected_port);
+  builder.AddListeningPort(listen, credentials, &selected_port);
   builder.RegisterService(&service);
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
   if (server == nullptr || selected_port == 0) {

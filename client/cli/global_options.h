@@ -15,6 +15,8 @@ struct GlobalOptions {
   std::string server = DefaultServer();
   std::string format = "table";  // "table" | "json"
   double timeout_s = 10;         // deadline of each server call
+  // TLS (client/lib/credentials.h): CA to verify the server; client cert + key.
+  std::string ca, cert, key;
 
   bool json() const { return format == "json"; }
 
@@ -24,7 +26,8 @@ struct GlobalOptions {
   }
 };
 
-// Adds --server, --format and --timeout to `app` (the top-level app).
+// Adds --server, --format, --timeout, --ca, --cert and --key to
+// `app` (the top-level app).
 inline void AddGlobalOptions(CLI::App& app, GlobalOptions& options) {
   app.add_option("--server", options.server, "handclaspd address host:port (env HANDCLASP_SERVER)")
       ->capture_default_str();
@@ -34,6 +37,11 @@ inline void AddGlobalOptions(CLI::App& app, GlobalOptions& options) {
   app.add_option("--timeout", options.timeout_s, "deadline of each server call, seconds")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
+  app.add_option("--ca", options.ca, "PEM CA bundle to verify handclaspd's TLS certificate")
+      ->check(CLI::ExistingFile);
+  app.add_option("--cert", options.cert, "PEM client certificate (mutual TLS), with --key")
+      ->check(CLI::ExistingFile);
+  app.add_option("--key", options.key, "PEM private key of --cert")->check(CLI::ExistingFile);
 }
 
 }  // namespace handclasp::cli

@@ -131,6 +131,7 @@ client::ConnectionOptions Connection(const GlobalOptions& global) {
   options.timeout =
       std::chrono::milliseconds(std::max<long long>(1, std::llround(global.timeout_s * 1000.0)));
   options.actor = Actor();
+  options.tls = {global.ca, global.cert, global.key};
   return options;
 }
 
@@ -842,7 +843,14 @@ int RunWatch(const WatchFlags& f, const GlobalOptions& global) {
   sigaddset(&signals, SIGTERM);
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
 
-  auto channel = grpc::CreateChannel(global.server, grpc::InsecureChannelCredentials());
+  std::string tls_error;
+  auto credentials =
+      client::MakeChannelCredentials({global.ca, global.cert, global.key}, &tls_error);
+  if (credentials == nullptr) {
+    PrintError(tls_error);
+    return kExitInvalidArgument;
+  }
+  auto channel = grpc::CreateChannel(global.server, credentials);
   auto stub = v1::HandclaspService::NewStub(channel);
   grpc::ClientContext context;
   const std::string actor = Actor();

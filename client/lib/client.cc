@@ -45,8 +45,15 @@ grpc::Status CalibrationWatch::Finish() {
 // --- Client -------------------------------------------------------------------
 
 Client::Client(ConnectionOptions options) : options_(std::move(options)) {
-  auto credentials =
-      options_.credentials != nullptr ? options_.credentials : grpc::InsecureChannelCredentials();
+  auto credentials = options_.credentials;
+  if (credentials == nullptr) {
+    std::string error;
+    credentials = MakeChannelCredentials(options_.tls, &error);
+    if (credentials == nullptr) {
+      init_status_ = grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, error);
+      credentials = grpc::InsecureChannelCredentials();  // never used for a call
+    }
+  }
   channel_ = grpc::CreateChannel(options_.target, credentials);
   stub_ = v1::HandclaspService::NewStub(channel_);
 }
@@ -86,6 +93,7 @@ void Client::Prepare(grpc::ClientContext* context, Clock::time_point deadline) c
 
 template <typename Request, typename Response, typename Method>
 StatusOr<Response> Client::Call(const Request& request, bool idempotent, Method method) {
+  if (!init_status_.ok()) return init_status_;
   const auto deadline = Clock::now() + options_.timeout;
   const int attempts = idempotent ? std::max(1, options_.retry.max_attempts) : 1;
   auto backoff = options_.retry.initial_backoff;
@@ -223,6 +231,11 @@ std::unique_ptr<CalibrationWatch> Client::WatchCalibrations(
   if (timeout) watch->context_->set_deadline(Clock::now() + *timeout);
   if (!options_.actor.empty()) {
     watch->context_->AddMetadata("x-handclasp-actor", options_.actor);
+  }
+  if (!init_status_.ok()) {
+    watch->finished_ = true;
+    watch->final_status_ = init_status_;
+    return watch;
   }
   watch->reader_ = stub_->WatchCalibrations(watch->context_.get(), request);
   return watch;

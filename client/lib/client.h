@@ -21,6 +21,7 @@
 #include <string>
 #include <utility>
 
+#include "client/lib/credentials.h"
 #include "handclasp/v1/handclasp.grpc.pb.h"
 
 namespace handclasp::client {
@@ -70,7 +71,9 @@ struct ConnectionOptions {
   // Sent as metadata "x-handclasp-actor" (who is calling), if non-empty.
   std::string actor;
   RetryPolicy retry;
-  // Default: insecure (plain TCP), for loopback and tests.
+  // TLS / mutual TLS from PEM files; used when `credentials` is null.
+  TlsOptions tls;
+  // Default (null, no tls files): insecure (plain TCP), for loopback and tests.
   std::shared_ptr<grpc::ChannelCredentials> credentials;
 };
 
@@ -150,6 +153,8 @@ class Client {
   StatusOr<Response> Call(const Request& request, bool idempotent, Method method);
 
   ConnectionOptions options_;
+  // Not OK when the TLS files could not be read: every call returns it.
+  grpc::Status init_status_;
   std::shared_ptr<grpc::Channel> channel_;  // null when built from a stub
   std::shared_ptr<v1::HandclaspService::StubInterface> stub_;
 };

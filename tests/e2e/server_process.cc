@@ -66,6 +66,13 @@ bool ServerProcess::Start(std::string* error, const std::string& listen,
     if (fd >= 0) close(fd);
   }
   port_ = 0;
+  // The argument vector is built before fork (no allocation in the child).
+  std::vector<std::string> args = {HANDCLASPD_PATH, "--listen",    listen, "--db",
+                                   db_path_,        "--log-level", "info"};
+  args.insert(args.end(), extra_args_.begin(), extra_args_.end());
+  std::vector<char*> argv;
+  for (std::string& a : args) argv.push_back(a.data());
+  argv.push_back(nullptr);
   const pid_t pid = fork();
   if (pid < 0) {
     *error = "fork failed";
@@ -83,8 +90,7 @@ bool ServerProcess::Start(std::string* error, const std::string& listen,
     sigset_t none;
     sigemptyset(&none);
     sigprocmask(SIG_SETMASK, &none, nullptr);
-    execl(HANDCLASPD_PATH, HANDCLASPD_PATH, "--listen", listen.c_str(), "--db", db_path_.c_str(),
-          "--log-level", "info", static_cast<char*>(nullptr));
+    execv(HANDCLASPD_PATH, argv.data());
     _exit(127);
   }
   pid_ = pid;
@@ -115,7 +121,8 @@ bool ServerProcess::Start(std::string* error, const std::string& listen,
 }
 
 bool ServerProcess::WaitServing(std::chrono::milliseconds timeout) {
-  auto channel = grpc::CreateChannel(target(), grpc::InsecureChannelCredentials());
+  auto channel = grpc::CreateChannel(
+      target(), credentials_ != nullptr ? credentials_ : grpc::InsecureChannelCredentials());
   auto stub = grpc::health::v1::Health::NewStub(channel);
   const auto deadline = std::chrono::system_clock::now() + timeout;
   while (std::chrono::system_clock::now() < deadline) {
@@ -164,5 +171,6 @@ void ServerProcess::Kill9() {
 }
 
 std::string ServerProcess::stderr_text() const { return ReadFile(err_path_); }
+std::string ServerProcess::stdout_text() const { return ReadFile(out_path_); }
 
 }  // namespace handclasp::testing

@@ -7,7 +7,13 @@
 #include <sys/types.h>
 
 #include <chrono>
+#include <memory>
 #include <string>
+#include <vector>
+
+namespace grpc {
+class ChannelCredentials;
+}
 
 namespace handclasp::testing {
 
@@ -18,6 +24,14 @@ class ServerProcess {
   ~ServerProcess();
   ServerProcess(const ServerProcess&) = delete;
   ServerProcess& operator=(const ServerProcess&) = delete;
+
+  // Extra handclaspd flags for the next Start (e.g. --tls-cert F --tokens F).
+  void set_extra_args(std::vector<std::string> args) { extra_args_ = std::move(args); }
+  // Credentials WaitServing uses (default: plaintext).
+  void set_credentials(std::shared_ptr<grpc::ChannelCredentials> credentials) {
+    credentials_ = std::move(credentials);
+  }
+  std::string stdout_text() const;
 
   // Starts the server (listen = "127.0.0.1:0" by default) and waits up to
   // `timeout` for its "listening on" line. False with `error` on failure.
@@ -45,6 +59,8 @@ class ServerProcess {
   int port_ = 0;
   std::string out_path_;
   std::string err_path_;
+  std::vector<std::string> extra_args_;
+  std::shared_ptr<grpc::ChannelCredentials> credentials_;
 };
 
 // A fresh, empty folder under the system temp dir (removed by the caller).
