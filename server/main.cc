@@ -2,12 +2,14 @@
 //
 //   handclaspd --listen 127.0.0.1:50051 --db ./var/handclasp.db [--log-level info]
 //              [--tls-cert FILE --tls-key FILE [--tls-client-ca FILE]]
-//              [--allow-insecure]
+//              [--tokens FILE] [--allow-insecure]
+//   handclaspd hash-token < token.txt     (prints the SHA-256 for --tokens)
 //
 // Security: --tls-cert/--tls-key serve TLS; --tls-client-ca also requires and
-// verifies a client certificate (mutual TLS). Without TLS only a loopback
-// address may be bound, unless --allow-insecure is given (logged as a
-// warning); the refusal happens before anything is bound (exit 2).
+// verifies a client certificate (mutual TLS). --tokens FILE (server/auth.h)
+// requires a bearer token on every call. Without TLS or without tokens only a
+// loopback address may be bound, unless --allow-insecure is given (logged as
+// a warning); the refusal happens before anything is bound (exit 2).
 //
 // Prints "listening on HOST:PORT" on stdout once it serves (with the port the
 // OS chose for --listen HOST:0). Logs go to stderr. SIGTERM / SIGINT: health
@@ -27,12 +29,14 @@
 #include <fstream>
 #include <iostream>
 #include <memory>
+#include <optional>
 #include <sstream>
 #include <string>
 
 #include "db/store.h"
 #include "server/auth.h"
 #include "server/service.h"
+#include "server/sha256.h"
 
 namespace {
 
@@ -52,9 +56,25 @@ bool ReadWholeFile(const std::string& path, std::string* out) {
   return true;
 }
 
+// `handclaspd hash-token`: the token is the first line of stdin (so that it
+// stays out of the shell history and of `ps`).
+int HashToken() {
+  std::string token;
+  std::getline(std::cin, token);
+  if (!token.empty() && token.back() == '\r') token.pop_back();
+  if (token.empty()) {
+    std::cerr << "handclaspd hash-token: give the token on stdin, e.g.\n"
+                 "  openssl rand -hex 32 > token.txt; handclaspd hash-token < token.txt\n";
+    return 2;
+  }
+  std::cout << handclasp::server::Sha256Hex(token) << "\n";
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
+  if (argc >= 2 && std::string(argv[1]) == "hash-token") return HashToken();
   CLI::App app{"handclaspd: the handclasp calibration service"};
   std::string listen = "127.0.0.1:50051";
   std::string db_path = "./var/handclasp.db";
@@ -70,7 +90,7 @@ int main(int argc, char** argv) {
   app.add_option("--shutdown-grace", grace_s, "seconds in-flight calls get on SIGTERM")
       ->capture_default_str()
       ->check(CLI::Range(0.0, 600.0));
-  std::string tls_cert, tls_key, tls_client_ca;
+  std::string tls_cert, tls_key, tls_client_ca, tokens_path;
   bool allow_insecure = false;
   auto* cert_opt =
       app.add_option("--tls-cert", tls_cert, "PEM server certificate (chain): serve TLS")
@@ -83,8 +103,11 @@ int main(int argc, char** argv) {
                  "PEM CA bundle: require and verify client certificates (mutual TLS)")
       ->check(CLI::ExistingFile)
       ->needs(cert_opt);
+  app.add_option("--tokens", tokens_path,
+                 "tokens file (hashes, roles, cells): every call needs a bearer token")
+      ->check(CLI::ExistingFile);
   app.add_flag("--allow-insecure", allow_insecure,
-               "allow a non-loopback address without TLS (warned)");
+               "allow a non-loopback address without TLS or without --tokens (warned)");
   CLI11_PARSE(app, argc, argv);
 
   auto logger = spdlog::stderr_color_mt("handclaspd");
@@ -95,18 +118,37 @@ int main(int argc, char** argv) {
   // Refuse an insecure non-loopback address before opening or binding anything.
   const bool tls = !tls_cert.empty();
   const bool loopback = handclasp::server::IsLoopbackAddress(listen);
-  if (!loopback && !tls) {
+  if (!loopback && (!tls || tokens_path.empty())) {
+    const std::string missing = !tls && tokens_path.empty() ? "TLS (--tls-cert/--tls-key) and "
+                                                              "tokens (--tokens)"
+                                : !tls                      ? "TLS (--tls-cert/--tls-key)"
+                                                            : "tokens (--tokens)";
     if (!allow_insecure) {
       spdlog::critical(
-          "refusing to listen on {}: it is not a loopback address and TLS (--tls-cert/--tls-key) "
-          "is not configured; configure TLS, listen on 127.0.0.1, or pass --allow-insecure",
-          listen);
+          "refusing to listen on {}: it is not a loopback address and {} {} not configured; "
+          "configure {}, listen on 127.0.0.1, or pass --allow-insecure",
+          listen, missing, missing.find(" and ") != std::string::npos ? "are" : "is", missing);
       return 2;
     }
     spdlog::warn(
-        "--allow-insecure: listening on the non-loopback address {} without TLS; anyone on the "
-        "network can read and change calibrations",
-        listen);
+        "--allow-insecure: listening on the non-loopback address {} without {}; anyone on the "
+        "network can {} calibrations",
+        listen, missing, tokens_path.empty() ? "change" : "read the traffic and tokens of");
+  }
+
+  std::optional<handclasp::server::TokenStore> tokens;
+  if (!tokens_path.empty()) {
+    std::string error;
+    tokens = handclasp::server::TokenStore::Load(tokens_path, &error);
+    if (!tokens) {
+      spdlog::critical("bad --tokens file: {}", error);
+      return 2;
+    }
+    spdlog::info("authentication: {} token(s) from {}", tokens->size(), tokens_path);
+  } else {
+    spdlog::warn(
+        "authentication is OFF (no --tokens): any local process can read and change "
+        "calibrations; run with --tokens FILE outside of development");
   }
 
   std::shared_ptr<grpc::ServerCredentials> credentials = grpc::InsecureServerCredentials();
@@ -151,7 +193,9 @@ int main(int argc, char** argv) {
   }
   spdlog::info("store: {}", (*store)->Describe());
 
-  handclasp::server::HandclaspServiceImpl service(store->get());
+  handclasp::server::ServiceOptions service_options;
+  service_options.tokens = tokens ? &*tokens : nullptr;
+  handclasp::server::HandclaspServiceImpl service(store->get(), service_options);
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;

@@ -17,6 +17,7 @@
 #include "core/rotation.h"
 #include "core/tolerances.h"
 #include "core/validation.h"
+#include "server/auth.h"
 #include "server/compare.h"
 #include "server/convert.h"
 #include "server/names.h"
@@ -81,13 +82,68 @@ const char* CodeName(StatusCode code) {
 
 // Runs one handler: exceptions become INTERNAL, and one log line is written
 // with the method, the cell, the status code and the duration.
-template <typename Body>
-grpc::Status Run(const char* method, ServerContext* context, Body&& body) {
+// The authenticated caller of the request this thread is running (set by
+// Run for the duration of the handler; handlers are synchronous), or null
+// when the server runs without tokens.
+thread_local const Principal* t_principal = nullptr;
+
+struct PrincipalScope {
+  explicit PrincipalScope(const Principal* p) { t_principal = p; }
+  ~PrincipalScope() { t_principal = nullptr; }
+  PrincipalScope(const PrincipalScope&) = delete;
+  PrincipalScope& operator=(const PrincipalScope&) = delete;
+};
+
+// The resource names of a request whose cells the caller must be allowed on.
+using Resources = std::vector<std::string_view>;
+Resources ResourcesOf(const v1::CreateCellRequest& r) { return {r.cell_id()}; }
+Resources ResourcesOf(const v1::GetCellRequest& r) { return {r.name()}; }
+Resources ResourcesOf(const v1::ListCellsRequest&) { return {}; }
+Resources ResourcesOf(const v1::CreateSessionRequest& r) { return {r.parent()}; }
+Resources ResourcesOf(const v1::GetSessionRequest& r) { return {r.name()}; }
+Resources ResourcesOf(const v1::ListSessionsRequest& r) { return {r.parent()}; }
+Resources ResourcesOf(const v1::CloseSessionRequest& r) { return {r.name()}; }
+Resources ResourcesOf(const v1::AddPointsRequest& r) { return {r.parent()}; }
+Resources ResourcesOf(const v1::ListPointsRequest& r) { return {r.parent()}; }
+Resources ResourcesOf(const v1::ExcludePointRequest& r) { return {r.name()}; }
+Resources ResourcesOf(const v1::SolveSessionRequest& r) { return {r.name()}; }
+Resources ResourcesOf(const v1::ListCalibrationsRequest& r) { return {r.parent()}; }
+Resources ResourcesOf(const v1::GetCalibrationRequest& r) { return {r.name()}; }
+Resources ResourcesOf(const v1::ActivateCalibrationRequest& r) { return {r.name()}; }
+Resources ResourcesOf(const v1::RejectCalibrationRequest& r) { return {r.name()}; }
+Resources ResourcesOf(const v1::CompareCalibrationsRequest& r) { return {r.name_a(), r.name_b()}; }
+Resources ResourcesOf(const v1::WatchCalibrationsRequest& r) { return {r.parent()}; }
+
+// With tokens: authenticates the call and checks that its role may call
+// `method` on the cells its request names, before the handler runs.
+grpc::Status Admit(const char* method, const ServerContext& context, const TokenStore* tokens,
+                   const Resources& resources, const Principal** principal) {
+  *principal = nullptr;
+  if (tokens == nullptr) return grpc::Status::OK;
+  if (auto s = Authenticate(*tokens, context, principal); !s.ok()) return s;
+  std::vector<std::string> cells;
+  for (std::string_view r : resources) cells.push_back(CellOfResource(r));
+  return Authorize(**principal, method, cells);
+}
+
+}  // namespace
+
+template <typename Request, typename Body>
+grpc::Status HandclaspServiceImpl::Run(const char* method, ServerContext* context,
+                                       const Request* request, Body&& body) {
   const auto start = std::chrono::steady_clock::now();
   std::string cell;
   grpc::Status status;
+  const Principal* principal = nullptr;
   try {
-    status = body(cell);
+    const Resources resources = ResourcesOf(*request);
+    status = Admit(method, *context, options_.tokens, resources, &principal);
+    if (status.ok()) {
+      PrincipalScope scope(principal);
+      status = body(cell);
+    } else if (!resources.empty()) {
+      cell = CellOfResource(resources.front());
+    }
   } catch (const std::exception& e) {
     status = grpc::Status(StatusCode::INTERNAL, std::string("internal error: ") + e.what());
   } catch (...) {
@@ -96,6 +152,9 @@ grpc::Status Run(const char* method, ServerContext* context, Body&& body) {
   const double ms =
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
   const StatusCode code = status.error_code();
+  // The token's name only (never the token): "-" without tokens or before
+  // authentication.
+  const std::string who = principal != nullptr ? principal->name : "-";
   const bool server_fault =
       code == StatusCode::INTERNAL || code == StatusCode::DATA_LOSS || code == StatusCode::UNKNOWN;
   const auto level = server_fault                      ? spdlog::level::err
@@ -103,17 +162,22 @@ grpc::Status Run(const char* method, ServerContext* context, Body&& body) {
                      : code == StatusCode::UNAVAILABLE ? spdlog::level::warn
                                                        : spdlog::level::info;
   if (status.ok()) {
-    spdlog::log(level, "{} cell={} code=OK duration_ms={:.2f} peer={}", method,
-                cell.empty() ? "-" : cell, ms, context->peer());
+    spdlog::log(level, "{} cell={} code=OK duration_ms={:.2f} peer={} token={}", method,
+                cell.empty() ? "-" : cell, ms, context->peer(), who);
   } else {
-    spdlog::log(level, "{} cell={} code={} duration_ms={:.2f} peer={} msg=\"{}\"", method,
-                cell.empty() ? "-" : cell, CodeName(code), ms, context->peer(),
+    spdlog::log(level, "{} cell={} code={} duration_ms={:.2f} peer={} token={} msg=\"{}\"", method,
+                cell.empty() ? "-" : cell, CodeName(code), ms, context->peer(), who,
                 status.error_message());
   }
   return status;
 }
 
+namespace {
+
+// Who is calling: the authenticated token's name when the server has
+// tokens; otherwise the unauthenticated "x-handclasp-actor" metadata.
 std::string Actor(const ServerContext* context) {
+  if (t_principal != nullptr) return t_principal->name;
   const auto& md = context->client_metadata();
   const auto it = md.find(kActorKey);
   if (it == md.end()) return {};
@@ -261,7 +325,7 @@ void HandclaspServiceImpl::NotifyWatchers() {
 grpc::Status HandclaspServiceImpl::CreateCell(ServerContext* context,
                                               const v1::CreateCellRequest* request,
                                               v1::Cell* response) {
-  return Run("CreateCell", context, [&](std::string& cell_id) {
+  return Run("CreateCell", context, request, [&](std::string& cell_id) {
     cell_id = request->cell_id();
     if (!IsValidCellId(request->cell_id())) {
       return InvalidArgumentError(
@@ -297,7 +361,7 @@ grpc::Status HandclaspServiceImpl::CreateCell(ServerContext* context,
 
 grpc::Status HandclaspServiceImpl::GetCell(ServerContext* context,
                                            const v1::GetCellRequest* request, v1::Cell* response) {
-  return Run("GetCell", context, [&](std::string& cell_id) {
+  return Run("GetCell", context, request, [&](std::string& cell_id) {
     if (auto err = ParseCellName(request->name(), &cell_id); !err.empty()) {
       return InvalidArgumentError(err);
     }
@@ -311,7 +375,7 @@ grpc::Status HandclaspServiceImpl::GetCell(ServerContext* context,
 grpc::Status HandclaspServiceImpl::ListCells(ServerContext* context,
                                              const v1::ListCellsRequest* request,
                                              v1::ListCellsResponse* response) {
-  return Run("ListCells", context, [&](std::string&) {
+  return Run("ListCells", context, request, [&](std::string&) {
     if (auto s = CheckPageSize(request->page_size()); !s.ok()) return s;
     auto page = store_->ListCells(request->page_size(), request->page_token());
     if (!page.ok()) return ToGrpcStatus(page.error());
@@ -326,7 +390,7 @@ grpc::Status HandclaspServiceImpl::ListCells(ServerContext* context,
 grpc::Status HandclaspServiceImpl::CreateSession(ServerContext* context,
                                                  const v1::CreateSessionRequest* request,
                                                  v1::Session* response) {
-  return Run("CreateSession", context, [&](std::string& cell_id) {
+  return Run("CreateSession", context, request, [&](std::string& cell_id) {
     if (auto err = ParseCellName(request->parent(), &cell_id); !err.empty()) {
       return InvalidArgumentError(err);
     }
@@ -373,7 +437,7 @@ grpc::Status HandclaspServiceImpl::CreateSession(ServerContext* context,
 grpc::Status HandclaspServiceImpl::GetSession(ServerContext* context,
                                               const v1::GetSessionRequest* request,
                                               v1::Session* response) {
-  return Run("GetSession", context, [&](std::string& cell_id) {
+  return Run("GetSession", context, request, [&](std::string& cell_id) {
     int64_t session_id = 0;
     if (auto err = ParseSessionName(request->name(), &cell_id, &session_id); !err.empty()) {
       return InvalidArgumentError(err);
@@ -388,7 +452,7 @@ grpc::Status HandclaspServiceImpl::GetSession(ServerContext* context,
 grpc::Status HandclaspServiceImpl::ListSessions(ServerContext* context,
                                                 const v1::ListSessionsRequest* request,
                                                 v1::ListSessionsResponse* response) {
-  return Run("ListSessions", context, [&](std::string& cell_id) {
+  return Run("ListSessions", context, request, [&](std::string& cell_id) {
     if (auto err = ParseCellName(request->parent(), &cell_id); !err.empty()) {
       return InvalidArgumentError(err);
     }
@@ -404,7 +468,7 @@ grpc::Status HandclaspServiceImpl::ListSessions(ServerContext* context,
 grpc::Status HandclaspServiceImpl::CloseSession(ServerContext* context,
                                                 const v1::CloseSessionRequest* request,
                                                 v1::Session* response) {
-  return Run("CloseSession", context, [&](std::string& cell_id) {
+  return Run("CloseSession", context, request, [&](std::string& cell_id) {
     int64_t session_id = 0;
     if (auto err = ParseSessionName(request->name(), &cell_id, &session_id); !err.empty()) {
       return InvalidArgumentError(err);
@@ -422,7 +486,7 @@ grpc::Status HandclaspServiceImpl::CloseSession(ServerContext* context,
 grpc::Status HandclaspServiceImpl::AddPoints(ServerContext* context,
                                              const v1::AddPointsRequest* request,
                                              v1::AddPointsResponse* response) {
-  return Run("AddPoints", context, [&](std::string& cell_id) {
+  return Run("AddPoints", context, request, [&](std::string& cell_id) {
     int64_t session_id = 0;
     if (auto err = ParseSessionName(request->parent(), &cell_id, &session_id); !err.empty()) {
       return InvalidArgumentError(err);
@@ -502,7 +566,7 @@ grpc::Status HandclaspServiceImpl::AddPoints(ServerContext* context,
 grpc::Status HandclaspServiceImpl::ListPoints(ServerContext* context,
                                               const v1::ListPointsRequest* request,
                                               v1::ListPointsResponse* response) {
-  return Run("ListPoints", context, [&](std::string& cell_id) {
+  return Run("ListPoints", context, request, [&](std::string& cell_id) {
     int64_t session_id = 0;
     if (auto err = ParseSessionName(request->parent(), &cell_id, &session_id); !err.empty()) {
       return InvalidArgumentError(err);
@@ -520,7 +584,7 @@ grpc::Status HandclaspServiceImpl::ListPoints(ServerContext* context,
 grpc::Status HandclaspServiceImpl::ExcludePoint(ServerContext* context,
                                                 const v1::ExcludePointRequest* request,
                                                 v1::Point* response) {
-  return Run("ExcludePoint", context, [&](std::string& cell_id) {
+  return Run("ExcludePoint", context, request, [&](std::string& cell_id) {
     int64_t session_id = 0, point_id = 0;
     if (auto err = ParsePointName(request->name(), &cell_id, &session_id, &point_id);
         !err.empty()) {
@@ -543,7 +607,7 @@ grpc::Status HandclaspServiceImpl::ExcludePoint(ServerContext* context,
 grpc::Status HandclaspServiceImpl::SolveSession(ServerContext* context,
                                                 const v1::SolveSessionRequest* request,
                                                 v1::Calibration* response) {
-  return Run("SolveSession", context, [&](std::string& cell_id) {
+  return Run("SolveSession", context, request, [&](std::string& cell_id) {
     int64_t session_id = 0;
     if (auto err = ParseSessionName(request->name(), &cell_id, &session_id); !err.empty()) {
       return InvalidArgumentError(err);
@@ -731,7 +795,7 @@ grpc::Status HandclaspServiceImpl::SolveSession(ServerContext* context,
 grpc::Status HandclaspServiceImpl::ListCalibrations(ServerContext* context,
                                                     const v1::ListCalibrationsRequest* request,
                                                     v1::ListCalibrationsResponse* response) {
-  return Run("ListCalibrations", context, [&](std::string& cell_id) {
+  return Run("ListCalibrations", context, request, [&](std::string& cell_id) {
     if (auto err = ParseCellName(request->parent(), &cell_id); !err.empty()) {
       return InvalidArgumentError(err);
     }
@@ -809,7 +873,7 @@ grpc::Status HandclaspServiceImpl::ResolveCalibration(const std::string& name,
 grpc::Status HandclaspServiceImpl::GetCalibration(ServerContext* context,
                                                   const v1::GetCalibrationRequest* request,
                                                   v1::Calibration* response) {
-  return Run("GetCalibration", context, [&](std::string& cell_id) {
+  return Run("GetCalibration", context, request, [&](std::string& cell_id) {
     CalibrationRef ref;
     if (ParseCalibrationName(request->name(), &ref).empty()) cell_id = ref.cell;
     db::Calibration c;
@@ -826,7 +890,7 @@ grpc::Status HandclaspServiceImpl::GetCalibration(ServerContext* context,
 grpc::Status HandclaspServiceImpl::ActivateCalibration(
     ServerContext* context, const v1::ActivateCalibrationRequest* request,
     v1::Calibration* response) {
-  return Run("ActivateCalibration", context, [&](std::string& cell_id) {
+  return Run("ActivateCalibration", context, request, [&](std::string& cell_id) {
     CalibrationRef ref;
     if (auto err = ParseCalibrationName(request->name(), &ref); !err.empty()) {
       return InvalidArgumentError(err);
@@ -859,7 +923,7 @@ grpc::Status HandclaspServiceImpl::ActivateCalibration(
 grpc::Status HandclaspServiceImpl::RejectCalibration(ServerContext* context,
                                                      const v1::RejectCalibrationRequest* request,
                                                      v1::Calibration* response) {
-  return Run("RejectCalibration", context, [&](std::string& cell_id) {
+  return Run("RejectCalibration", context, request, [&](std::string& cell_id) {
     CalibrationRef ref;
     if (auto err = ParseCalibrationName(request->name(), &ref); !err.empty()) {
       return InvalidArgumentError(err);
@@ -887,7 +951,7 @@ grpc::Status HandclaspServiceImpl::RejectCalibration(ServerContext* context,
 grpc::Status HandclaspServiceImpl::CompareCalibrations(
     ServerContext* context, const v1::CompareCalibrationsRequest* request,
     v1::CompareCalibrationsResponse* response) {
-  return Run("CompareCalibrations", context, [&](std::string& cell_id) {
+  return Run("CompareCalibrations", context, request, [&](std::string& cell_id) {
     CalibrationRef ref;
     if (ParseCalibrationName(request->name_a(), &ref).empty()) cell_id = ref.cell;
     double radius = request->workspace_radius_mm();
@@ -932,7 +996,7 @@ grpc::Status HandclaspServiceImpl::CompareCalibrations(
 grpc::Status HandclaspServiceImpl::WatchCalibrations(
     ServerContext* context, const v1::WatchCalibrationsRequest* request,
     grpc::ServerWriter<v1::ActivationEvent>* writer) {
-  return Run("WatchCalibrations", context, [&](std::string& cell_id) {
+  return Run("WatchCalibrations", context, request, [&](std::string& cell_id) {
     if (auto err = ParseCellName(request->parent(), &cell_id); !err.empty()) {
       return InvalidArgumentError(err);
     }

@@ -19,10 +19,15 @@ namespace handclasp::server {
 
 namespace v1 = ::handclasp::v1;
 
+class TokenStore;  // server/auth.h
+
 struct ServiceOptions {
   // How often a WatchCalibrations stream polls the activation log (in
   // addition to being woken by activations made through this server).
   std::chrono::milliseconds watch_poll_interval{150};
+  // Tokens every call must present (server/auth.h); null: no authentication
+  // (loopback only, enforced by handclaspd). Must outlive the service.
+  const TokenStore* tokens = nullptr;
 };
 
 class HandclaspServiceImpl final : public v1::HandclaspService::Service {
@@ -77,6 +82,11 @@ class HandclaspServiceImpl final : public v1::HandclaspService::Service {
                                  grpc::ServerWriter<v1::ActivationEvent>* writer) override;
 
  private:
+  // Runs one handler (service.cc): authentication and authorization when
+  // options.tokens is set, exceptions to INTERNAL, one log line.
+  template <typename Request, typename Body>
+  grpc::Status Run(const char* method, grpc::ServerContext* context, const Request* request,
+                   Body&& body);
   // Resolves ".../{version}" or ".../active" (optionally at a time).
   grpc::Status ResolveCalibration(const std::string& name,
                                   const google::protobuf::Timestamp* at_time, db::Calibration* out);

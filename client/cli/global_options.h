@@ -17,8 +17,15 @@ struct GlobalOptions {
   double timeout_s = 10;         // deadline of each server call
   // TLS (client/lib/credentials.h): CA to verify the server; client cert + key.
   std::string ca, cert, key;
+  // Bearer token; $HANDCLASP_TOKEN when set (keeps it out of `ps`).
+  std::string token = EnvOr("HANDCLASP_TOKEN");
 
   bool json() const { return format == "json"; }
+
+  static std::string EnvOr(const char* name) {
+    const char* env = std::getenv(name);
+    return env != nullptr ? env : "";
+  }
 
   static std::string DefaultServer() {
     const char* env = std::getenv("HANDCLASP_SERVER");
@@ -26,7 +33,7 @@ struct GlobalOptions {
   }
 };
 
-// Adds --server, --format, --timeout, --ca, --cert and --key to
+// Adds --server, --format, --timeout, --ca, --cert, --key and --token to
 // `app` (the top-level app).
 inline void AddGlobalOptions(CLI::App& app, GlobalOptions& options) {
   app.add_option("--server", options.server, "handclaspd address host:port (env HANDCLASP_SERVER)")
@@ -42,6 +49,7 @@ inline void AddGlobalOptions(CLI::App& app, GlobalOptions& options) {
   app.add_option("--cert", options.cert, "PEM client certificate (mutual TLS), with --key")
       ->check(CLI::ExistingFile);
   app.add_option("--key", options.key, "PEM private key of --cert")->check(CLI::ExistingFile);
+  app.add_option("--token", options.token, "bearer token (prefer env HANDCLASP_TOKEN)");
 }
 
 }  // namespace handclasp::cli

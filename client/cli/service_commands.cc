@@ -131,6 +131,7 @@ client::ConnectionOptions Connection(const GlobalOptions& global) {
   options.timeout =
       std::chrono::milliseconds(std::max<long long>(1, std::llround(global.timeout_s * 1000.0)));
   options.actor = Actor();
+  options.token = global.token;
   options.tls = {global.ca, global.cert, global.key};
   return options;
 }
@@ -855,6 +856,7 @@ int RunWatch(const WatchFlags& f, const GlobalOptions& global) {
   grpc::ClientContext context;
   const std::string actor = Actor();
   if (!actor.empty()) context.AddMetadata("x-handclasp-actor", actor);
+  if (!global.token.empty()) context.AddMetadata("authorization", "Bearer " + global.token);
   v1::WatchCalibrationsRequest request;
   request.set_parent(CellName(f.cell));
   if (f.after_option->count() > 0) request.set_after_sequence(f.after_sequence);

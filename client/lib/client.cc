@@ -89,6 +89,9 @@ void Client::Prepare(grpc::ClientContext* context, Clock::time_point deadline) c
   if (!options_.actor.empty()) {
     context->AddMetadata("x-handclasp-actor", options_.actor);
   }
+  if (!options_.token.empty()) {
+    context->AddMetadata("authorization", "Bearer " + options_.token);
+  }
 }
 
 template <typename Request, typename Response, typename Method>
@@ -231,6 +234,9 @@ std::unique_ptr<CalibrationWatch> Client::WatchCalibrations(
   if (timeout) watch->context_->set_deadline(Clock::now() + *timeout);
   if (!options_.actor.empty()) {
     watch->context_->AddMetadata("x-handclasp-actor", options_.actor);
+  }
+  if (!options_.token.empty()) {
+    watch->context_->AddMetadata("authorization", "Bearer " + options_.token);
   }
   if (!init_status_.ok()) {
     watch->finished_ = true;

@@ -70,6 +70,9 @@ struct ConnectionOptions {
   std::chrono::milliseconds timeout{10000};
   // Sent as metadata "x-handclasp-actor" (who is calling), if non-empty.
   std::string actor;
+  // Sent as "authorization: Bearer <token>", if non-empty (servers run with
+  // --tokens require it; the token's name then replaces `actor`).
+  std::string token;
   RetryPolicy retry;
   // TLS / mutual TLS from PEM files; used when `credentials` is null.
   TlsOptions tls;

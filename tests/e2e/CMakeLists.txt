@@ -11,15 +11,20 @@ if(TARGET handclaspd AND TARGET handclasp_client)
 endif()
 include(${CMAKE_CURRENT_SOURCE_DIR}/cli.cmake)
 
-# Transport security (certificates made with the openssl CLI at
+# Transport security and tokens (certificates made with the openssl CLI at
 # test time).
 if(TARGET handclaspd AND TARGET handclasp_client)
   add_executable(security_e2e_test security_e2e_test.cc server_process.cc)
   target_include_directories(security_e2e_test PRIVATE ${PROJECT_SOURCE_DIR})
-  target_link_libraries(security_e2e_test PRIVATE handclasp_client handclasp_proto
+  target_link_libraries(security_e2e_test PRIVATE handclasp_client handclasp_core handclasp_proto
                         GTest::gtest_main Threads::Threads)
   target_compile_definitions(security_e2e_test PRIVATE HANDCLASPD_PATH="$<TARGET_FILE:handclaspd>")
   add_dependencies(security_e2e_test handclaspd)
+  if(TARGET handclasp)
+    target_compile_definitions(security_e2e_test PRIVATE
+                               HANDCLASP_CLI_PATH="$<TARGET_FILE:handclasp>")
+    add_dependencies(security_e2e_test handclasp)
+  endif()
   handclasp_warnings(security_e2e_test)
   gtest_discover_tests(security_e2e_test PROPERTIES TIMEOUT 120 DISCOVERY_TIMEOUT 60)
 endif()

@@ -1,16 +1,22 @@
-// End-to-end tests of handclaspd's transport security: the real server on
-// loopback, driven by the client library. TLS certificates are made
+// End-to-end tests of handclaspd's transport security and tokens: the real
+// server on loopback, driven by the client library. TLS certificates are made
 // with the openssl CLI at test time in a temp folder (never committed).
 #include <gtest/gtest.h>
+#include <sys/wait.h>
 
+#include <Eigen/Core>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
+#include <functional>
+#include <map>
 #include <memory>
+#include <random>
 #include <string>
 #include <vector>
 
 #include "client/lib/client.h"
+#include "core/rotation.h"
 #include "tests/e2e/server_process.h"
 
 namespace handclasp {
@@ -135,12 +141,13 @@ class SecurityTest : public ::testing::Test {
     ASSERT_TRUE(server_->WaitServing()) << server_->stderr_text();
   }
 
-  ConnectionOptions Options(client::TlsOptions tls = {}) const {
+  ConnectionOptions Options(client::TlsOptions tls = {}, std::string token = {}) const {
     ConnectionOptions options;
     options.target = server_->target();
     options.timeout = std::chrono::seconds(5);
     options.retry.max_attempts = 1;
     options.tls = std::move(tls);
+    options.token = std::move(token);
     return options;
   }
 
@@ -238,14 +245,348 @@ TEST_F(SecurityTest, NonLoopbackAddressWithoutTlsIsRefusedBeforeBinding) {
   EXPECT_NE(error.find("status 2"), std::string::npos) << error;
   EXPECT_NE(error.find("refusing to listen on 0.0.0.0:0"), std::string::npos) << error;
   EXPECT_NE(error.find("--allow-insecure"), std::string::npos) << error;
+
+  // TLS but no tokens: still refused (anyone could change calibrations).
+  server_->set_extra_args({"--tls-cert", certs_->server_cert, "--tls-key", certs_->server_key});
+  EXPECT_FALSE(server_->Start(&error, "0.0.0.0:0", std::chrono::seconds(10)));
+  EXPECT_NE(error.find("tokens (--tokens)"), std::string::npos) << error;
 }
 
-TEST_F(SecurityTest, LoopbackPlaintextIsAllowed) {
+TEST_F(SecurityTest, LoopbackPlaintextIsAllowedAndSaysAuthenticationIsOff) {
   Start({});
   Client client(Options());
   EXPECT_TRUE(client.ListCells(v1::ListCellsRequest()).ok());
-  EXPECT_NE(server_->stderr_text().find("TLS off: plaintext on loopback"), std::string::npos);
+  EXPECT_NE(server_->stderr_text().find("authentication is OFF"), std::string::npos);
 }
+
+// --- tokens -------------------------------------------------------------------
+
+// Runs `command`; its stdout, and its exit status in *status.
+std::string Capture(const std::string& command, int* status) {
+  std::string out;
+  FILE* pipe = popen(command.c_str(), "r");
+  if (pipe == nullptr) {
+    *status = -1;
+    return out;
+  }
+  char buf[256];
+  while (fgets(buf, sizeof buf, pipe) != nullptr) out += buf;
+  const int rc = pclose(pipe);
+  *status = WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+  return out;
+}
+
+// The tokens file line's hash, from `handclaspd hash-token` (token on stdin).
+std::string HashToken(const std::string& token) {
+  int status = 0;
+  std::string out = Capture(
+      "printf '%s\\n' '" + token + "' | " + std::string(HANDCLASPD_PATH) + " hash-token", &status);
+  EXPECT_EQ(status, 0);
+  while (!out.empty() && out.back() == '\n') out.pop_back();
+  EXPECT_EQ(out.size(), 64u) << out;
+  return out;
+}
+
+const Eigen::Matrix3d kTrueR = Rz(DegToRad(30.0)) * Ry(DegToRad(90.0)) * Rz(DegToRad(-50.0));
+const Eigen::Vector3d kTrueT(1500.0, -200.0, 800.0);
+
+v1::AddPointsRequest PointsFor(const std::string& session, int n = 12) {
+  std::mt19937 rng(77);
+  std::uniform_real_distribution<double> pos(-800.0, 800.0);
+  std::normal_distribution<double> noise(0.0, 0.05);
+  v1::AddPointsRequest request;
+  request.set_parent(session);
+  for (int i = 0; i < n; ++i) {
+    const Eigen::Vector3d p2(pos(rng), pos(rng), pos(rng) + 1000.0);
+    const Eigen::Vector3d p1 =
+        kTrueR * p2 + kTrueT + Eigen::Vector3d(noise(rng), noise(rng), noise(rng));
+    v1::Point* out = request.add_points();
+    out->mutable_b1_p_mm()->set_x(p1.x());
+    out->mutable_b1_p_mm()->set_y(p1.y());
+    out->mutable_b1_p_mm()->set_z(p1.z());
+    out->mutable_b2_p_mm()->set_x(p2.x());
+    out->mutable_b2_p_mm()->set_y(p2.y());
+    out->mutable_b2_p_mm()->set_z(p2.z());
+  }
+  return request;
+}
+
+constexpr const char* kAdmin = "admin-token-5f1e0c";
+constexpr const char* kEngineer = "engineer-token-93b2aa";
+constexpr const char* kJob = "job-token-0d7c41";
+constexpr const char* kCellPc = "cellpc-token-c1-6ab0f2";
+
+class TokensTest : public SecurityTest {
+ protected:
+  void SetUp() override {
+    SecurityTest::SetUp();
+    if (HasFatalFailure()) return;
+    tokens_path_ = dir_ + "/tokens";
+    WriteFile(tokens_path_, "# handclasp tokens: sha256 role [cells=...] [name=...]\n" +
+                                HashToken(kAdmin) + " admin name=alice\n" + HashToken(kEngineer) +
+                                " engineer name=bob   # the cell engineer\n" + HashToken(kJob) +
+                                " job name=recalibration-job\n\n" + HashToken(kCellPc) +
+                                " cell-pc cells=c1 name=pc-c1\n");
+    Start({"--tokens", tokens_path_});
+    admin_ = std::make_unique<Client>(Options({}, kAdmin));
+    for (const char* cell : {"c1", "c2"}) {
+      auto created = admin_->CreateCell(cell, TestCell());
+      ASSERT_TRUE(created.ok()) << created.status().error_message();
+    }
+  }
+  void TearDown() override {
+    admin_.reset();
+    SecurityTest::TearDown();
+  }
+
+  // Public: used by the table's lambdas.
+ public:
+  // A session with 12 points on `cell`, made by the admin.
+  std::string NewSession(const std::string& cell) {
+    auto session = admin_->CreateSession("cells/" + cell, v1::Session());
+    EXPECT_TRUE(session.ok()) << session.status().error_message();
+    if (!session.ok()) return {};
+    auto added = admin_->AddPoints(PointsFor(session->name()));
+    EXPECT_TRUE(added.ok()) << added.status().error_message();
+    return session->name();
+  }
+  std::string FirstPoint(const std::string& session) {
+    v1::ListPointsRequest request;
+    request.set_parent(session);
+    auto points = admin_->ListPoints(request);
+    EXPECT_TRUE(points.ok() && points->points_size() > 0);
+    return points.ok() && points->points_size() > 0 ? points->points(0).name() : std::string();
+  }
+  // A solved (not yet active) calibration of `cell`, made by the admin.
+  std::string NewCalibration(const std::string& cell) {
+    v1::SolveSessionRequest request;
+    request.set_name(NewSession(cell));
+    auto c = admin_->SolveSession(request);
+    EXPECT_TRUE(c.ok()) << c.status().error_message();
+    return c.ok() ? c->name() : std::string();
+  }
+
+  std::string tokens_path_;
+  std::unique_ptr<Client> admin_;
+};
+
+TEST_F(TokensTest, MissingOrWrongTokenIsUnauthenticated) {
+  for (const std::string& token :
+       {std::string(), std::string("not-a-token"), HashToken(kAdmin), std::string(kAdmin) + "x"}) {
+    Client client(Options({}, token));
+    auto got = client.GetCell("cells/c1");
+    ASSERT_FALSE(got.ok()) << "token '" << token << "'";
+    EXPECT_EQ(got.code(), StatusCode::UNAUTHENTICATED) << got.status().error_message();
+  }
+  // Another scheme than Bearer.
+  auto channel = grpc::CreateChannel(server_->target(), grpc::InsecureChannelCredentials());
+  auto stub = v1::HandclaspService::NewStub(channel);
+  grpc::ClientContext context;
+  context.AddMetadata("authorization", std::string("Basic ") + kAdmin);
+  v1::GetCellRequest request;
+  request.set_name("cells/c1");
+  v1::Cell cell;
+  EXPECT_EQ(stub->GetCell(&context, request, &cell).error_code(), StatusCode::UNAUTHENTICATED);
+}
+
+struct Case {
+  const char* token;
+  const char* what;
+  StatusCode expected;
+  // Prepares as admin (through the fixture) and acts with `as`.
+  std::function<grpc::Status(TokensTest&, Client& as)> act;
+};
+
+TEST_F(TokensTest, EachRoleIsAllowedAndDeniedAsSpecified) {
+  using TT = TokensTest;
+  const StatusCode kOk = StatusCode::OK;
+  const StatusCode kDenied = StatusCode::PERMISSION_DENIED;
+  int serial = 0;
+  const auto create_cell = [&serial](TT&, Client& as) {
+    return as.CreateCell("x" + std::to_string(++serial), TestCell()).status();
+  };
+  const auto list_cells = [](TT&, Client& as) {
+    return as.ListCells(v1::ListCellsRequest()).status();
+  };
+  const auto get_cell = [](const char* cell) {
+    return [cell](TT&, Client& as) { return as.GetCell(std::string("cells/") + cell).status(); };
+  };
+  const auto create_session = [](const char* cell) {
+    return [cell](TT&, Client& as) {
+      return as.CreateSession(std::string("cells/") + cell, v1::Session()).status();
+    };
+  };
+  const auto add_points = [](const char* cell) {
+    return [cell](TT& t, Client& as) {
+      auto session = t.admin_->CreateSession(std::string("cells/") + cell, v1::Session());
+      return as.AddPoints(PointsFor(session.ok() ? session->name() : "")).status();
+    };
+  };
+  const auto list_points = [](const char* cell) {
+    return [cell](TT& t, Client& as) {
+      v1::ListPointsRequest request;
+      request.set_parent(t.NewSession(cell));
+      return as.ListPoints(request).status();
+    };
+  };
+  const auto exclude_point = [](TT& t, Client& as) {
+    return as.ExcludePoint(t.FirstPoint(t.NewSession("c1")), "outlier").status();
+  };
+  const auto solve = [](const char* cell) {
+    return [cell](TT& t, Client& as) {
+      v1::SolveSessionRequest request;
+      request.set_name(t.NewSession(cell));
+      return as.SolveSession(request).status();
+    };
+  };
+  const auto activate = [](TT& t, Client& as) {
+    return as.ActivateCalibration(t.NewCalibration("c1"), "test").status();
+  };
+  const auto reject = [](TT& t, Client& as) {
+    return as.RejectCalibration(t.NewCalibration("c1"), "test").status();
+  };
+  const auto compare = [](const char* a, const char* b) {
+    return [a, b](TT& t, Client& as) {
+      v1::CompareCalibrationsRequest request;
+      request.set_name_a(t.NewCalibration(a));
+      request.set_name_b(t.NewCalibration(b));
+      return as.CompareCalibrations(request).status();
+    };
+  };
+  const auto watch = [](const char* cell) {
+    return [cell](TT&, Client& as) {
+      v1::WatchCalibrationsRequest request;
+      request.set_parent(std::string("cells/") + cell);
+      auto stream = as.WatchCalibrations(request, std::chrono::milliseconds(500));
+      v1::ActivationEvent event;
+      while (stream->Next(&event)) {
+      }
+      const grpc::Status s = stream->Finish();
+      // A stream allowed to run ends by its deadline.
+      return s.error_code() == StatusCode::DEADLINE_EXCEEDED ? grpc::Status::OK : s;
+    };
+  };
+
+  const std::vector<Case> cases = {
+      // Cells: only the admin creates them; ListCells spans cells.
+      {kAdmin, "CreateCell", kOk, create_cell},
+      {kEngineer, "CreateCell", kDenied, create_cell},
+      {kJob, "CreateCell", kDenied, create_cell},
+      {kCellPc, "CreateCell", kDenied, create_cell},
+      {kAdmin, "ListCells", kOk, list_cells},
+      {kEngineer, "ListCells", kOk, list_cells},
+      {kJob, "ListCells", kDenied, list_cells},
+      {kCellPc, "ListCells", kDenied, list_cells},
+      {kEngineer, "GetCell c2", kOk, get_cell("c2")},
+      {kCellPc, "GetCell c1", kOk, get_cell("c1")},
+      {kCellPc, "GetCell c2 (foreign)", kDenied, get_cell("c2")},
+      {kJob, "GetCell c1", kDenied, get_cell("c1")},
+      // Sessions and points: the cell PC on its own cells (and the admin).
+      {kCellPc, "CreateSession c1", kOk, create_session("c1")},
+      {kCellPc, "CreateSession c2 (foreign)", kDenied, create_session("c2")},
+      {kAdmin, "CreateSession c2", kOk, create_session("c2")},
+      {kEngineer, "CreateSession c1", kDenied, create_session("c1")},
+      {kJob, "CreateSession c1", kDenied, create_session("c1")},
+      {kCellPc, "AddPoints c1", kOk, add_points("c1")},
+      {kCellPc, "AddPoints c2 (foreign)", kDenied, add_points("c2")},
+      {kEngineer, "AddPoints c1", kDenied, add_points("c1")},
+      {kJob, "AddPoints c1", kDenied, add_points("c1")},
+      {kCellPc, "ListPoints c1", kOk, list_points("c1")},
+      {kCellPc, "ListPoints c2 (foreign)", kDenied, list_points("c2")},
+      {kEngineer, "ListPoints c2", kOk, list_points("c2")},
+      // Excluding points, solving, activating, rejecting.
+      {kEngineer, "ExcludePoint", kOk, exclude_point},
+      {kCellPc, "ExcludePoint", kDenied, exclude_point},
+      {kJob, "ExcludePoint", kDenied, exclude_point},
+      {kEngineer, "SolveSession c1", kOk, solve("c1")},
+      {kJob, "SolveSession c2", kOk, solve("c2")},
+      {kCellPc, "SolveSession c1", kDenied, solve("c1")},
+      {kJob, "ActivateCalibration", kOk, activate},
+      {kEngineer, "ActivateCalibration", kOk, activate},
+      {kCellPc, "ActivateCalibration", kDenied, activate},
+      {kEngineer, "RejectCalibration", kOk, reject},
+      {kJob, "RejectCalibration", kDenied, reject},
+      {kCellPc, "RejectCalibration", kDenied, reject},
+      {kEngineer, "CompareCalibrations c1 c2", kOk, compare("c1", "c2")},
+      {kCellPc, "CompareCalibrations c1 c1", kOk, compare("c1", "c1")},
+      {kCellPc, "CompareCalibrations c1 c2 (foreign)", kDenied, compare("c1", "c2")},
+      {kCellPc, "WatchCalibrations c1", kOk, watch("c1")},
+      {kCellPc, "WatchCalibrations c2 (foreign)", kDenied, watch("c2")},
+      {kJob, "WatchCalibrations c1", kDenied, watch("c1")},
+  };
+  for (const Case& c : cases) {
+    Client as(Options({}, c.token));
+    const grpc::Status status = c.act(*this, as);
+    EXPECT_EQ(status.error_code(), c.expected)
+        << c.token << " " << c.what << ": " << status.error_message();
+  }
+  // The tokens themselves never reach the log.
+  const std::string log = server_->stderr_text();
+  for (const char* token : {kAdmin, kEngineer, kJob, kCellPc}) {
+    EXPECT_EQ(log.find(token), std::string::npos) << token;
+  }
+  EXPECT_NE(log.find("token=pc-c1"), std::string::npos);
+}
+
+TEST_F(TokensTest, TheTokenNameIsTheRecordedActor) {
+  ConnectionOptions options = Options({}, kCellPc);
+  options.actor = "mallory";  // ignored: the token names the caller
+  Client pc(options);
+  auto session = pc.CreateSession("cells/c1", v1::Session());
+  ASSERT_TRUE(session.ok()) << session.status().error_message();
+  EXPECT_EQ(session->opened_by(), "pc-c1");
+  auto added = pc.AddPoints(PointsFor(session->name()));
+  ASSERT_TRUE(added.ok()) << added.status().error_message();
+  EXPECT_EQ(added->points(0).actor(), "pc-c1");
+  auto cell = admin_->GetCell("cells/c1");
+  ASSERT_TRUE(cell.ok());
+  EXPECT_EQ(cell->created_by(), "alice");
+}
+
+TEST_F(TokensTest, ServerRefusesATokensFileWithAPlainToken) {
+  ServerProcess other(dir_, dir_ + "/var/other.db");
+  WriteFile(dir_ + "/bad-tokens", std::string(kAdmin) + " admin\n");
+  other.set_extra_args({"--tokens", dir_ + "/bad-tokens"});
+  std::string error;
+  EXPECT_FALSE(other.Start(&error));
+  EXPECT_NE(error.find("status 2"), std::string::npos) << error;
+  EXPECT_NE(error.find("never the token itself"), std::string::npos) << error;
+  EXPECT_EQ(error.find(kAdmin), std::string::npos) << "the token is echoed: " << error;
+}
+
+TEST_F(TokensTest, TlsAndTokensTogether) {
+  // A second server with mTLS and the same tokens: both layers apply.
+  ServerProcess tls(dir_, dir_ + "/var/tls.db");
+  tls.set_extra_args({"--tls-cert", certs_->server_cert, "--tls-key", certs_->server_key,
+                      "--tls-client-ca", certs_->ca, "--tokens", tokens_path_});
+  tls.set_credentials(MtlsCredentials());
+  std::string error;
+  ASSERT_TRUE(tls.Start(&error)) << error;
+  ASSERT_TRUE(tls.WaitServing()) << tls.stderr_text();
+  ConnectionOptions options = Options({certs_->ca, certs_->client_cert, certs_->client_key});
+  options.target = tls.target();
+  Client anonymous(options);
+  EXPECT_EQ(anonymous.ListCells(v1::ListCellsRequest()).code(), StatusCode::UNAUTHENTICATED);
+  options.token = kEngineer;
+  Client engineer(options);
+  EXPECT_TRUE(engineer.ListCells(v1::ListCellsRequest()).ok());
+}
+
+#ifdef HANDCLASP_CLI_PATH
+TEST_F(TokensTest, CliTakesTokenFlagOrEnvironmentAndExits6WhenDenied) {
+  const std::string cli = std::string(HANDCLASP_CLI_PATH) + " --server " + server_->target();
+  int status = 0;
+  Capture(cli + " --format json cell get --cell c1 2>/dev/null", &status);
+  EXPECT_EQ(status, 6);  // UNAUTHENTICATED
+  Capture(cli + " --token " + kCellPc + " --format json cell get --cell c2 2>/dev/null", &status);
+  EXPECT_EQ(status, 6);  // PERMISSION_DENIED: a foreign cell
+  const std::string out = Capture(
+      "HANDCLASP_TOKEN=" + std::string(kCellPc) + " " + cli + " --format json cell get --cell c1",
+      &status);
+  EXPECT_EQ(status, 0) << out;
+  EXPECT_NE(out.find("c1"), std::string::npos) << out;
+}
+#endif
 
 }  // namespace
 }  // namespace handclasp
