@@ -803,11 +803,19 @@ int RunWatch(const WatchFlags& f, const GlobalOptions& global) {
   sigaddset(&signals, SIGTERM);
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
 
-  auto channel = grpc::CreateChannel(global.server, grpc::InsecureChannelCredentials());
+  std::string tls_error;
+  auto credentials =
+      client::MakeChannelCredentials({global.ca, global.cert, global.key}, &tls_error);
+  if (credentials == nullptr) {
+    PrintError(tls_error);
+    return kExitInvalidArgument;
+  }
+  auto channel = grpc::CreateChannel(global.server, credentials);
   auto stub = v1::HandclaspService::NewStub(channel);
   grpc::ClientContext context;
   const std::string actor = Actor();
   if (!actor.empty()) context.AddMetadata("x-handclasp-actor", actor);
+  if (!global.token.empty()) context.AddMetadata("authorization", "Bearer " + global.token);
   v1::WatchCalibrationsRequest request;
   request.set_parent(CellName(f.cell));
   if (f.after_option->count() > 0) request.set_after_sequence(f.after_sequence);

@@ -33,6 +33,8 @@ inline client::ConnectionOptions Connection(const GlobalOptions& global) {
   options.timeout =
       std::chrono::milliseconds(std::max<long long>(1, std::llround(global.timeout_s * 1000.0)));
   options.actor = Actor();
+  options.token = global.token;
+  options.tls = {global.ca, global.cert, global.key};
   return options;
 }
 

@@ -21,6 +21,7 @@
 #include <string>
 #include <utility>
 
+#include "client/lib/credentials.h"
 #include "handclasp/v1/handclasp.grpc.pb.h"
 
 namespace handclasp::client {
@@ -69,8 +70,13 @@ struct ConnectionOptions {
   std::chrono::milliseconds timeout{10000};
   // Sent as metadata "x-handclasp-actor" (who is calling), if non-empty.
   std::string actor;
+  // Sent as "authorization: Bearer <token>", if non-empty (servers run with
+  // --tokens require it; the token's name then replaces `actor`).
+  std::string token;
   RetryPolicy retry;
-  // Default: insecure (plain TCP), for loopback and tests.
+  // TLS / mutual TLS from PEM files; used when `credentials` is null.
+  TlsOptions tls;
+  // Default (null, no tls files): insecure (plain TCP), for loopback and tests.
   std::shared_ptr<grpc::ChannelCredentials> credentials;
 };
 
@@ -150,6 +156,8 @@ class Client {
   StatusOr<Response> Call(const Request& request, bool idempotent, Method method);
 
   ConnectionOptions options_;
+  // Not OK when the TLS files could not be read: every call returns it.
+  grpc::Status init_status_;
   std::shared_ptr<grpc::Channel> channel_;  // null when built from a stub
   std::shared_ptr<v1::HandclaspService::StubInterface> stub_;
 };
