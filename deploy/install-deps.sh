@@ -10,7 +10,7 @@ packages=(
   libsqlite3-dev sqlite3 libspdlog-dev
   libgtest-dev libgmock-dev
   libcli11-dev nlohmann-json3-dev
-  openssl
+  openssl libssl-dev
 )
 
 missing=()
