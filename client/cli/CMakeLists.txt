@@ -4,6 +4,7 @@ add_library(handclasp_cli_lib STATIC
   advise_command.cc
   commands.cc
   offline_solve.cc
+  report_html.cc
   solution_json.cc
   solve_command.cc
 )
@@ -24,6 +25,13 @@ if(TARGET handclasp_client)
     recalibrate_command.cc)
 else()
   target_sources(handclasp_cli_lib PRIVATE field_commands_stub.cc)
+endif()
+
+# `report` (report_command.h; the HTML itself is report_html.cc, always built).
+if(TARGET handclasp_client)
+  target_sources(handclasp_cli_lib PRIVATE report_command.cc)
+else()
+  target_sources(handclasp_cli_lib PRIVATE report_command_stub.cc)
 endif()
 
 add_executable(handclasp main.cc)

@@ -12,6 +12,7 @@
 #include "client/cli/exit_codes.h"
 #include "client/cli/field_commands.h"
 #include "client/cli/global_options.h"
+#include "client/cli/report_command.h"
 #include "client/cli/service_commands.h"
 
 int main(int argc, char** argv) {
@@ -34,6 +35,7 @@ int main(int argc, char** argv) {
   AddAdviseCommand(app, global, exit_code);
   AddServiceCommands(app, global, exit_code);
   AddFieldCommands(app, global, exit_code);
+  AddReportCommand(app, global, exit_code);
 
   try {
     app.parse(argc, argv);

@@ -29,3 +29,9 @@ if(TARGET handclasp_client)
   handclasp_warnings(cli_pose_input_test)
   gtest_discover_tests(cli_pose_input_test TEST_PREFIX "cli.")
 endif()
+
+# The HTML report (client/cli/report_html.h), in process: no server.
+add_executable(cli_report_html_test report_html_test.cc)
+target_link_libraries(cli_report_html_test PRIVATE handclasp_cli_lib GTest::gtest_main)
+handclasp_warnings(cli_report_html_test)
+gtest_discover_tests(cli_report_html_test TEST_PREFIX "cli.")

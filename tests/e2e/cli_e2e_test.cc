@@ -11,6 +11,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
@@ -441,6 +442,118 @@ TEST_F(CliE2e, ExitStatuses) {
                                            "127.0.0.1:" + std::to_string(UnusedPort())})
                              .Wait(std::chrono::seconds(30));
   EXPECT_EQ(watch_down.exit_code, 5) << watch_down.err;
+}
+
+// A small well-formedness check of an HTML document: every non-void element
+// is closed in order, self-closing ("/>") elements only inside <svg>. Empty
+// when fine, else what is wrong.
+std::string TagBalanceProblem(const std::string& html) {
+  static const std::set<std::string> kVoid = {"meta", "br", "hr", "img", "input", "link", "wbr"};
+  std::vector<std::string> open;
+  size_t at = 0;
+  while ((at = html.find('<', at)) != std::string::npos) {
+    if (html.compare(at, 4, "<!--") == 0) {
+      at = html.find("-->", at);
+      if (at == std::string::npos) return "unterminated comment";
+      continue;
+    }
+    const size_t end = html.find('>', at);
+    if (end == std::string::npos) return "unterminated tag at " + std::to_string(at);
+    const std::string tag = html.substr(at + 1, end - at - 1);
+    at = end + 1;
+    if (tag.empty()) return "empty tag";
+    if (tag[0] == '!') continue;  // <!DOCTYPE html>
+    const bool closing = tag[0] == '/';
+    const size_t name_start = closing ? 1 : 0;
+    const size_t name_end = tag.find_first_of(" \t\n/", name_start);
+    const std::string name = tag.substr(
+        name_start, name_end == std::string::npos ? std::string::npos : name_end - name_start);
+    if (closing) {
+      if (open.empty() || open.back() != name) {
+        return "</" + name + "> closes <" + (open.empty() ? std::string("nothing") : open.back()) +
+               ">";
+      }
+      open.pop_back();
+    } else if (tag.back() == '/') {
+      if (std::find(open.begin(), open.end(), "svg") == open.end()) {
+        return "<" + name + "/> outside <svg>";
+      }
+    } else if (kVoid.count(name) == 0) {
+      open.push_back(name);
+      if (name == "style") {  // raw text up to </style>
+        at = html.find("</style>", at);
+        if (at == std::string::npos) return "unterminated <style>";
+      }
+    }
+  }
+  if (!open.empty()) return "<" + open.back() + "> never closed";
+  return {};
+}
+
+size_t Occurrences(const std::string& text, const std::string& what) {
+  size_t n = 0;
+  for (size_t at = text.find(what); at != std::string::npos; at = text.find(what, at + 1)) ++n;
+  return n;
+}
+
+TEST_F(CliE2e, ReportWritesOneSelfContainedHtmlFile) {
+  const std::string s1 = CellWithSession();
+  Json({"point", "import", "--cell", "c1", "--session", s1, kExample});
+  Json({"solve", "--cell", "c1", "--session", s1, "--method", "optimal", "--label", "first"});
+  Json({"activate", "--cell", "c1", "--version", "1", "--reason", "commissioning"});
+  // A second session: one point moved by 30 mm, solved robustly (an outlier).
+  const std::string s2 = Json({"session", "open", "--cell", "c1"}).value("session", "");
+  json points = Json({"point", "list", "--cell", "c1", "--session", s1});
+  ASSERT_EQ(points["points"].size(), 12u);
+  for (size_t i = 0; i < points["points"].size(); ++i) {
+    const json& p = points["points"][i];
+    const double dz = i == 4 ? 30.0 : 0.0;
+    auto xyz = [](const json& v, double extra_z) {
+      std::ostringstream s;
+      s.precision(17);
+      s << v["x"].get<double>() << "," << v["y"].get<double>() << ","
+        << v["z"].get<double>() + extra_z;
+      return s.str();
+    };
+    Json({"point", "add", "--cell", "c1", "--session", s2, "--p1", xyz(p["b1_p_mm"], dz), "--p2",
+          xyz(p["b2_p_mm"], 0)});
+  }
+  Json({"solve", "--cell", "c1", "--session", s2, "--method", "robust"});
+  Json({"solve", "--cell", "c1", "--session", s2, "--method", "paper"});
+  Json({"activate", "--cell", "c1", "--version", "2", "--reason", "robust <b>recal</b>"});
+  Json({"reject", "--cell", "c1", "--version", "3", "--reason", "paper only"});
+
+  const std::string path = dir_ + "/report c1.html";
+  json written = Json({"report", "--cell", "c1", "-o", path});
+  EXPECT_EQ(written["versions"], 3);
+  EXPECT_EQ(written["activation_events"], 2);
+  const std::string html = ReadAll(path);
+  ASSERT_FALSE(html.empty());
+  EXPECT_EQ(html.rfind("<!DOCTYPE html>", 0), 0u);
+  EXPECT_EQ(TagBalanceProblem(html), "");
+  for (const char* id : {"timeline", "residuals", "layout"}) {
+    EXPECT_NE(html.find(std::string("<svg id=\"") + id + "\""), std::string::npos) << id;
+  }
+  for (const char* v : {"1", "2", "3"}) {
+    EXPECT_EQ(Occurrences(html, std::string("data-version=\"") + v + "\""), 2u) << v;
+  }
+  EXPECT_EQ(Occurrences(html, "class=\"event\""), 2u);
+  EXPECT_NE(html.find("robust &lt;b&gt;recal&lt;/b&gt;"), std::string::npos);
+  EXPECT_EQ(html.find("<b>recal"), std::string::npos);
+  EXPECT_NE(html.find("commissioning"), std::string::npos);
+  EXPECT_NE(html.find("REJECTED"), std::string::npos);
+  EXPECT_NE(html.find("Active calibration"), std::string::npos);
+  EXPECT_EQ(html.find("http://"), std::string::npos);
+  EXPECT_EQ(html.find("https://"), std::string::npos);
+  // The latest (v3, paper) has 12 residual bars and 12 points in each view.
+  EXPECT_EQ(Occurrences(html, "<rect class=\"bar"), 12u);
+  EXPECT_EQ(Occurrences(html, "<g class=\"point"), 24u);
+
+  // Errors: an unknown cell, an unwritable file.
+  EXPECT_EQ(Cli({"report", "--cell", "nope", "-o", dir_ + "/x.html"}).exit_code, 4);
+  RunResult unwritable = Cli({"report", "--cell", "c1", "-o", dir_ + "/no/such/dir/r.html"});
+  EXPECT_EQ(unwritable.exit_code, 1) << unwritable.err;
+  EXPECT_NE(unwritable.err.find("cannot write"), std::string::npos) << unwritable.err;
 }
 
 TEST_F(CliE2e, WatchEndsWithStatusZeroOnSigint) {
