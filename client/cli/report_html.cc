@@ -517,7 +517,7 @@ body{margin:0;background:#f4f5f7;color:#1d2330;font:14px/1.45 system-ui,-apple-s
 main{max-width:1080px;margin:0 auto;padding:24px 20px 40px}
 header h1{font-size:24px;margin:0 0 2px}
 header .sub{color:#5b6475;margin:0 0 16px}
-.cards{display:grid;grid-template-columns:repeat(auto-fit,minmax(230px,1fr));gap:12px;margin-bottom:18px}
+.cards{display:grid;grid-template-columns:repeat(auto-fit,minmax(230px,1fr));gap:12px;margin-bottom:18px;align-items:start}
 .card{background:#fff;border:1px solid #dde1e8;border-radius:8px;padding:10px 14px}
 .card h3{margin:0 0 6px;font-size:12px;text-transform:uppercase;letter-spacing:.05em;color:#5b6475}
 .card.active{border-left:5px solid #009E73}
