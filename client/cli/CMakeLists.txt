@@ -13,7 +13,8 @@ target_link_libraries(handclasp_cli_lib PUBLIC
 handclasp_warnings(handclasp_cli_lib)
 # The service commands (cell, session, point, history, ...; service_commands.h).
 if(TARGET handclasp_client)
-  target_sources(handclasp_cli_lib PRIVATE service_commands.cc service_json.cc)
+  target_sources(handclasp_cli_lib PRIVATE service_commands.cc service_json.cc spool.cc
+    spool_commands.cc)
   target_link_libraries(handclasp_cli_lib PUBLIC handclasp_client)
 else()
   target_sources(handclasp_cli_lib PRIVATE service_commands_stub.cc)

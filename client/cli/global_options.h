@@ -15,6 +15,9 @@ struct GlobalOptions {
   std::string server = DefaultServer();
   std::string format = "table";  // "table" | "json"
   double timeout_s = 10;         // deadline of each server call
+  // Spool folder for pushes the server cannot take now (spool.h);
+  // $HANDCLASP_SPOOL when set, "" = no spool.
+  std::string spool = DefaultSpool();
 
   bool json() const { return format == "json"; }
 
@@ -22,9 +25,13 @@ struct GlobalOptions {
     const char* env = std::getenv("HANDCLASP_SERVER");
     return env != nullptr && *env != '\0' ? env : "127.0.0.1:50051";
   }
+  static std::string DefaultSpool() {
+    const char* env = std::getenv("HANDCLASP_SPOOL");
+    return env != nullptr ? env : "";
+  }
 };
 
-// Adds --server, --format and --timeout to `app` (the top-level app).
+// Adds --server, --format, --timeout and --spool to `app` (the top-level app).
 inline void AddGlobalOptions(CLI::App& app, GlobalOptions& options) {
   app.add_option("--server", options.server, "handclaspd address host:port (env HANDCLASP_SERVER)")
       ->capture_default_str();
@@ -34,6 +41,9 @@ inline void AddGlobalOptions(CLI::App& app, GlobalOptions& options) {
   app.add_option("--timeout", options.timeout_s, "deadline of each server call, seconds")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
+  app.add_option("--spool", options.spool,
+                 "keep pushes the server cannot take now in this folder and send them later "
+                 "(env HANDCLASP_SPOOL)");
 }
 
 }  // namespace handclasp::cli

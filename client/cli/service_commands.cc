@@ -25,6 +25,7 @@
 #include "client/cli/service_json.h"
 #include "client/cli/service_status.h"
 #include "client/cli/service_util.h"
+#include "client/cli/spool.h"
 #include "client/io/points_csv.h"
 #include "client/lib/client.h"
 
@@ -426,6 +427,23 @@ int RunPointAdd(const PointFlags& f, const GlobalOptions& global) {
   request.set_source(f.source);
   client::Client client(Connection(global));
   auto added = client.AddPoints(request);
+  if (!added.ok() && ShouldSpool(global, added.status())) {
+    std::string path, error;
+    if (!SpoolAppend(global.spool, request, &path, &error)) {
+      PrintError("cannot spool the point: " + error);
+      return ReportGrpcError("point add to " + request.parent(), added.status(), global);
+    }
+    std::cerr << "handclasp: server unreachable (" << added.status().error_message()
+              << "); the point is spooled in " << path << " and will be sent later" << std::endl;
+    return Emit(global,
+                {{"spooled", true},
+                 {"spool_file", path},
+                 {"request_id", request.request_id()},
+                 {"session", request.parent()},
+                 {"error", added.status().error_message()}},
+                "spooled (server unreachable): request id " + request.request_id() + " in " + path +
+                    "; sent by the next command or `handclasp spool flush`\n");
+  }
   if (!added.ok())
     return ReportGrpcError("point add to " + request.parent(), added.status(), global);
   nlohmann::json j = added->points_size() > 0 ? PointToJson(added->points(0)) : nlohmann::json{};
@@ -436,6 +454,40 @@ int RunPointAdd(const PointFlags& f, const GlobalOptions& global) {
                                                   " seen before)\n\n"
                                             : "added\n\n") +
                   PointTable(points));
+}
+
+// The rest of an import the server could not take: spooled, batch by batch.
+int SpoolImport(const PointFlags& f, const GlobalOptions& global, const PosePointsFile& file,
+                const std::string& base_id, size_t batches, size_t stored,
+                const std::vector<v1::AddPointsRequest>& spool, const grpc::Status& reason) {
+  const std::string parent = SessionName(f.cell, f.session);
+  size_t spooled_points = 0;
+  for (size_t i = 0; i < spool.size(); ++i) {
+    std::string path, error;
+    if (!SpoolAppend(global.spool, spool[i], &path, &error)) {
+      PrintError("cannot spool the import: " + error + "; " + std::to_string(i) + " of " +
+                 std::to_string(spool.size()) + " batches spooled");
+      return ReportGrpcError("point import " + file.source + " into " + parent, reason, global);
+    }
+    spooled_points += static_cast<size_t>(spool[i].points_size());
+  }
+  std::cerr << "handclasp: server unreachable (" << reason.error_message() << "); " << spool.size()
+            << " of " << batches << " batch(es) (" << spooled_points << " points) spooled in "
+            << global.spool << " and will be sent later" << std::endl;
+  nlohmann::json j = {{"file", file.source},
+                      {"session", parent},
+                      {"request_id", base_id},
+                      {"batches", batches},
+                      {"spooled", true},
+                      {"spooled_batches", spool.size()},
+                      {"spooled_points", spooled_points},
+                      {"sent_points", stored},
+                      {"error", reason.error_message()}};
+  return Emit(global, j,
+              "spooled (server unreachable): " + std::to_string(spooled_points) + " points of " +
+                  file.source + " for " + parent + " in " + std::to_string(spool.size()) +
+                  " batch(es) in " + global.spool +
+                  "; sent by the next command or `handclasp spool flush`\n");
 }
 
 int RunPointImport(const PointFlags& f, const GlobalOptions& global) {
@@ -469,7 +521,11 @@ int RunPointImport(const PointFlags& f, const GlobalOptions& global) {
   std::vector<v1::Point> stored;
   size_t replayed_points = 0;
   size_t replayed_batches = 0;
+  ProgressBar progress(batches, "batches", ProgressBar::ShouldShow(batches));
+  std::vector<v1::AddPointsRequest> spool;  // batches b.. when the server is unreachable
+  grpc::Status spool_reason;
   for (size_t b = 0; b < batches; ++b) {
+    progress.Update(b);
     v1::AddPointsRequest request;
     request.set_parent(parent);
     request.set_request_id(batches == 1 ? base_id
@@ -487,8 +543,18 @@ int RunPointImport(const PointFlags& f, const GlobalOptions& global) {
       point->mutable_b2_p_mm()->set_z(p.b2_p_mm.z());
       SetImportPoses(*file, i, point);
     }
+    if (!spool.empty()) {  // the server was unreachable: spool the rest too
+      spool.push_back(std::move(request));
+      continue;
+    }
     auto added = client.AddPoints(request);
+    if (!added.ok() && ShouldSpool(global, added.status())) {
+      spool_reason = added.status();
+      spool.push_back(std::move(request));
+      continue;
+    }
     if (!added.ok()) {
+      progress.Finish();
       std::string what = "point import " + file->source + " into " + parent;
       if (batches > 1) {
         what += " (batch " + std::to_string(b + 1) + " of " + std::to_string(batches) + "; " +
@@ -502,6 +568,9 @@ int RunPointImport(const PointFlags& f, const GlobalOptions& global) {
     }
     stored.insert(stored.end(), added->points().begin(), added->points().end());
   }
+  progress.Finish();
+  if (!spool.empty())
+    return SpoolImport(f, global, *file, base_id, batches, stored.size(), spool, spool_reason);
   nlohmann::json list = nlohmann::json::array();
   for (const auto& p : stored) list.push_back(PointToJson(p));
   nlohmann::json j = {{"file", file->source},
@@ -921,6 +990,7 @@ void AddServiceCommands(CLI::App& app, GlobalOptions& global, int& exit_code) {
   AddPointCommands(app, global, exit_code);
   AddCalibrationCommands(app, global, exit_code);
   AddWatchCommand(app, global, exit_code);
+  AddSpoolCommands(app, global, exit_code);
 }
 
 }  // namespace handclasp::cli

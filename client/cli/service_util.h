@@ -14,6 +14,7 @@
 #include "client/cli/exit_codes.h"
 #include "client/cli/global_options.h"
 #include "client/cli/service_json.h"
+#include "client/cli/spool.h"
 #include "client/lib/client.h"
 
 namespace handclasp::cli {
@@ -27,7 +28,10 @@ inline std::string Actor() {
   return {};
 }
 
+// The connection of a command that talks to the server; with a spool
+// configured, first sends what it holds (FlushSpoolBeforeCall, spool.h).
 inline client::ConnectionOptions Connection(const GlobalOptions& global) {
+  FlushSpoolBeforeCall(global);
   client::ConnectionOptions options;
   options.target = global.server;
   options.timeout =

@@ -1,0 +1,372 @@
+// End-to-end tests of the CLI's spool (client/cli/spool.h): the real
+// handclaspd, stopped and restarted on the same port with the same database,
+// driven by the real `handclasp` binary with --spool: nothing pushed while the
+// server is away is lost, and every point lands exactly once however the
+// flush is interrupted.
+#include <fcntl.h>
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "tests/e2e/server_process.h"
+
+#ifndef HANDCLASP_CLI_PATH
+#error "HANDCLASP_CLI_PATH must name the handclasp binary"
+#endif
+#ifndef HANDCLASP_EXAMPLE_CSV
+#error "HANDCLASP_EXAMPLE_CSV must name deploy/examples/floor_wall_12.csv"
+#endif
+
+namespace handclasp {
+namespace {
+
+using nlohmann::json;
+using testing::ServerProcess;
+using Clock = std::chrono::steady_clock;
+
+std::string ReadAll(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+struct RunResult {
+  int exit_code = -1;
+  std::string out;
+  std::string err;
+};
+
+// A `handclasp` child with stdout/stderr in files of `dir` (no terminal).
+class CliProcess {
+ public:
+  CliProcess(const std::string& dir, const std::vector<std::string>& args) {
+    static int counter = 0;
+    const std::string stem = dir + "/cli" + std::to_string(++counter);
+    out_path_ = stem + ".out";
+    err_path_ = stem + ".err";
+    pid_ = fork();
+    if (pid_ == 0) {
+      const int out = open(out_path_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+      const int err = open(err_path_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+      if (out < 0 || err < 0) _exit(127);
+      dup2(out, STDOUT_FILENO);
+      dup2(err, STDERR_FILENO);
+      sigset_t none;
+      sigemptyset(&none);
+      sigprocmask(SIG_SETMASK, &none, nullptr);
+      std::vector<char*> argv;
+      argv.push_back(const_cast<char*>(HANDCLASP_CLI_PATH));
+      for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+      argv.push_back(nullptr);
+      execv(HANDCLASP_CLI_PATH, argv.data());
+      _exit(127);
+    }
+  }
+  ~CliProcess() { Kill9(); }
+  CliProcess(const CliProcess&) = delete;
+  CliProcess& operator=(const CliProcess&) = delete;
+
+  RunResult Wait(std::chrono::milliseconds timeout = std::chrono::seconds(90)) {
+    RunResult result;
+    const auto deadline = Clock::now() + timeout;
+    int status = 0;
+    while (pid_ > 0) {
+      const pid_t done = waitpid(pid_, &status, WNOHANG);
+      if (done == pid_) {
+        result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+        pid_ = -1;
+        break;
+      }
+      if (Clock::now() > deadline) {
+        Kill9();
+        break;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+    result.out = ReadAll(out_path_);
+    result.err = ReadAll(err_path_);
+    return result;
+  }
+  // SIGKILL and reap; true when it was still running.
+  bool Kill9() {
+    if (pid_ <= 0) return false;
+    kill(pid_, SIGKILL);
+    waitpid(pid_, nullptr, 0);
+    pid_ = -1;
+    return true;
+  }
+
+ private:
+  pid_t pid_ = -1;
+  std::string out_path_;
+  std::string err_path_;
+};
+
+class SpoolE2e : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    setenv("HANDCLASP_ACTOR", "spool-e2e", 1);
+    unsetenv("HANDCLASP_SERVER");
+    unsetenv("HANDCLASP_SPOOL");
+    dir_ = testing::MakeTempDir();
+    ASSERT_FALSE(dir_.empty());
+    spool_ = dir_ + "/spool";
+    server_ = std::make_unique<ServerProcess>(dir_, dir_ + "/handclasp.db");
+    std::string error;
+    ASSERT_TRUE(server_->Start(&error)) << error;
+    ASSERT_TRUE(server_->WaitServing());
+    target_ = server_->target();
+  }
+  void TearDown() override {
+    if (server_ && server_->running()) {
+      EXPECT_EQ(server_->Terminate(), 0);
+    }
+    server_.reset();
+    testing::RemoveDir(dir_);
+  }
+
+  void StopServer() { ASSERT_EQ(server_->Terminate(), 0) << server_->stderr_text(); }
+  void RestartServer() {
+    std::string error;
+    bool started = false;
+    for (int attempt = 0; attempt < 50 && !started; ++attempt) {  // the port may linger
+      started = server_->Start(&error, target_);
+      if (!started) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
+    ASSERT_TRUE(started) << error;
+    ASSERT_TRUE(server_->WaitServing());
+  }
+
+  std::vector<std::string> Args(const std::vector<std::string>& args) const {
+    std::vector<std::string> all = {"--server", target_, "--format", "json", "--spool", spool_};
+    all.insert(all.end(), args.begin(), args.end());
+    return all;
+  }
+  RunResult Cli(const std::vector<std::string>& args) {
+    return CliProcess(dir_, Args(args)).Wait();
+  }
+  json Json(const std::vector<std::string>& args, int expected_exit = 0) {
+    const RunResult r = Cli(args);
+    EXPECT_EQ(r.exit_code, expected_exit) << r.err;
+    json j = json::parse(r.out, nullptr, false);
+    EXPECT_FALSE(j.is_discarded()) << r.out << r.err;
+    return j;
+  }
+
+  // Cell c1 with an open session; its id.
+  std::string CellWithSession() {
+    Json({"cell", "create", "--cell", "c1", "--mount1", "floor", "--mount2", "wall"});
+    return Json({"session", "open", "--cell", "c1"}).value("session", "");
+  }
+  int64_t PointCount(const std::string& sid) {
+    return Json({"session", "get", "--cell", "c1", "--session", sid}).value("point_count", -1);
+  }
+  size_t Spooled() { return Json({"spool", "list"})["entries"].size(); }
+
+  // A CSV of n distinct points.
+  std::string WriteCsv(size_t n, const std::string& name) {
+    const std::string path = dir_ + "/" + name;
+    std::ofstream out(path);
+    out << "p1_x,p1_y,p1_z,p2_x,p2_y,p2_z\n";
+    for (size_t i = 0; i < n; ++i) {
+      const double x = static_cast<double>(i);
+      out << 100 + x * 0.01 << "," << -50 + x * 0.003 << "," << 700 + (i % 97) << ","
+          << -700 - x * 0.02 << "," << 180 + (i % 31) << "," << 1000 + x * 0.005 << "\n";
+    }
+    return path;
+  }
+
+  std::string dir_;
+  std::string spool_;
+  std::string target_;
+  std::unique_ptr<ServerProcess> server_;
+};
+
+TEST_F(SpoolE2e, AddWhileDownIsSpooledAndFlushedExactlyOnce) {
+  const std::string sid = CellWithSession();
+  ASSERT_FALSE(sid.empty());
+  StopServer();
+
+  const RunResult add = Cli({"point", "add", "--cell", "c1", "--session", sid, "--p1", "1,2,3",
+                             "--p2", "4,5,6", "--request-id", "cell-pc-1"});
+  ASSERT_EQ(add.exit_code, 0) << add.err;
+  EXPECT_NE(add.err.find("spooled"), std::string::npos) << add.err;
+  json j = json::parse(add.out);
+  EXPECT_EQ(j["spooled"], true);
+  EXPECT_EQ(j["request_id"], "cell-pc-1");
+
+  json list = Json({"spool", "list"});
+  ASSERT_EQ(list["entries"].size(), 1u);
+  EXPECT_EQ(list["entries"][0]["request_id"], "cell-pc-1");
+  EXPECT_EQ(list["entries"][0]["session"], "cells/c1/sessions/" + sid);
+  EXPECT_EQ(list["entries"][0]["points"], 1);
+
+  // Flushing while the server is still away keeps the entry (exit 5).
+  const RunResult early = Cli({"spool", "flush"});
+  EXPECT_EQ(early.exit_code, 5) << early.err;
+  EXPECT_EQ(Spooled(), 1u);
+
+  RestartServer();
+  json flushed = Json({"spool", "flush"});
+  EXPECT_EQ(flushed["sent"], 1);
+  EXPECT_EQ(flushed["remaining"], 0);
+  EXPECT_EQ(PointCount(sid), 1);
+  json points = Json({"point", "list", "--cell", "c1", "--session", sid});
+  ASSERT_EQ(points["points"].size(), 1u);
+
+  json again = Json({"spool", "flush"});
+  EXPECT_EQ(again["sent"], 0);
+  EXPECT_EQ(PointCount(sid), 1);
+  EXPECT_EQ(Spooled(), 0u);
+}
+
+TEST_F(SpoolE2e, TheNextCommandFlushesFirst) {
+  const std::string sid = CellWithSession();
+  StopServer();
+  for (int i = 0; i < 3; ++i) {
+    const std::string v = std::to_string(i + 1);
+    ASSERT_EQ(Cli({"point", "add", "--cell", "c1", "--session", sid, "--p1", v + ",2,3", "--p2",
+                   "4,5," + v})
+                  .exit_code,
+              0);
+  }
+  EXPECT_EQ(Spooled(), 3u);
+  RestartServer();
+  const RunResult r = Cli({"point", "list", "--cell", "c1", "--session", sid});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(json::parse(r.out)["points"].size(), 3u);
+  EXPECT_NE(r.err.find("sent 3 spooled"), std::string::npos) << r.err;
+  EXPECT_EQ(Spooled(), 0u);
+}
+
+TEST_F(SpoolE2e, NonTransientErrorsAreNotSpooled) {
+  CellWithSession();
+  const RunResult r =
+      Cli({"point", "add", "--cell", "c1", "--session", "999", "--p1", "1,2,3", "--p2", "4,5,6"});
+  EXPECT_EQ(r.exit_code, 4) << r.err;  // NOT_FOUND, as without a spool
+  EXPECT_EQ(Spooled(), 0u);
+}
+
+TEST_F(SpoolE2e, FlushKilledMidwayThenFlushedAgainStoresEveryPointOnce) {
+  const std::string sid = CellWithSession();
+  const std::string csv = WriteCsv(30000, "big.csv");  // 30 batches of 1000
+  StopServer();
+  json spooled = Json({"point", "import", "--cell", "c1", "--session", sid, csv});
+  EXPECT_EQ(spooled["spooled"], true);
+  EXPECT_EQ(spooled["spooled_batches"], 30);
+  // And a few single points on top.
+  for (int i = 0; i < 3; ++i) {
+    ASSERT_EQ(Cli({"point", "add", "--cell", "c1", "--session", sid, "--p1",
+                   std::to_string(i) + ",0,0", "--p2", "0,0,1"})
+                  .exit_code,
+              0);
+  }
+  ASSERT_EQ(Spooled(), 33u);
+  RestartServer();
+
+  for (int delay_ms : {60, 150}) {
+    CliProcess flush(dir_, Args({"spool", "flush"}));
+    std::this_thread::sleep_for(std::chrono::milliseconds(delay_ms));
+    flush.Kill9();
+  }
+  const size_t left = Spooled();
+  EXPECT_LE(left, 33u);
+  json flushed = Json({"spool", "flush"});
+  EXPECT_EQ(flushed["remaining"], 0);
+  EXPECT_EQ(PointCount(sid), 30003);
+  json again = Json({"spool", "flush"});
+  EXPECT_EQ(again["sent"], 0);
+  EXPECT_EQ(PointCount(sid), 30003);
+}
+
+TEST_F(SpoolE2e, ServerGoneMidFlushThenFlushedAgainStoresEveryPointOnce) {
+  const std::string sid = CellWithSession();
+  const std::string csv = WriteCsv(20000, "big.csv");
+  StopServer();
+  ASSERT_EQ(Json({"point", "import", "--cell", "c1", "--session", sid, csv})["spooled_batches"],
+            20);
+  RestartServer();
+  {
+    CliProcess flush(dir_, Args({"spool", "flush", "--timeout", "2"}));
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    server_->Kill9();  // the server dies mid-flush (maybe mid-batch)
+    const RunResult r = flush.Wait();
+    EXPECT_TRUE(r.exit_code == 0 || r.exit_code == 5) << r.exit_code << " " << r.err;
+  }
+  RestartServer();
+  json flushed = Json({"spool", "flush"});
+  EXPECT_EQ(flushed["remaining"], 0);
+  EXPECT_EQ(PointCount(sid), 20000);
+  EXPECT_EQ(Spooled(), 0u);
+}
+
+TEST_F(SpoolE2e, ImportSpooledWhileDownThenImportedAgainStoresNothingNew) {
+  const std::string sid = CellWithSession();
+  StopServer();
+  json spooled = Json({"point", "import", "--cell", "c1", "--session", sid, HANDCLASP_EXAMPLE_CSV});
+  EXPECT_EQ(spooled["spooled"], true);
+  EXPECT_EQ(spooled["spooled_points"], 12);
+  RestartServer();
+  json flushed = Json({"spool", "flush"});
+  EXPECT_EQ(flushed["sent"], 1);
+  EXPECT_EQ(flushed["points"], 12);
+  json again = Json({"point", "import", "--cell", "c1", "--session", sid, HANDCLASP_EXAMPLE_CSV});
+  EXPECT_EQ(again["new_points"], 0);
+  EXPECT_EQ(again["replayed"], true);
+  EXPECT_EQ(PointCount(sid), 12);
+}
+
+TEST_F(SpoolE2e, ARejectedEntryGoesToRejectedAndDoesNotBlockTheQueue) {
+  const std::string sid = CellWithSession();
+  StopServer();
+  ASSERT_EQ(Cli({"point", "add", "--cell", "c1", "--session", "999", "--p1", "1,2,3", "--p2",
+                 "4,5,6", "--request-id", "bad-one"})
+                .exit_code,
+            0);
+  ASSERT_EQ(Cli({"point", "add", "--cell", "c1", "--session", sid, "--p1", "1,2,3", "--p2", "4,5,6",
+                 "--request-id", "good-one"})
+                .exit_code,
+            0);
+  RestartServer();
+  const RunResult r = Cli({"spool", "flush"});
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+  EXPECT_NE(r.err.find("rejected"), std::string::npos) << r.err;
+  json j = json::parse(r.out);
+  EXPECT_EQ(j["sent"], 1);
+  EXPECT_EQ(j["rejected"].size(), 1u);
+  EXPECT_EQ(PointCount(sid), 1);
+  json list = Json({"spool", "list"});
+  EXPECT_EQ(list["entries"].size(), 0u);
+  ASSERT_EQ(list["rejected"].size(), 1u);
+  const std::string name = list["rejected"][0];
+  EXPECT_NE(name.find("bad-one"), std::string::npos);
+  const std::string error = ReadAll(spool_ + "/rejected/" + name + ".error");
+  EXPECT_NE(error.find("999"), std::string::npos) << error;
+}
+
+TEST_F(SpoolE2e, NoProgressBarWithoutATerminal) {
+  const std::string sid = CellWithSession();
+  const std::string csv = WriteCsv(3500, "four.csv");
+  const RunResult r = Cli({"point", "import", "--cell", "c1", "--session", sid, csv});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(json::parse(r.out)["batches"], 4);
+  EXPECT_EQ(r.err.find('\r'), std::string::npos) << r.err;
+  EXPECT_EQ(r.err.find("[="), std::string::npos) << r.err;
+  EXPECT_EQ(r.err.find("batches"), std::string::npos) << r.err;
+}
+
+}  // namespace
+}  // namespace handclasp
