@@ -174,6 +174,23 @@ class SpoolE2e : public ::testing::Test {
   int64_t PointCount(const std::string& sid) {
     return Json({"session", "get", "--cell", "c1", "--session", sid}).value("point_count", -1);
   }
+  // The entry files in the spool folder (read directly, not through the CLI).
+  size_t EntryFiles() const {
+    size_t n = 0;
+    std::error_code ec;
+    for (const auto& e : std::filesystem::directory_iterator(spool_, ec)) {
+      const std::string name = e.path().filename().string();
+      if (name[0] != '.' && e.path().extension() == ".json") ++n;
+    }
+    return n;
+  }
+  // Polls until at most `n` entries are left (or 60 s passed).
+  void WaitEntriesAtMost(size_t n) const {
+    const auto deadline = Clock::now() + std::chrono::seconds(60);
+    while (EntryFiles() > n && Clock::now() < deadline) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    }
+  }
   size_t Spooled() { return Json({"spool", "list"})["entries"].size(); }
 
   // A CSV of n distinct points.
@@ -277,13 +294,16 @@ TEST_F(SpoolE2e, FlushKilledMidwayThenFlushedAgainStoresEveryPointOnce) {
   ASSERT_EQ(Spooled(), 33u);
   RestartServer();
 
-  for (int delay_ms : {60, 150}) {
+  // Two flushes, each SIGKILLed once it has sent a few entries.
+  int killed_midway = 0;
+  for (size_t sent_before_kill : {3u, 10u}) {
     CliProcess flush(dir_, Args({"spool", "flush"}));
-    std::this_thread::sleep_for(std::chrono::milliseconds(delay_ms));
-    flush.Kill9();
+    const size_t start = EntryFiles();
+    WaitEntriesAtMost(start > sent_before_kill ? start - sent_before_kill : 0);
+    if (flush.Kill9() && EntryFiles() > 0) ++killed_midway;
   }
-  const size_t left = Spooled();
-  EXPECT_LE(left, 33u);
+  EXPECT_GE(killed_midway, 1);
+  EXPECT_GT(EntryFiles(), 0u);
   json flushed = Json({"spool", "flush"});
   EXPECT_EQ(flushed["remaining"], 0);
   EXPECT_EQ(PointCount(sid), 30003);
@@ -301,7 +321,7 @@ TEST_F(SpoolE2e, ServerGoneMidFlushThenFlushedAgainStoresEveryPointOnce) {
   RestartServer();
   {
     CliProcess flush(dir_, Args({"spool", "flush", "--timeout", "2"}));
-    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    WaitEntriesAtMost(17);
     server_->Kill9();  // the server dies mid-flush (maybe mid-batch)
     const RunResult r = flush.Wait();
     EXPECT_TRUE(r.exit_code == 0 || r.exit_code == 5) << r.exit_code << " " << r.err;
@@ -366,6 +386,31 @@ TEST_F(SpoolE2e, NoProgressBarWithoutATerminal) {
   EXPECT_EQ(r.err.find('\r'), std::string::npos) << r.err;
   EXPECT_EQ(r.err.find("[="), std::string::npos) << r.err;
   EXPECT_EQ(r.err.find("batches"), std::string::npos) << r.err;
+}
+
+TEST_F(SpoolE2e, TheSpoolFromTheEnvironmentAndTheTable) {
+  const std::string sid = CellWithSession();
+  StopServer();
+  const std::string env_spool = dir_ + "/env-spool";
+  setenv("HANDCLASP_SPOOL", env_spool.c_str(), 1);
+  const RunResult add =
+      CliProcess(dir_, {"--server", target_, "point", "add", "--cell", "c1", "--session", sid,
+                        "--p1", "1,2,3", "--p2", "4,5,6", "--request-id", "from-env"})
+          .Wait();
+  const RunResult table = CliProcess(dir_, {"spool", "list"}).Wait();
+  unsetenv("HANDCLASP_SPOOL");
+  ASSERT_EQ(add.exit_code, 0) << add.err;
+  EXPECT_NE(add.out.find("spooled"), std::string::npos) << add.out;
+  ASSERT_EQ(table.exit_code, 0) << table.err;
+  EXPECT_NE(table.out.find("request id"), std::string::npos) << table.out;
+  EXPECT_NE(table.out.find("from-env"), std::string::npos) << table.out;
+  EXPECT_NE(table.out.find("cells/c1/sessions/" + sid), std::string::npos) << table.out;
+  EXPECT_TRUE(std::filesystem::exists(env_spool));
+  EXPECT_EQ(EntryFiles(), 0u);  // nothing in --spool's folder
+
+  const RunResult no_spool = CliProcess(dir_, {"spool", "list"}).Wait();
+  EXPECT_EQ(no_spool.exit_code, 2);
+  EXPECT_NE(no_spool.err.find("HANDCLASP_SPOOL"), std::string::npos) << no_spool.err;
 }
 
 }  // namespace
