@@ -15,7 +15,12 @@
 //   activate|reject --cell ID --version N --reason TEXT
 //   compare --cell ID --from N --to M [--radius-mm R]
 //   watch --cell ID [--count N] [--after-sequence S]
+//   spool list | spool flush                                 (spool_commands.cc)
 //
+// With --spool DIR (or $HANDCLASP_SPOOL), a point add / point import the
+// server cannot take now (UNAVAILABLE, DEADLINE_EXCEEDED) is spooled and
+// exits 0; every command that talks to the server first sends the spool
+// (spool.h).
 // IDs may also be given as full resource names (cells/c1, cells/c1/sessions/3).
 // Times T are RFC 3339 (2024-05-01T12:00:00Z, 2024-05-01T14:00:00+02:00).
 // Exit statuses: ExitCodeForGrpc (service_status.h; exit_codes.h's table).
