@@ -19,6 +19,9 @@ struct GlobalOptions {
   std::string ca, cert, key;
   // Bearer token; $HANDCLASP_TOKEN when set (keeps it out of `ps`).
   std::string token = EnvOr("HANDCLASP_TOKEN");
+  // Spool folder for pushes the server cannot take now (spool.h);
+  // $HANDCLASP_SPOOL when set, "" = no spool.
+  std::string spool = DefaultSpool();
 
   bool json() const { return format == "json"; }
 
@@ -31,10 +34,11 @@ struct GlobalOptions {
     const char* env = std::getenv("HANDCLASP_SERVER");
     return env != nullptr && *env != '\0' ? env : "127.0.0.1:50051";
   }
+  static std::string DefaultSpool() { return EnvOr("HANDCLASP_SPOOL"); }
 };
 
-// Adds --server, --format, --timeout, --ca, --cert, --key and --token to
-// `app` (the top-level app).
+// Adds --server, --format, --timeout, --ca, --cert, --key, --token and
+// --spool to `app` (the top-level app).
 inline void AddGlobalOptions(CLI::App& app, GlobalOptions& options) {
   app.add_option("--server", options.server, "handclaspd address host:port (env HANDCLASP_SERVER)")
       ->capture_default_str();
@@ -50,6 +54,9 @@ inline void AddGlobalOptions(CLI::App& app, GlobalOptions& options) {
       ->check(CLI::ExistingFile);
   app.add_option("--key", options.key, "PEM private key of --cert")->check(CLI::ExistingFile);
   app.add_option("--token", options.token, "bearer token (prefer env HANDCLASP_TOKEN)");
+  app.add_option("--spool", options.spool,
+                 "keep pushes the server cannot take now in this folder and send them later "
+                 "(env HANDCLASP_SPOOL)");
 }
 
 }  // namespace handclasp::cli
