@@ -24,6 +24,7 @@
 #include <thread>
 #include <vector>
 
+#include "tests/e2e/cli_process.h"
 #include "tests/e2e/server_process.h"
 
 #ifndef HANDCLASP_CLI_PATH
@@ -37,102 +38,13 @@ namespace handclasp {
 namespace {
 
 using nlohmann::json;
+using testing::CliProcess;
+using testing::ReadAll;
+using testing::RunResult;
 using testing::ServerProcess;
 using Clock = std::chrono::steady_clock;
 
 constexpr const char* kExample = HANDCLASP_EXAMPLE_CSV;
-
-std::string ReadAll(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
-struct RunResult {
-  int exit_code = -1;
-  std::string out;
-  std::string err;
-};
-
-// A `handclasp` child with stdout/stderr in files of `dir`.
-class CliProcess {
- public:
-  CliProcess(const std::string& dir, const std::vector<std::string>& args) {
-    static int counter = 0;
-    const std::string stem = dir + "/cli" + std::to_string(++counter);
-    out_path_ = stem + ".out";
-    err_path_ = stem + ".err";
-    pid_ = fork();
-    if (pid_ == 0) {
-      const int out = open(out_path_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-      const int err = open(err_path_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-      if (out < 0 || err < 0) _exit(127);
-      dup2(out, STDOUT_FILENO);
-      dup2(err, STDERR_FILENO);
-      sigset_t none;
-      sigemptyset(&none);
-      sigprocmask(SIG_SETMASK, &none, nullptr);
-      std::vector<char*> argv;
-      argv.push_back(const_cast<char*>(HANDCLASP_CLI_PATH));
-      for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-      argv.push_back(nullptr);
-      execv(HANDCLASP_CLI_PATH, argv.data());
-      _exit(127);
-    }
-  }
-  ~CliProcess() {
-    if (pid_ > 0) {
-      kill(pid_, SIGKILL);
-      waitpid(pid_, nullptr, 0);
-    }
-  }
-  CliProcess(const CliProcess&) = delete;
-  CliProcess& operator=(const CliProcess&) = delete;
-
-  // Waits for the exit (SIGKILL after `timeout`); the result, exit_code -1
-  // on a timeout or a signal.
-  RunResult Wait(std::chrono::milliseconds timeout = std::chrono::seconds(60)) {
-    RunResult result;
-    const auto deadline = Clock::now() + timeout;
-    int status = 0;
-    while (pid_ > 0) {
-      const pid_t done = waitpid(pid_, &status, WNOHANG);
-      if (done == pid_) {
-        result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-        pid_ = -1;
-        break;
-      }
-      if (Clock::now() > deadline) {
-        kill(pid_, SIGKILL);
-        waitpid(pid_, nullptr, 0);
-        pid_ = -1;
-        break;
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(5));
-    }
-    result.out = ReadAll(out_path_);
-    result.err = ReadAll(err_path_);
-    return result;
-  }
-  // Waits until stderr contains `text`.
-  bool WaitStderr(const std::string& text, std::chrono::milliseconds timeout) {
-    const auto deadline = Clock::now() + timeout;
-    while (Clock::now() < deadline) {
-      if (ReadAll(err_path_).find(text) != std::string::npos) return true;
-      std::this_thread::sleep_for(std::chrono::milliseconds(10));
-    }
-    return false;
-  }
-  void Signal(int sig) const {
-    if (pid_ > 0) kill(pid_, sig);
-  }
-
- private:
-  pid_t pid_ = -1;
-  std::string out_path_;
-  std::string err_path_;
-};
 
 // A loopback port nothing listens on (bound, read, closed).
 int UnusedPort() {

@@ -22,6 +22,7 @@
 #include <vector>
 
 #include "core/conventions.h"
+#include "tests/e2e/cli_process.h"
 #include "tests/e2e/server_process.h"
 
 #ifndef HANDCLASP_CLI_PATH
@@ -35,61 +36,15 @@ namespace handclasp {
 namespace {
 
 using nlohmann::json;
+using testing::ReadAll;
+using testing::RunResult;
 using testing::ServerProcess;
 
 constexpr const char* kExample = HANDCLASP_EXAMPLE_CSV;
 
-std::string ReadAll(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
-struct RunResult {
-  int exit_code = -1;
-  std::string out;
-  std::string err;
-};
-
-// Runs `handclasp ARGS...` to completion (killed after 60 s), stdout and
-// stderr through files of `dir`.
+// Runs `handclasp ARGS...` to completion, stdout and stderr through files of `dir`.
 RunResult RunCli(const std::string& dir, const std::vector<std::string>& args) {
-  static int counter = 0;
-  const std::string stem = dir + "/field" + std::to_string(++counter);
-  const std::string out_path = stem + ".out", err_path = stem + ".err";
-  const pid_t pid = fork();
-  if (pid == 0) {
-    const int out = open(out_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    const int err = open(err_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    if (out < 0 || err < 0) _exit(127);
-    dup2(out, STDOUT_FILENO);
-    dup2(err, STDERR_FILENO);
-    std::vector<char*> argv;
-    argv.push_back(const_cast<char*>(HANDCLASP_CLI_PATH));
-    for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-    argv.push_back(nullptr);
-    execv(HANDCLASP_CLI_PATH, argv.data());
-    _exit(127);
-  }
-  RunResult result;
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
-  int status = 0;
-  while (true) {
-    if (waitpid(pid, &status, WNOHANG) == pid) {
-      result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-      break;
-    }
-    if (std::chrono::steady_clock::now() > deadline) {
-      kill(pid, SIGKILL);
-      waitpid(pid, nullptr, 0);
-      break;
-    }
-    std::this_thread::sleep_for(std::chrono::milliseconds(5));
-  }
-  result.out = ReadAll(out_path);
-  result.err = ReadAll(err_path);
-  return result;
+  return testing::CliProcess(dir, args).Wait(std::chrono::seconds(60));
 }
 
 Eigen::Matrix3d RotationOf(const json& calibration) {
