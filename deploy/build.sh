@@ -9,6 +9,9 @@ jobs="${HANDCLASP_JOBS:-2}"
 "$root/deploy/install-deps.sh"
 
 export CCACHE_DIR="${CCACHE_DIR:-$HOME/.cache/ccache}"
+# Paths below the parent folder hash as relative ones, so clones and worktrees
+# side by side share the cache.
+export CCACHE_BASEDIR="${CCACHE_BASEDIR:-$(dirname "$root")}"
 if [ ! -f "$build/CMakeCache.txt" ]; then
   cmake -S "$root" -B "$build" -DCMAKE_BUILD_TYPE=Release
 fi
