@@ -162,6 +162,13 @@ int ServerProcess::Terminate(std::chrono::milliseconds timeout) {
   return code;
 }
 
+bool ServerProcess::Alive() {
+  if (!running()) return false;
+  int status = 0;
+  if (waitpid(pid_, &status, WNOHANG) == pid_) pid_ = -1;
+  return running();
+}
+
 void ServerProcess::Kill9() {
   if (!running()) return;
   kill(pid_, SIGKILL);

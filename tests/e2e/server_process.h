@@ -48,6 +48,11 @@ class ServerProcess {
   int WaitExit(std::chrono::milliseconds timeout);
 
   bool running() const { return pid_ > 0; }
+  // The child's process id, -1 when none is running (e.g. for /proc/<pid>/status).
+  pid_t pid() const { return pid_; }
+  // Whether the child is still running, checked now: a child that died (a
+  // crash, for instance) is reaped and running() turns false.
+  bool Alive();
   int port() const { return port_; }
   std::string target() const { return "127.0.0.1:" + std::to_string(port_); }
   std::string stderr_text() const;

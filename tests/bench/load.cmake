@@ -1,0 +1,14 @@
+# The load benchmark: handclaspd under 32 concurrent clients (cell PCs and
+# engineers) for minutes. A program, not a ctest test:
+# build/tests/e2e/load_bench. Included from tests/e2e/CMakeLists.txt, which
+# has the ServerProcess helper the benchmark starts the server with.
+if(TARGET handclaspd AND TARGET handclasp_client)
+  add_executable(load_bench ${PROJECT_SOURCE_DIR}/tests/bench/load_bench.cc
+                 ${CMAKE_CURRENT_SOURCE_DIR}/server_process.cc)
+  target_include_directories(load_bench PRIVATE ${PROJECT_SOURCE_DIR})
+  target_link_libraries(load_bench PRIVATE handclasp_client handclasp_core handclasp_proto
+                        gRPC::grpc++ Threads::Threads)
+  target_compile_definitions(load_bench PRIVATE HANDCLASPD_PATH="$<TARGET_FILE:handclaspd>")
+  add_dependencies(load_bench handclaspd)
+  handclasp_warnings(load_bench)
+endif()

@@ -1,0 +1,14 @@
+# Hostile input through the real server (NaN, huge and garbage messages,
+# path-like and non-UTF-8 ids, 1 MB strings, a million points, concurrent
+# activations): the real handclaspd, the client library and grpc::GenericStub
+# for raw bytes. Included from CMakeLists.txt here.
+if(TARGET handclaspd AND TARGET handclasp_client)
+  add_executable(hostile_e2e_test hostile_e2e_test.cc server_process.cc)
+  target_include_directories(hostile_e2e_test PRIVATE ${PROJECT_SOURCE_DIR})
+  target_link_libraries(hostile_e2e_test PRIVATE handclasp_client handclasp_core handclasp_proto
+                        GTest::gtest_main Threads::Threads)
+  target_compile_definitions(hostile_e2e_test PRIVATE HANDCLASPD_PATH="$<TARGET_FILE:handclaspd>")
+  add_dependencies(hostile_e2e_test handclaspd)
+  handclasp_warnings(hostile_e2e_test)
+  gtest_discover_tests(hostile_e2e_test PROPERTIES TIMEOUT 120 DISCOVERY_TIMEOUT 60)
+endif()
