@@ -4,6 +4,7 @@ add_library(handclasp_db
   status.cc
   sqlite_connection.cc
   migrations.cc
+  audit.cc
   sqlite_store.cc
 )
 target_include_directories(handclasp_db PUBLIC ${PROJECT_SOURCE_DIR})

@@ -280,7 +280,85 @@ BEGIN
 END;
 )sql";
 
-constexpr const char* kMigrations[] = {kMigration1, kMigration2, kMigration3};
+// The audit log: every change, who made it, when and from where. Written by
+// the store in the change's own transaction; append-only like the history.
+// Changes made before this schema are recorded from the tables that already
+// hold their actor and time, in time order, with an unknown peer.
+constexpr const char* kMigration4 = R"sql(
+CREATE TABLE audit_events (
+  seq        INTEGER PRIMARY KEY,
+  cell_id    TEXT    NOT NULL,
+  event_time INTEGER NOT NULL,
+  actor      TEXT    NOT NULL,
+  peer       TEXT    NOT NULL,
+  action     TEXT    NOT NULL,
+  resource   TEXT    NOT NULL,
+  details    TEXT    NOT NULL CHECK (json_valid(details))
+) STRICT;
+CREATE INDEX audit_events_by_cell ON audit_events (cell_id, seq);
+CREATE TRIGGER audit_events_no_update BEFORE UPDATE ON audit_events BEGIN
+  SELECT RAISE(ABORT, 'the audit log is append-only');
+END;
+CREATE TRIGGER audit_events_no_delete BEFORE DELETE ON audit_events BEGIN
+  SELECT RAISE(ABORT, 'the audit log is append-only');
+END;
+
+INSERT INTO audit_events (cell_id, event_time, actor, peer, action, resource,
+                          details)
+SELECT cell_id, t, actor, peer, action, resource, details FROM (
+  SELECT id AS cell_id, create_time AS t, 0 AS k, created_by AS actor,
+         'unknown (before schema 4)' AS peer, 'CreateCell' AS action,
+         'cells/' || id AS resource,
+         json_object('robot1_mount', robot1_mount,
+                     'robot2_mount', robot2_mount) AS details
+    FROM cells
+  UNION ALL
+  SELECT cell_id, open_time, 1, opened_by, 'unknown (before schema 4)',
+         'CreateSession', 'cells/' || cell_id || '/sessions/' || id,
+         json_object('mount1', mount1, 'mount2', mount2)
+    FROM sessions
+  UNION ALL
+  SELECT cell_id, min(create_time), 2, actor, source, 'AddPoints',
+         'cells/' || cell_id || '/sessions/' || session_id,
+         json_object('points', count(*), 'first_point', min(id),
+                     'request_id', request_id, 'source', source)
+    FROM points GROUP BY cell_id, session_id, request_id, create_time, actor,
+                         source
+  UNION ALL
+  SELECT cell_id, exclusion_time, 3, actor, 'unknown (before schema 4)',
+         'ExcludePoint',
+         'cells/' || cell_id || '/sessions/' || session_id || '/points/' ||
+             point_id,
+         json_object('reason', reason)
+    FROM point_exclusions
+  UNION ALL
+  SELECT cell_id, create_time, 4, author, 'unknown (before schema 4)',
+         'CreateCalibration', 'cells/' || cell_id || '/calibrations/' || version,
+         json_object('version', version, 'session', session_id,
+                     'estimator', estimator, 'model', model,
+                     'points', point_count, 'label', label)
+    FROM calibrations
+  UNION ALL
+  SELECT cell_id, activated_time, 5, actor, 'unknown (before schema 4)',
+         'ActivateCalibration',
+         'cells/' || cell_id || '/calibrations/' || version,
+         json_object('version', version, 'previous_version', previous_version,
+                     'sequence', seq, 'reason', reason)
+    FROM activations
+  UNION ALL
+  SELECT cell_id, reject_time, 6, actor, 'unknown (before schema 4)',
+         'RejectCalibration', 'cells/' || cell_id || '/calibrations/' || version,
+         json_object('version', version, 'reason', reason)
+    FROM rejections
+  UNION ALL
+  SELECT cell_id, close_time, 7, closed_by, 'unknown (before schema 4)',
+         'CloseSession', 'cells/' || cell_id || '/sessions/' || id, '{}'
+    FROM sessions WHERE close_time IS NOT NULL
+) ORDER BY t, k;
+)sql";
+
+constexpr const char* kMigrations[] = {kMigration1, kMigration2, kMigration3,
+                                       kMigration4};
 static_assert(sizeof(kMigrations) / sizeof(kMigrations[0]) ==
               kLatestSchemaVersion);
 

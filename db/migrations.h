@@ -12,7 +12,7 @@ namespace handclasp::db::internal {
 // 1: core schema (tables, keys, immutability triggers)
 // 2: indexes for history and "active at T" queries
 // 3: calibrations.label and sessions.description
-inline constexpr int kLatestSchemaVersion = 3;
+inline constexpr int kLatestSchemaVersion = 4;
 
 // PRAGMA application_id of a handclasp file ("HCLP").
 inline constexpr int kApplicationId = 0x48434C50;

@@ -21,6 +21,7 @@
 #include <utility>
 #include <vector>
 
+#include "db/audit.h"
 #include "db/migrations.h"
 #include "db/sqlite_connection.h"
 #include "db/sqlite_queries.h"
@@ -29,7 +30,9 @@
 namespace handclasp::db {
 namespace {
 
+using internal::AuditRecord;
 using internal::Connection;
+using internal::JsonObject;
 using internal::ConnectionOptions;
 using internal::StatementRef;
 using internal::TextOrNull;
@@ -525,7 +528,7 @@ class SqliteStore final : public Store {
 
   // --- cells ---------------------------------------------------------------
 
-  Result<Cell> CreateCell(const Cell& cell) override {
+  Result<Cell> CreateCell(const Cell& cell, const std::string& peer) override {
     Status id = CheckCellId(cell.id);
     if (!id.ok()) return id.error();
     if (cell.robot1.mount.empty() || cell.robot2.mount.empty()) {
@@ -560,7 +563,17 @@ class SqliteStore final : public Store {
       if (!bound.ok()) return bound.error();
       Status run = (*st)->Run();
       if (!run.ok()) return Annotate(run.error(), CellName(cell.id));
-      return SelectCell(c, cell.id);
+      Result<Cell> created = SelectCell(c, cell.id);
+      if (!created.ok()) return created;
+      Status audit = AppendAudit(
+          c, {cell.id, created->create_time_us, cell.created_by, peer,
+              "CreateCell", CellName(cell.id),
+              JsonObject()
+                  .Add("robot1_mount", cell.robot1.mount)
+                  .Add("robot2_mount", cell.robot2.mount)
+                  .str()});
+      if (!audit.ok()) return audit.error();
+      return created;
     });
   }
 
@@ -596,7 +609,8 @@ class SqliteStore final : public Store {
 
   // --- sessions ------------------------------------------------------------
 
-  Result<Session> CreateSession(const Session& session) override {
+  Result<Session> CreateSession(const Session& session,
+                                const std::string& peer) override {
     Status finite = CheckFinite(session.tool_offset1_mm, "tool_offset1_mm");
     if (finite.ok()) {
       finite = CheckFinite(session.tool_offset2_mm, "tool_offset2_mm");
@@ -637,7 +651,17 @@ class SqliteStore final : public Store {
       if (!bound.ok()) return bound.error();
       Status run = (*st)->Run();
       if (!run.ok()) return Annotate(run.error(), SessionName(s.cell_id, id));
-      return SelectSession(c, s.cell_id, id);
+      Result<Session> created = SelectSession(c, s.cell_id, id);
+      if (!created.ok()) return created;
+      Status audit = AppendAudit(
+          c, {s.cell_id, created->open_time_us, s.opened_by, peer,
+              "CreateSession", SessionName(s.cell_id, id),
+              JsonObject()
+                  .Add("mount1", s.mount1)
+                  .Add("mount2", s.mount2)
+                  .str()});
+      if (!audit.ok()) return audit.error();
+      return created;
     });
   }
 
@@ -681,7 +705,8 @@ class SqliteStore final : public Store {
   }
 
   Result<Session> CloseSession(const std::string& cell_id, int64_t session_id,
-                               const std::string& actor) override {
+                               const std::string& actor,
+                               const std::string& peer) override {
     return Write<Session>([&](Connection& c) -> Result<Session> {
       Result<Session> s = SelectSession(c, cell_id, session_id);
       if (!s.ok()) return s.error();
@@ -705,7 +730,14 @@ class SqliteStore final : public Store {
             ErrorCode::kInternal,
             "closing " + SessionName(cell_id, session_id) + " changed no row");
       }
-      return SelectSession(c, cell_id, session_id);
+      Result<Session> closed = SelectSession(c, cell_id, session_id);
+      if (!closed.ok()) return closed;
+      Status audit = AppendAudit(
+          c, {cell_id, closed->close_time_us.value_or(0), actor, peer,
+              "CloseSession", SessionName(cell_id, session_id),
+              JsonObject().Add("points", closed->point_count).str()});
+      if (!audit.ok()) return audit.error();
+      return closed;
     });
   }
 
@@ -716,7 +748,8 @@ class SqliteStore final : public Store {
                                     const std::string& request_id,
                                     const std::vector<NewPoint>& points,
                                     const std::string& actor,
-                                    const std::string& source) override {
+                                    const std::string& source,
+                                    const std::string& peer) override {
     if (request_id.size() > kMaxRequestIdLength) {
       return InvalidArgument("request_id is longer than 128 characters");
     }
@@ -756,8 +789,18 @@ class SqliteStore final : public Store {
             return FailedPrecondition(SessionName(cell_id, session_id) +
                                       " is closed; open a new session");
           }
+          if (s->point_count + static_cast<int64_t>(points.size()) >
+              kMaxPointsPerSession) {
+            return MakeError(
+                ErrorCode::kResourceExhausted,
+                SessionName(cell_id, session_id) + " holds " +
+                    std::to_string(s->point_count) + " points; adding " +
+                    std::to_string(points.size()) + " would pass the limit of " +
+                    std::to_string(kMaxPointsPerSession) +
+                    " points per session; open a new session");
+          }
           return InsertPoints(c, cell_id, session_id, request_id, points, actor,
-                              source);
+                              source, peer);
         });
   }
 
@@ -816,7 +859,8 @@ class SqliteStore final : public Store {
 
   Result<Point> ExcludePoint(const std::string& cell_id, int64_t session_id,
                              int64_t point_id, const std::string& reason,
-                             const std::string& actor) override {
+                             const std::string& actor,
+                             const std::string& peer) override {
     return Write<Point>([&](Connection& c) -> Result<Point> {
       Result<Point> p = SelectPoint(c, cell_id, session_id, point_id);
       if (!p.ok()) return p.error();
@@ -836,13 +880,21 @@ class SqliteStore final : public Store {
       if (!run.ok()) {
         return Annotate(run.error(), PointName(cell_id, session_id, point_id));
       }
-      return SelectPoint(c, cell_id, session_id, point_id);
+      Result<Point> excluded = SelectPoint(c, cell_id, session_id, point_id);
+      if (!excluded.ok()) return excluded;
+      Status audit = AppendAudit(
+          c, {cell_id, excluded->exclusion_time_us, actor, peer, "ExcludePoint",
+              PointName(cell_id, session_id, point_id),
+              JsonObject().Add("reason", reason).str()});
+      if (!audit.ok()) return audit.error();
+      return excluded;
     });
   }
 
   // --- calibrations --------------------------------------------------------
 
-  Result<Calibration> InsertCalibration(const Calibration& record) override {
+  Result<Calibration> InsertCalibration(const Calibration& record,
+                                        const std::string& peer) override {
     Status valid = ValidateCalibration(record);
     if (!valid.ok()) return valid.error();
     return Write<Calibration>([&](Connection& c) -> Result<Calibration> {
@@ -908,6 +960,18 @@ class SqliteStore final : public Store {
       if (!run.ok()) {
         return Annotate(run.error(), CalibrationName(r.cell_id, version));
       }
+      Status audit = AppendAudit(
+          c, {r.cell_id, now, r.author, peer, "CreateCalibration",
+              CalibrationName(r.cell_id, version),
+              JsonObject()
+                  .Add("version", version)
+                  .Add("session", r.session_id)
+                  .Add("estimator", r.estimator)
+                  .Add("model", r.model)
+                  .Add("points", static_cast<int64_t>(r.point_ids.size()))
+                  .Add("label", r.label)
+                  .str()});
+      if (!audit.ok()) return audit.error();
       return SelectCalibration(c, r.cell_id, version);
     });
   }
@@ -1021,7 +1085,8 @@ class SqliteStore final : public Store {
 
   Result<ActivationEvent> Activate(const std::string& cell_id, int64_t version,
                                    const std::string& actor,
-                                   const std::string& reason) override {
+                                   const std::string& reason,
+                                   const std::string& peer) override {
     return Write<ActivationEvent>(
         [&](Connection& c) -> Result<ActivationEvent> {
           Result<Calibration> target = SelectCalibration(c, cell_id, version);
@@ -1065,13 +1130,24 @@ class SqliteStore final : public Store {
             return Annotate(run.error(),
                             "activate " + CalibrationName(cell_id, version));
           }
+          Status audit = AppendAudit(
+              c, {cell_id, e.activated_time_us, actor, peer,
+                  "ActivateCalibration", CalibrationName(cell_id, version),
+                  JsonObject()
+                      .Add("version", version)
+                      .Add("previous_version", e.previous_version)
+                      .Add("sequence", e.seq)
+                      .Add("reason", reason)
+                      .str()});
+          if (!audit.ok()) return audit.error();
           return e;
         });
   }
 
   Result<Rejection> Reject(const std::string& cell_id, int64_t version,
                            const std::string& actor,
-                           const std::string& reason) override {
+                           const std::string& reason,
+                           const std::string& peer) override {
     return Write<Rejection>([&](Connection& c) -> Result<Rejection> {
       Result<Calibration> target = SelectCalibration(c, cell_id, version);
       if (!target.ok()) return target.error();
@@ -1098,6 +1174,11 @@ class SqliteStore final : public Store {
         return Annotate(run.error(),
                         "reject " + CalibrationName(cell_id, version));
       }
+      Status audit = AppendAudit(
+          c, {cell_id, r.reject_time_us, actor, peer, "RejectCalibration",
+              CalibrationName(cell_id, version),
+              JsonObject().Add("version", version).Add("reason", reason).str()});
+      if (!audit.ok()) return audit.error();
       return r;
     });
   }
@@ -1129,6 +1210,52 @@ class SqliteStore final : public Store {
           Status columns = (*st)->CheckColumns();
           if (!columns.ok()) return columns.error();
           return events;
+        });
+  }
+
+  // --- audit ---------------------------------------------------------------
+
+  Result<Page<AuditEvent>> ListAuditEvents(
+      const std::string& cell_id, int page_size,
+      const std::string& page_token) override {
+    Result<int> size = EffectivePageSize(page_size);
+    if (!size.ok()) return size.error();
+    const std::string fingerprint = "audit|" + cell_id;
+    int64_t before = kMaxInt64;
+    if (!page_token.empty()) {
+      Result<int64_t> cursor = ParseIntCursor(page_token, fingerprint);
+      if (!cursor.ok()) return cursor.error();
+      before = *cursor;
+    }
+    return Read<Page<AuditEvent>>(
+        [&](Connection& c) -> Result<Page<AuditEvent>> {
+          Status cell = RequireCell(c, cell_id);
+          if (!cell.ok()) return cell.error();
+          Result<StatementRef> st = c.Prepare(
+              "SELECT seq, cell_id, event_time, actor, peer, action, "
+              "resource, details FROM audit_events "
+              "WHERE cell_id = ?1 AND seq < ?2 ORDER BY seq DESC LIMIT ?3");
+          if (!st.ok()) return st.error();
+          Status bound = (*st)->BindAll(cell_id, before, *size + 1);
+          if (!bound.ok()) return bound.error();
+          Page<AuditEvent> page;
+          return CollectPage<AuditEvent>(
+              **st, *size, &page,
+              [](internal::Statement& r) -> Result<AuditEvent> {
+                AuditEvent e;
+                e.seq = r.Int64(0);
+                e.cell_id = r.Text(1);
+                e.time_us = r.Int64(2);
+                e.actor = r.Text(3);
+                e.peer = r.Text(4);
+                e.action = r.Text(5);
+                e.resource = r.Text(6);
+                e.details_json = r.Text(7);
+                return e;
+              },
+              [&](const AuditEvent& last) {
+                return MakePageToken(fingerprint, std::to_string(last.seq));
+              });
         });
   }
 
@@ -1295,7 +1422,8 @@ class SqliteStore final : public Store {
                                        const std::string& request_id,
                                        const std::vector<NewPoint>& points,
                                        const std::string& actor,
-                                       const std::string& source) {
+                                       const std::string& source,
+                                       const std::string& peer) {
     int64_t first = 1;
     {
       Result<StatementRef> st = c.Prepare(
@@ -1343,6 +1471,15 @@ class SqliteStore final : public Store {
         return Annotate(run.error(), "request_id '" + request_id + "'");
       }
     }
+    Status audit = AppendAudit(
+        c, {cell, now, actor, peer, "AddPoints", SessionName(cell, session),
+            JsonObject()
+                .Add("points", static_cast<int64_t>(points.size()))
+                .Add("first_point", first)
+                .Add("request_id", request_id)
+                .Add("source", source)
+                .str()});
+    if (!audit.ok()) return audit.error();
     return result;
   }
 

@@ -27,6 +27,11 @@
 // activated_time_us <= T. Rollback is activating an older version, which
 // appends a new event; nothing is ever overwritten or deleted.
 //
+// Every change (the eight write functions) appends an audit event in its own
+// transaction: who (the actor), what (action, resource, details), when, and
+// from where (`peer`, the network address the server saw; empty for
+// in-process callers). A change and its audit event land or fail together.
+//
 // Every function runs in exactly one SQLite transaction (writes use
 // BEGIN IMMEDIATE and are durable — synchronous=FULL — once the function
 // returns ok). Nothing is written when a function returns an error.
@@ -187,6 +192,22 @@ struct ActiveCalibration {
   ActivationEvent activation;  // the event that made it active
 };
 
+// One change, as the audit log keeps it. Output only.
+struct AuditEvent {
+  int64_t seq = 0;  // global order of changes, 1, 2, 3 ... (gaps possible)
+  std::string cell_id;
+  int64_t time_us = 0;  // the change's own time (e.g. the activation time)
+  std::string actor;
+  // Network address of the caller ("ipv4:10.0.0.7:51234"); empty in-process;
+  // "unknown (before schema 4)" for changes made before the audit log existed.
+  std::string peer;
+  // CreateCell | CreateSession | CloseSession | AddPoints | ExcludePoint |
+  // CreateCalibration | ActivateCalibration | RejectCalibration
+  std::string action;
+  std::string resource;      // "cells/c1/sessions/2", ".../calibrations/7"
+  std::string details_json;  // a JSON object: counts, versions, reasons
+};
+
 // kBasic leaves point_ids, residuals_json, uncertainty_json,
 // diagnostics_json and solver_summary empty (cheap listings).
 enum class CalibrationView { kFull, kBasic };
@@ -212,6 +233,9 @@ struct Page {
 inline constexpr int kDefaultPageSize = 50;
 inline constexpr int kMaxPageSize = 1000;
 inline constexpr int kMaxPointsPerBatch = 10000;
+// A session holds at most this many points (excluded ones included): it
+// bounds the work of one solve. Beyond: kResourceExhausted.
+inline constexpr int64_t kMaxPointsPerSession = 100000;
 
 struct SqliteOptions {
   // Wait this long for another writer's lock before kUnavailable.
@@ -245,7 +269,10 @@ class Store {
 
   // --- cells -------------------------------------------------------------
   // kInvalidArgument: bad id or empty mount. kAlreadyExists: id taken.
-  virtual Result<Cell> CreateCell(const Cell& cell) = 0;
+  // `peer` (every write function has one): where the change came from, for
+  // the audit log.
+  virtual Result<Cell> CreateCell(const Cell& cell,
+                                  const std::string& peer = {}) = 0;
   virtual Result<Cell> GetCell(const std::string& cell_id) = 0;
   // Ordered by id.
   virtual Result<Page<Cell>> ListCells(int page_size,
@@ -253,7 +280,8 @@ class Store {
 
   // --- sessions ----------------------------------------------------------
   // kNotFound: no such cell. Returns the session with its new id.
-  virtual Result<Session> CreateSession(const Session& session) = 0;
+  virtual Result<Session> CreateSession(const Session& session,
+                                        const std::string& peer = {}) = 0;
   virtual Result<Session> GetSession(const std::string& cell_id,
                                      int64_t session_id) = 0;
   // Newest first.
@@ -263,7 +291,8 @@ class Store {
   // kFailedPrecondition: already closed.
   virtual Result<Session> CloseSession(const std::string& cell_id,
                                        int64_t session_id,
-                                       const std::string& actor) = 0;
+                                       const std::string& actor,
+                                       const std::string& peer = {}) = 0;
 
   // --- points ------------------------------------------------------------
   // Exactly once per (cell, session, request_id): a repeat with the same
@@ -272,13 +301,17 @@ class Store {
   // points it is kInvalidArgument. An empty request_id disables that.
   // kFailedPrecondition: session closed. kInvalidArgument: empty batch,
   // more than kMaxPointsPerBatch, non-finite coordinate, bad JSON,
-  // request_id longer than 128 chars.
+  // request_id longer than 128 chars. kResourceExhausted: the session
+  // would hold more than kMaxPointsPerSession points. `source` is stored
+  // with each point (the client may name its cell PC there); `peer` goes to
+  // the audit log. A replay writes nothing, so it is not audited.
   virtual Result<AddPointsResult> AddPoints(const std::string& cell_id,
                                             int64_t session_id,
                                             const std::string& request_id,
                                             const std::vector<NewPoint>& points,
                                             const std::string& actor,
-                                            const std::string& source) = 0;
+                                            const std::string& source,
+                                            const std::string& peer = {}) = 0;
   // Ordered by id.
   virtual Result<Page<Point>> ListPoints(const std::string& cell_id,
                                          int64_t session_id, int page_size,
@@ -292,7 +325,8 @@ class Store {
   virtual Result<Point> ExcludePoint(const std::string& cell_id,
                                      int64_t session_id, int64_t point_id,
                                      const std::string& reason,
-                                     const std::string& actor) = 0;
+                                     const std::string& actor,
+                                     const std::string& peer = {}) = 0;
 
   // --- calibrations (immutable) ------------------------------------------
   // Stores a new CANDIDATE version (the next number for the cell) and
@@ -300,7 +334,8 @@ class Store {
   // kFailedPrecondition: a point id not in the session. kInvalidArgument:
   // non-finite numbers, bad hash, bad JSON, duplicate point ids.
   // There is deliberately no update and no delete.
-  virtual Result<Calibration> InsertCalibration(const Calibration& record) = 0;
+  virtual Result<Calibration> InsertCalibration(
+      const Calibration& record, const std::string& peer = {}) = 0;
   virtual Result<Calibration> GetCalibration(const std::string& cell_id,
                                              int64_t version) = 0;
   // at_time_us = nullopt: the active one now. kNotFound when no version was
@@ -318,16 +353,24 @@ class Store {
   virtual Result<ActivationEvent> Activate(const std::string& cell_id,
                                            int64_t version,
                                            const std::string& actor,
-                                           const std::string& reason) = 0;
+                                           const std::string& reason,
+                                           const std::string& peer = {}) = 0;
   // Records a rejection. kNotFound: no such version. kFailedPrecondition:
   // it is the active one. kAlreadyExists: already rejected.
   virtual Result<Rejection> Reject(const std::string& cell_id, int64_t version,
                                    const std::string& actor,
-                                   const std::string& reason) = 0;
+                                   const std::string& reason,
+                                   const std::string& peer = {}) = 0;
   // Events with seq > after_seq, oldest first, at most `limit` (0 = 1000).
   // For WatchCalibrations: poll with the last seq seen.
   virtual Result<std::vector<ActivationEvent>> ListActivations(
       const std::string& cell_id, int64_t after_seq, int limit) = 0;
+
+  // --- audit ---------------------------------------------------------------
+  // The cell's audit events, newest first. kNotFound: no such cell.
+  virtual Result<Page<AuditEvent>> ListAuditEvents(
+      const std::string& cell_id, int page_size,
+      const std::string& page_token) = 0;
 };
 
 }  // namespace handclasp::db

@@ -69,6 +69,7 @@ constexpr MethodRule kRules[] = {
     {"RejectCalibration", kEngineer | kAdmin},
     {"CompareCalibrations", kRead},
     {"WatchCalibrations", kRead},
+    {"ListAuditEvents", kRead},
 };
 
 unsigned BitOf(Role role) {

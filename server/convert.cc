@@ -268,4 +268,17 @@ std::string ResidualsToJson(
   return array.dump();
 }
 
+v1::AuditEvent ToProto(const db::AuditEvent& event) {
+  v1::AuditEvent out;
+  out.set_sequence(event.seq);
+  out.set_cell("cells/" + event.cell_id);
+  ToTimestamp(event.time_us, out.mutable_event_time());
+  out.set_actor(event.actor);
+  out.set_peer(event.peer);
+  out.set_action(event.action);
+  out.set_resource(event.resource);
+  out.set_details_json(event.details_json);
+  return out;
+}
+
 }  // namespace handclasp::server

@@ -31,6 +31,7 @@ v1::Session ToProto(const db::Session& session);
 v1::Point ToProto(const db::Point& point);
 v1::Calibration ToProto(const db::Calibration& calibration);
 v1::ActivationEvent ToProto(const db::ActivationEvent& event);
+v1::AuditEvent ToProto(const db::AuditEvent& event);
 
 // Protobuf JSON of a message (proto field names), "" when it is all default.
 std::string MessageToJsonOrEmpty(const google::protobuf::Message& message);

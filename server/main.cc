@@ -106,6 +106,19 @@ int main(int argc, char** argv) {
   app.add_option("--tokens", tokens_path,
                  "tokens file (hashes, roles, cells): every call needs a bearer token")
       ->check(CLI::ExistingFile);
+  // Limits that bound what one client can make the server allocate: a request
+  // larger than this is refused by gRPC with RESOURCE_EXHAUSTED before any
+  // handler runs (10,000 points with poses take about 2 MiB).
+  int max_message_mib = 16;
+  app.add_option("--max-message-mib", max_message_mib, "largest request accepted, MiB")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 1024));
+  // Each call in flight holds a thread (a watch stream for its whole life);
+  // beyond this, new calls get RESOURCE_EXHAUSTED instead of new threads.
+  int max_threads = 256;
+  app.add_option("--max-threads", max_threads, "most calls served at once (watch streams count)")
+      ->capture_default_str()
+      ->check(CLI::Range(4, 100000));
   app.add_flag("--allow-insecure", allow_insecure,
                "allow a non-loopback address without TLS or without --tokens (warned)");
   CLI11_PARSE(app, argc, argv);
@@ -203,6 +216,10 @@ int main(int argc, char** argv) {
   // gRPC enables SO_REUSEPORT by default, which would let a second daemon
   // bind the same port silently; a busy port must be an error instead.
   builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
+  builder.SetMaxReceiveMessageSize(max_message_mib * 1024 * 1024);
+  grpc::ResourceQuota quota("handclaspd");
+  quota.SetMaxThreads(max_threads);
+  builder.SetResourceQuota(quota);
   builder.AddListeningPort(listen, credentials, &selected_port);
   builder.RegisterService(&service);
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();

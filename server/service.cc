@@ -113,6 +113,7 @@ Resources ResourcesOf(const v1::ActivateCalibrationRequest& r) { return {r.name(
 Resources ResourcesOf(const v1::RejectCalibrationRequest& r) { return {r.name()}; }
 Resources ResourcesOf(const v1::CompareCalibrationsRequest& r) { return {r.name_a(), r.name_b()}; }
 Resources ResourcesOf(const v1::WatchCalibrationsRequest& r) { return {r.parent()}; }
+Resources ResourcesOf(const v1::ListAuditEventsRequest& r) { return {r.parent()}; }
 
 // With tokens: authenticates the call and checks that its role may call
 // `method` on the cells its request names, before the handler runs.
@@ -352,7 +353,7 @@ grpc::Status HandclaspServiceImpl::CreateCell(ServerContext* context,
     cell.description = in.description();
     cell.created_by = Actor(context);
     if (context->IsCancelled()) return Cancelled();
-    auto created = store_->CreateCell(cell);
+    auto created = store_->CreateCell(cell, context->peer());
     if (!created.ok()) return ToGrpcStatus(created.error());
     *response = ToProto(*created);
     return grpc::Status::OK;
@@ -427,7 +428,7 @@ grpc::Status HandclaspServiceImpl::CreateSession(ServerContext* context,
     session.description = in.description();
     session.opened_by = Actor(context);
     if (context->IsCancelled()) return Cancelled();
-    auto created = store_->CreateSession(session);
+    auto created = store_->CreateSession(session, context->peer());
     if (!created.ok()) return ToGrpcStatus(created.error());
     *response = ToProto(*created);
     return grpc::Status::OK;
@@ -474,7 +475,7 @@ grpc::Status HandclaspServiceImpl::CloseSession(ServerContext* context,
       return InvalidArgumentError(err);
     }
     if (context->IsCancelled()) return Cancelled();
-    auto session = store_->CloseSession(cell_id, session_id, Actor(context));
+    auto session = store_->CloseSession(cell_id, session_id, Actor(context), context->peer());
     if (!session.ok()) return ToGrpcStatus(session.error());
     *response = ToProto(*session);
     return grpc::Status::OK;
@@ -538,7 +539,8 @@ grpc::Status HandclaspServiceImpl::AddPoints(ServerContext* context,
     const std::string source = request->source().empty() ? context->peer() : request->source();
     if (context->IsCancelled()) return Cancelled();
     auto added =
-        store_->AddPoints(cell_id, session_id, request->request_id(), points, actor, source);
+        store_->AddPoints(cell_id, session_id, request->request_id(), points, actor, source,
+                          context->peer());
     if (!added.ok()) return ToGrpcStatus(added.error());
     if (static_cast<int>(added->point_ids.size()) != n) {
       return grpc::Status(StatusCode::INTERNAL, "store returned a wrong number of point ids");
@@ -595,7 +597,8 @@ grpc::Status HandclaspServiceImpl::ExcludePoint(ServerContext* context,
     }
     if (context->IsCancelled()) return Cancelled();
     auto point =
-        store_->ExcludePoint(cell_id, session_id, point_id, request->reason(), Actor(context));
+        store_->ExcludePoint(cell_id, session_id, point_id, request->reason(), Actor(context),
+                             context->peer());
     if (!point.ok()) return ToGrpcStatus(point.error());
     *response = ToProto(*point);
     return grpc::Status::OK;
@@ -785,7 +788,7 @@ grpc::Status HandclaspServiceImpl::SolveSession(ServerContext* context,
       return grpc::Status::OK;
     }
     if (context->IsCancelled()) return Cancelled();
-    auto stored = store_->InsertCalibration(record);
+    auto stored = store_->InsertCalibration(record, context->peer());
     if (!stored.ok()) return ToGrpcStatus(stored.error());
     *response = ToProto(*stored);
     return grpc::Status::OK;
@@ -910,7 +913,8 @@ grpc::Status HandclaspServiceImpl::ActivateCalibration(
       return s;
     }
     if (context->IsCancelled()) return Cancelled();
-    auto event = store_->Activate(ref.cell, *ref.version, Actor(context), request->reason());
+    auto event = store_->Activate(ref.cell, *ref.version, Actor(context), request->reason(),
+                                  context->peer());
     if (!event.ok()) return ToGrpcStatus(event.error());
     NotifyWatchers();
     auto c = store_->GetCalibration(ref.cell, *ref.version);
@@ -939,7 +943,8 @@ grpc::Status HandclaspServiceImpl::RejectCalibration(ServerContext* context,
       return s;
     }
     if (context->IsCancelled()) return Cancelled();
-    auto rejection = store_->Reject(ref.cell, *ref.version, Actor(context), request->reason());
+    auto rejection = store_->Reject(ref.cell, *ref.version, Actor(context), request->reason(),
+                                    context->peer());
     if (!rejection.ok()) return ToGrpcStatus(rejection.error());
     auto c = store_->GetCalibration(ref.cell, *ref.version);
     if (!c.ok()) return ToGrpcStatus(c.error());
@@ -1047,6 +1052,24 @@ grpc::Status HandclaspServiceImpl::WatchCalibrations(
         return activation_generation_ != generation || shutting_down_.load();
       });
     }
+  });
+}
+
+// --- audit --------------------------------------------------------------------
+
+grpc::Status HandclaspServiceImpl::ListAuditEvents(ServerContext* context,
+                                                   const v1::ListAuditEventsRequest* request,
+                                                   v1::ListAuditEventsResponse* response) {
+  return Run("ListAuditEvents", context, request, [&](std::string& cell_id) {
+    if (auto err = ParseCellName(request->parent(), &cell_id); !err.empty()) {
+      return InvalidArgumentError(err);
+    }
+    if (auto s = CheckPageSize(request->page_size()); !s.ok()) return s;
+    auto page = store_->ListAuditEvents(cell_id, request->page_size(), request->page_token());
+    if (!page.ok()) return ToGrpcStatus(page.error());
+    for (const auto& e : page->items) *response->add_events() = ToProto(e);
+    response->set_next_page_token(page->next_page_token);
+    return grpc::Status::OK;
   });
 }
 

@@ -80,6 +80,9 @@ class HandclaspServiceImpl final : public v1::HandclaspService::Service {
   grpc::Status WatchCalibrations(grpc::ServerContext* context,
                                  const v1::WatchCalibrationsRequest* request,
                                  grpc::ServerWriter<v1::ActivationEvent>* writer) override;
+  grpc::Status ListAuditEvents(grpc::ServerContext* context,
+                               const v1::ListAuditEventsRequest* request,
+                               v1::ListAuditEventsResponse* response) override;
 
  private:
   // Runs one handler (service.cc): authentication and authorization when

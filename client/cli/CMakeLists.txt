@@ -15,7 +15,7 @@ handclasp_warnings(handclasp_cli_lib)
 # The service commands (cell, session, point, history, ...; service_commands.h).
 if(TARGET handclasp_client)
   target_sources(handclasp_cli_lib PRIVATE service_commands.cc service_json.cc spool.cc
-    spool_commands.cc)
+    spool_commands.cc audit_command.cc)
   target_link_libraries(handclasp_cli_lib PUBLIC handclasp_client)
 else()
   target_sources(handclasp_cli_lib PRIVATE service_commands_stub.cc)

@@ -998,6 +998,7 @@ void AddServiceCommands(CLI::App& app, GlobalOptions& global, int& exit_code) {
   AddPointCommands(app, global, exit_code);
   AddCalibrationCommands(app, global, exit_code);
   AddWatchCommand(app, global, exit_code);
+  AddAuditCommand(app, global, exit_code);
   AddSpoolCommands(app, global, exit_code);
 }
 

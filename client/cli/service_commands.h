@@ -15,6 +15,7 @@
 //   activate|reject --cell ID --version N --reason TEXT
 //   compare --cell ID --from N --to M [--radius-mm R]
 //   watch --cell ID [--count N] [--after-sequence S]
+//   audit --cell ID [--limit N] [--action A]                 (audit_command.cc)
 //   spool list | spool flush                                 (spool_commands.cc)
 //
 // With --spool DIR (or $HANDCLASP_SPOOL), a point add / point import the
@@ -52,5 +53,6 @@ int RunServiceSolve(const ServiceSolveArgs& args, const GlobalOptions& global);
 // Registers cell, session, point, history, show, activate, reject, compare
 // and watch.
 void AddServiceCommands(CLI::App& app, GlobalOptions& global, int& exit_code);
+void AddAuditCommand(CLI::App& app, GlobalOptions& global, int& exit_code);
 
 }  // namespace handclasp::cli

@@ -54,7 +54,11 @@ Client::Client(ConnectionOptions options) : options_(std::move(options)) {
       credentials = grpc::InsecureChannelCredentials();  // never used for a call
     }
   }
-  channel_ = grpc::CreateChannel(options_.target, credentials);
+  // A full calibration of a large session (point names and residuals of up
+  // to 100,000 points) is larger than gRPC's default 4 MiB receive limit.
+  grpc::ChannelArguments args;
+  args.SetMaxReceiveMessageSize(64 * 1024 * 1024);
+  channel_ = grpc::CreateCustomChannel(options_.target, credentials, args);
   stub_ = v1::HandclaspService::NewStub(channel_);
 }
 
@@ -189,6 +193,12 @@ StatusOr<v1::Calibration> Client::SolveSession(const v1::SolveSessionRequest& re
 StatusOr<v1::ListCalibrationsResponse> Client::ListCalibrations(
     const v1::ListCalibrationsRequest& request) {
   return HANDCLASP_CALL(ListCalibrations, v1::ListCalibrationsRequest, v1::ListCalibrationsResponse,
+                        true);
+}
+
+StatusOr<v1::ListAuditEventsResponse> Client::ListAuditEvents(
+    const v1::ListAuditEventsRequest& request) {
+  return HANDCLASP_CALL(ListAuditEvents, v1::ListAuditEventsRequest, v1::ListAuditEventsResponse,
                         true);
 }
 

@@ -142,6 +142,9 @@ class Client {
   StatusOr<v1::CompareCalibrationsResponse> CompareCalibrations(
       const v1::CompareCalibrationsRequest& request);
 
+  // --- audit: the cell's changes, newest first.
+  StatusOr<v1::ListAuditEventsResponse> ListAuditEvents(const v1::ListAuditEventsRequest& request);
+
   // Opens a watch stream; it has no deadline unless `timeout` is given.
   std::unique_ptr<CalibrationWatch> WatchCalibrations(
       const v1::WatchCalibrationsRequest& request,

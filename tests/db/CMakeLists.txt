@@ -3,6 +3,7 @@ add_executable(db_store_test
   migrations_test.cc
   store_test.cc
   durability_test.cc
+  audit_test.cc
 )
 target_link_libraries(db_store_test PRIVATE handclasp_db GTest::gtest_main)
 handclasp_warnings(db_store_test)

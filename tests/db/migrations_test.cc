@@ -52,7 +52,7 @@ TEST(Migrations, FromEmptyCreatesLatestSchemaInWalMode) {
   {
     Result<std::unique_ptr<Store>> store = Store::OpenSqlite(path);
     ASSERT_TRUE(store.ok()) << store.error().ToString();
-    EXPECT_NE((*store)->Describe().find("schema 3"), std::string::npos);
+    EXPECT_NE((*store)->Describe().find("schema " + std::to_string(kLatestSchemaVersion)), std::string::npos);
   }
   RawDb raw(path);
   EXPECT_EQ(raw.Int("PRAGMA user_version"), kLatestSchemaVersion);
@@ -60,7 +60,7 @@ TEST(Migrations, FromEmptyCreatesLatestSchemaInWalMode) {
   EXPECT_EQ(raw.Column("PRAGMA journal_mode"), std::vector<std::string>{"wal"});
   for (const char* table :
        {"cells", "sessions", "points", "point_requests", "point_exclusions",
-        "calibrations", "activations", "rejections"}) {
+        "calibrations", "activations", "rejections", "audit_events"}) {
     EXPECT_EQ(raw.Int(std::string("SELECT count(*) FROM sqlite_schema WHERE "
                                   "type = 'table' AND name = '") +
                       table + "'"),
@@ -136,6 +136,30 @@ TEST(Migrations, FromEachEarlierVersionKeepsData) {
     EXPECT_EQ(active->calibration.residuals_json, "[0.5,0.25]");
     EXPECT_EQ(active->activation.activated_time_us, 500);
 
+    // Migration 4 recorded the old changes in the audit log, in time order,
+    // with the actors and times the old tables kept.
+    Result<Page<AuditEvent>> audit = store.ListAuditEvents("old", 0, "");
+    ASSERT_TRUE(audit.ok()) << audit.error().ToString();
+    std::vector<std::string> actions;
+    std::vector<int64_t> times_us;
+    for (const AuditEvent& e : audit->items) {
+      actions.push_back(e.action);
+      times_us.push_back(e.time_us);
+      EXPECT_EQ(e.actor, "carol");
+    }
+    EXPECT_EQ(actions,
+              (std::vector<std::string>{"ActivateCalibration",
+                                        "CreateCalibration", "AddPoints",
+                                        "CreateSession", "CreateCell"}));
+    EXPECT_EQ(times_us, (std::vector<int64_t>{500, 400, 300, 200, 100}));
+    ASSERT_EQ(audit->items.size(), 5u);
+    EXPECT_EQ(audit->items[2].peer, "ipv4:10.0.0.1");  // the points' source
+    EXPECT_EQ(audit->items[2].resource, "cells/old/sessions/1");
+    EXPECT_NE(audit->items[2].details_json.find(R"("points":2)"),
+              std::string::npos)
+        << audit->items[2].details_json;
+    EXPECT_EQ(audit->items[0].peer, "unknown (before schema 4)");
+
     // And the migrated file takes new versions.
     Calibration next = testing::MakeCalibration("old", 1, {2});
     next.label = "after migration";
@@ -187,7 +211,7 @@ TEST(Migrations, RefusesANewerFileAndLeavesItAlone) {
   EXPECT_EQ(store.code(), ErrorCode::kFailedPrecondition);
   EXPECT_NE(store.error().message.find(
                 "database schema version 7 is newer than this handclaspd "
-                "(supports up to 3); upgrade handclaspd"),
+                "(supports up to " + std::to_string(kLatestSchemaVersion) + "); upgrade handclaspd"),
             std::string::npos)
       << store.error().message;
   RawDb raw(path);

@@ -286,6 +286,27 @@ TEST_F(CliE2e, WholeWorkflowThroughTheCli) {
   EXPECT_EQ(table.exit_code, 0);
   EXPECT_NE(table.out.find("rms (mm)"), std::string::npos) << table.out;
   EXPECT_NE(table.out.find("SUPERSEDED"), std::string::npos) << table.out;
+
+  // The audit log saw every change of the workflow, newest first.
+  json audit = Json({"audit", "--cell", "c1", "--limit", "0"});
+  ASSERT_FALSE(audit["events"].empty());
+  EXPECT_EQ(audit["events"][0]["action"], "CloseSession");
+  EXPECT_EQ(audit["events"].back()["action"], "CreateCell");
+  for (const auto& e : audit["events"]) {
+    EXPECT_EQ(e["actor"], "cli-e2e");
+    EXPECT_EQ(e["peer"].get<std::string>().rfind("ipv4:127.0.0.1:", 0), 0u) << e.dump();
+  }
+  json activations = Json({"audit", "--cell", "c1", "--action", "activatecalibration"});
+  ASSERT_EQ(activations["events"].size(), 2u);
+  EXPECT_EQ(activations["events"][0]["details"]["version"], 3);
+  EXPECT_EQ(activations["events"][0]["details"]["previous_version"], 1);
+  EXPECT_EQ(activations["events"][0]["details"]["reason"], "recal");
+  EXPECT_EQ(Json({"audit", "--cell", "c1", "--limit", "2"})["events"].size(), 2u);
+  RunResult audit_table =
+      CliProcess(dir_, {"--server", server_->target(), "audit", "--cell", "c1"}).Wait();
+  EXPECT_EQ(audit_table.exit_code, 0) << audit_table.err;
+  EXPECT_NE(audit_table.out.find("ActivateCalibration"), std::string::npos) << audit_table.out;
+  EXPECT_NE(audit_table.out.find("peer"), std::string::npos) << audit_table.out;
 }
 
 TEST_F(CliE2e, PointAddIsExactlyOnceWithARequestId) {

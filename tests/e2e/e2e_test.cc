@@ -433,6 +433,57 @@ TEST_F(E2eTest, ErrorCodesAndNothingWritten) {
   EXPECT_TRUE(server_->WaitServing(std::chrono::seconds(2)));
 }
 
+TEST_F(E2eTest, AuditLogHasEveryChangeWithItsActorAndPeerAndNoFailedOne) {
+  const std::string session = CreateCellAndSession();
+  ASSERT_FALSE(session.empty());
+  const std::string request_id = Client::NewRequestId();
+  ASSERT_TRUE(client_->AddPoints(AddRequest(session, MakePoints(12), request_id)).ok());
+  // A retry of the same batch and refused calls change nothing: no events.
+  ASSERT_TRUE(client_->AddPoints(AddRequest(session, MakePoints(12), request_id)).ok());
+  EXPECT_EQ(client_->ActivateCalibration("cells/c1/calibrations/9", "why").code(),
+            grpc::StatusCode::NOT_FOUND);
+  EXPECT_EQ(client_->CreateCell("c1", v1::Cell()).code(), grpc::StatusCode::ALREADY_EXISTS);
+  const v1::Calibration c = Solve(session);
+  ASSERT_TRUE(client_->ActivateCalibration(c.name(), "commissioning").ok());
+
+  v1::ListAuditEventsRequest request;
+  request.set_parent(kCell);
+  request.set_page_size(2);
+  std::vector<v1::AuditEvent> events;
+  do {
+    auto page = client_->ListAuditEvents(request);
+    ASSERT_TRUE(page.ok()) << page.status().error_message();
+    events.insert(events.end(), page->events().begin(), page->events().end());
+    request.set_page_token(page->next_page_token());
+  } while (!request.page_token().empty());
+
+  std::vector<std::string> actions;
+  for (const auto& e : events) {
+    actions.push_back(e.action());
+    EXPECT_EQ(e.actor(), "e2e-test");
+    EXPECT_EQ(e.peer().rfind("ipv4:127.0.0.1:", 0), 0u) << e.peer();
+    EXPECT_EQ(e.cell(), kCell);
+    EXPECT_GT(e.event_time().seconds(), 1'600'000'000);
+  }
+  EXPECT_EQ(actions, (std::vector<std::string>{"ActivateCalibration", "CreateCalibration",
+                                               "AddPoints", "CreateSession", "CreateCell"}));
+  ASSERT_EQ(events.size(), 5u);
+  EXPECT_EQ(events[0].resource(), c.name());
+  EXPECT_NE(events[0].details_json().find("\"reason\":\"commissioning\""), std::string::npos)
+      << events[0].details_json();
+  EXPECT_NE(events[2].details_json().find(request_id), std::string::npos);
+
+  // Bad requests: the specific codes.
+  request.set_page_token("");
+  request.set_parent("cells/nope");
+  EXPECT_EQ(client_->ListAuditEvents(request).code(), grpc::StatusCode::NOT_FOUND);
+  request.set_parent("cells/c1/../c2");
+  EXPECT_EQ(client_->ListAuditEvents(request).code(), grpc::StatusCode::INVALID_ARGUMENT);
+  request.set_parent(kCell);
+  request.set_page_size(-1);
+  EXPECT_EQ(client_->ListAuditEvents(request).code(), grpc::StatusCode::INVALID_ARGUMENT);
+}
+
 TEST_F(E2eTest, AddPointsRetryLandsOnce) {
   const std::string session = CreateCellAndSession();
   ASSERT_FALSE(session.empty());

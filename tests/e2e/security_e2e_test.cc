@@ -467,6 +467,14 @@ TEST_F(TokensTest, EachRoleIsAllowedAndDeniedAsSpecified) {
     };
   };
 
+  const auto audit = [](const char* cell) {
+    return [cell](TT&, Client& as) {
+      v1::ListAuditEventsRequest request;
+      request.set_parent(std::string("cells/") + cell);
+      return as.ListAuditEvents(request).status();
+    };
+  };
+
   const std::vector<Case> cases = {
       // Cells: only the admin creates them; ListCells spans cells.
       {kAdmin, "CreateCell", kOk, create_cell},
@@ -513,6 +521,12 @@ TEST_F(TokensTest, EachRoleIsAllowedAndDeniedAsSpecified) {
       {kCellPc, "WatchCalibrations c1", kOk, watch("c1")},
       {kCellPc, "WatchCalibrations c2 (foreign)", kDenied, watch("c2")},
       {kJob, "WatchCalibrations c1", kDenied, watch("c1")},
+      // The audit log: read access.
+      {kEngineer, "ListAuditEvents c2", kOk, audit("c2")},
+      {kAdmin, "ListAuditEvents c1", kOk, audit("c1")},
+      {kCellPc, "ListAuditEvents c1", kOk, audit("c1")},
+      {kCellPc, "ListAuditEvents c2 (foreign)", kDenied, audit("c2")},
+      {kJob, "ListAuditEvents c1", kDenied, audit("c1")},
   };
   for (const Case& c : cases) {
     Client as(Options({}, c.token));
@@ -541,6 +555,21 @@ TEST_F(TokensTest, TheTokenNameIsTheRecordedActor) {
   auto cell = admin_->GetCell("cells/c1");
   ASSERT_TRUE(cell.ok());
   EXPECT_EQ(cell->created_by(), "alice");
+  // The audit log records the token's name, never what the client claims.
+  v1::ListAuditEventsRequest request;
+  request.set_parent("cells/c1");
+  auto events = admin_->ListAuditEvents(request);
+  ASSERT_TRUE(events.ok()) << events.status().error_message();
+  ASSERT_EQ(events->events_size(), 3);
+  EXPECT_EQ(events->events(0).action(), "AddPoints");
+  EXPECT_EQ(events->events(0).actor(), "pc-c1");
+  EXPECT_EQ(events->events(1).action(), "CreateSession");
+  EXPECT_EQ(events->events(1).actor(), "pc-c1");
+  EXPECT_EQ(events->events(2).action(), "CreateCell");
+  EXPECT_EQ(events->events(2).actor(), "alice");
+  for (const auto& e : events->events()) {
+    EXPECT_EQ(e.peer().rfind("ipv4:127.0.0.1:", 0), 0u) << e.peer();
+  }
 }
 
 TEST_F(TokensTest, ServerRefusesATokensFileWithAPlainToken) {
