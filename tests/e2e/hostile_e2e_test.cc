@@ -10,15 +10,19 @@
 //      well-formed names that do not exist -- with a message that names the
 //      field (and is short: status messages travel in HTTP/2 trailers);
 //   2. the store is unchanged: a snapshot through the API (cells, sessions,
-//      points, calibrations with their states, activation events) taken
-//      before equals one taken after;
+//      points, calibrations with their states, the audit log, activation
+//      events) taken before equals one taken after;
 //   3. the server still serves: the process is alive, health says SERVING
 //      and a real read works.
 //
 // The limits are those of the "Security and reliability" issue: 16 MiB max
 // receive size, 10,000 points per AddPoints, 100,000 points per session, the
 // string limits of server/service.cc, page_size < 0 refused and > 1000
-// clamped.
+// clamped. Besides: concurrent activations (and rejections) keep the
+// activation log a chain, and 300 watch streams leave room for other calls.
+//
+// Each case prints "[hostile] <case> -> <code> <message>" on stdout, the
+// record of what the server answered.
 #include <grpcpp/generic/generic_stub.h>
 #include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
@@ -29,13 +33,13 @@
 #include <chrono>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <functional>
 #include <future>
 #include <iostream>
 #include <limits>
 #include <map>
 #include <memory>
-#include <mutex>
 #include <random>
 #include <set>
 #include <sstream>
@@ -214,8 +218,9 @@ class HostileTest : public ::testing::Test {
     // they compare); this last one does.
     if (server_ != nullptr && server_->Alive() && !before_.empty()) {
       const std::string after = Snapshot(/*mask_states=*/false, std::chrono::milliseconds(300));
-      EXPECT_EQ(after, before_) << "end of test: the store changed: "
-                                << FirstDifference(before_, after);
+      if (after != before_) {
+        ADD_FAILURE() << "end of test: the store changed: " << FirstDifference(before_, after);
+      }
     }
     if (HasFailure() && server_ != nullptr) {
       std::cout << "--- handclaspd stderr (tail) ---\n" << Tail(server_->stderr_text(), 40);
@@ -303,9 +308,10 @@ class HostileTest : public ::testing::Test {
 
   // --- snapshot through the API ----------------------------------------------
 
-  // Every cell, session, point, calibration (FULL view) and activation event,
-  // one resource a line. With mask_states the calibrations' states and the
-  // activation events are left out (for the tests that activate).
+  // Every cell, session, point, calibration (FULL view), audit event and
+  // activation event, one resource a line. With mask_states the
+  // calibrations' states, rejections, audit and activation events are left
+  // out (for the tests that activate and reject).
   // `extra_events_wait`: how long to wait for events beyond events_'s count.
   std::string Snapshot(bool mask_states = false,
                        std::chrono::milliseconds extra_events_wait = std::chrono::milliseconds(0)) {
@@ -358,6 +364,19 @@ class HostileTest : public ::testing::Test {
         if (page->next_page_token().empty()) break;
         calibrations.set_page_token(page->next_page_token());
       }
+      // The audit log has one event per change that happened, and none for a
+      // change that failed.
+      v1::ListAuditEventsRequest audit;
+      audit.set_parent(cell);
+      audit.set_page_size(1000);
+      while (!mask_states) {
+        auto page = client_->ListAuditEvents(audit);
+        if (!page.ok())
+          return kSnapshotFailed + "ListAuditEvents: " + page.status().error_message();
+        for (const auto& e : page->events()) out << e.ShortDebugString() << "\n";
+        if (page->next_page_token().empty()) break;
+        audit.set_page_token(page->next_page_token());
+      }
       if (!mask_states) {
         for (const auto& e : ReadEvents(cell, events_[cell], extra_events_wait)) {
           out << e.ShortDebugString() << "\n";
@@ -402,6 +421,21 @@ class HostileTest : public ::testing::Test {
       while (watch->Next(&e)) events.push_back(e);
     }
     return events;
+  }
+
+  // How many of the cell's audit events have this action.
+  int CountAudit(const std::string& cell, const std::string& action) {
+    v1::ListAuditEventsRequest r;
+    r.set_parent(cell);
+    r.set_page_size(1000);
+    int n = 0;
+    while (true) {
+      auto page = client_->ListAuditEvents(r);
+      if (!page.ok()) return -1;
+      for (const auto& e : page->events()) n += e.action() == action ? 1 : 0;
+      if (page->next_page_token().empty()) return n;
+      r.set_page_token(page->next_page_token());
+    }
   }
 
   static std::string FirstDifference(const std::string& a, const std::string& b) {
@@ -588,6 +622,11 @@ class HostileTest : public ::testing::Test {
         r.set_parent(cell_name);
         return client_->ListCalibrations(r).status();
       });
+      add("ListAuditEvents", "parent", [this, cell_name] {
+        v1::ListAuditEventsRequest r;
+        r.set_parent(cell_name);
+        return client_->ListAuditEvents(r).status();
+      });
       add("WatchCalibrations", "parent", [this, cell_name] {
         v1::WatchCalibrationsRequest r;
         r.set_parent(cell_name);
@@ -751,6 +790,11 @@ TEST_F(HostileTest, EmptyRequestsForEveryMethod) {
          return s->CompareCalibrations(c, v1::CompareCalibrationsRequest(), &r);
        }),
        kInvalid, "name_a"},
+      {"ListAuditEvents({})", call([](Stub* s, Ctx* c) {
+         v1::ListAuditEventsResponse r;
+         return s->ListAuditEvents(c, v1::ListAuditEventsRequest(), &r);
+       }),
+       kInvalid, "parent"},
       {"WatchCalibrations({})", call([](Stub* s, Ctx* c) {
          auto reader = s->WatchCalibrations(c, v1::WatchCalibrationsRequest());
          v1::ActivationEvent e;
@@ -1031,6 +1075,14 @@ TEST_F(HostileTest, OutOfRangeTimesPageSizesSequencesAndTokens) {
                        return client_->ListCalibrations(r).status();
                      },
                      code, "page_size"});
+    cases.push_back({"ListAuditEvents" + label,
+                     [this, size] {
+                       v1::ListAuditEventsRequest r;
+                       r.set_parent("cells/c1");
+                       r.set_page_size(size);
+                       return client_->ListAuditEvents(r).status();
+                     },
+                     code, "page_size"});
   }
   for (const int64_t sequence : {int64_t{-1}, std::numeric_limits<int64_t>::min()}) {
     cases.push_back({"WatchCalibrations after_sequence = " + std::to_string(sequence),
@@ -1252,6 +1304,8 @@ TEST_F(HostileTest, InvalidUtf8InEveryStringField) {
   solve.set_name(s1_);
   v1::ListCalibrationsRequest list_calibrations;
   list_calibrations.set_parent("cells/c1");
+  v1::ListAuditEventsRequest audit;
+  audit.set_parent("cells/c1");
   v1::ActivateCalibrationRequest activate;
   activate.set_name("cells/c1/calibrations/3");
   activate.set_reason("utf8");
@@ -1290,6 +1344,8 @@ TEST_F(HostileTest, InvalidUtf8InEveryStringField) {
       {"SolveSession", solve.SerializeAsString(), top(4), "label ", "label"},
       {"ListCalibrations", list_calibrations.SerializeAsString(), top(1), "cells/c1", "parent"},
       {"ListCalibrations", list_calibrations.SerializeAsString(), top(3), "", "page_token"},
+      {"ListAuditEvents", audit.SerializeAsString(), top(1), "cells/c1", "parent"},
+      {"ListAuditEvents", audit.SerializeAsString(), top(3), "", "page_token"},
       {"GetCalibration", "", top(1), "cells/c1/calibrations/1", "name"},
       {"ActivateCalibration", activate.SerializeAsString(), top(1), "cells/c1/calibrations/3",
        "name"},
@@ -1420,6 +1476,14 @@ TEST_F(HostileTest, OneMegabyteStringsInEveryStringField) {
                      return client_->SolveSession(r).status();
                    },
                    StatusCode::INVALID_ARGUMENT, "label"});
+  cases.push_back({"ListAuditEvents page_token = 1 MB",
+                   [this, big] {
+                     v1::ListAuditEventsRequest r;
+                     r.set_parent("cells/c1");
+                     r.set_page_token(big);
+                     return client_->ListAuditEvents(r).status();
+                   },
+                   StatusCode::INVALID_ARGUMENT, "page_token"});
   cases.push_back({"ListCalibrations page_token = 1 MB",
                    [this, big] {
                      v1::ListCalibrationsRequest r;
@@ -1870,6 +1934,8 @@ TEST_F(HostileTest, ConcurrentActivationsKeepTheLogAChain) {
     EXPECT_NE(events[i].version(), 4) << "a REJECTED version was activated";
   }
   EXPECT_EQ(logged_reasons, ok_reasons);
+  // One audit event per activation that happened, none for the refused ones.
+  EXPECT_EQ(CountAudit("cells/c1", "ActivateCalibration"), expected_events);
   auto active = client_->GetCalibration("cells/c1/calibrations/active");
   ASSERT_TRUE(active.ok());
   EXPECT_EQ(active->version(), events.back().version());
@@ -1885,7 +1951,8 @@ TEST_F(HostileTest, ConcurrentActivationsKeepTheLogAChain) {
     EXPECT_EQ(c.state(), want) << c.name();
   }
   // Nothing but the states changed.
-  EXPECT_EQ(Snapshot(/*mask_states=*/true), masked_before);
+  const std::string masked_after = Snapshot(/*mask_states=*/true);
+  EXPECT_TRUE(masked_after == masked_before) << FirstDifference(masked_before, masked_after);
   ExpectServing("after concurrent activations");
   events_["cells/c1"] = expected_events;
   before_ = Snapshot();
@@ -1949,6 +2016,8 @@ TEST_F(HostileTest, ConcurrentActivateAndRejectNeverLeaveARejectedVersionActive)
     EXPECT_EQ(n, 1) << "v" << version << " rejected twice";
 
   const int expected_events = 2 + activations;
+  EXPECT_EQ(CountAudit("cells/c1", "ActivateCalibration"), expected_events);
+  EXPECT_EQ(CountAudit("cells/c1", "RejectCalibration"), 1 + static_cast<int>(rejections.size()));
   const auto events =
       ExpectChain(ReadEvents("cells/c1", expected_events, std::chrono::milliseconds(500)));
   ASSERT_EQ(static_cast<int>(events.size()), expected_events);
@@ -1975,11 +2044,66 @@ TEST_F(HostileTest, ConcurrentActivateAndRejectNeverLeaveARejectedVersionActive)
   auto active = client_->GetCalibration("cells/c1/calibrations/active");
   ASSERT_TRUE(active.ok());
   EXPECT_EQ(active->version(), active_version);
-  EXPECT_EQ(Snapshot(/*mask_states=*/true), masked_before);
+  const std::string masked_after = Snapshot(/*mask_states=*/true);
+  EXPECT_TRUE(masked_after == masked_before) << FirstDifference(masked_before, masked_after);
   ExpectServing("after concurrent activations and rejections");
   events_["cells/c1"] = expected_events;
   before_ = Snapshot();
 }
 
+// --- many streams ------------------------------------------------------------------------
+
+// Each watch stream holds one of the server's threads for its whole life
+// (--max-threads, default 256). One client opening more watches than that
+// must not take the service away from everyone else: the extra watches may
+// be refused (RESOURCE_EXHAUSTED), but health and ordinary calls on other
+// connections must keep working -- and health must not say SERVING while
+// ordinary calls are refused.
+TEST_F(HostileTest, ManyWatchStreamsLeaveRoomForOtherCalls) {
+  constexpr int kWatches = 300;
+  auto channel = grpc::CreateCustomChannel(server_->target(), grpc::InsecureChannelCredentials(),
+                                           FreshChannelArgs());
+  auto stub = v1::HandclaspService::NewStub(channel);
+  struct Stream {
+    grpc::ClientContext context;
+    std::unique_ptr<grpc::ClientReader<v1::ActivationEvent>> reader;
+  };
+  std::vector<std::unique_ptr<Stream>> streams;
+  v1::WatchCalibrationsRequest request;
+  request.set_parent("cells/c1");
+  for (int i = 0; i < kWatches; ++i) {
+    auto s = std::make_unique<Stream>();
+    s->context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+    s->reader = stub->WatchCalibrations(&s->context, request);
+    streams.push_back(std::move(s));
+  }
+  // Every stream is either established (its initial metadata arrives) or
+  // refused; wait for that before probing.
+  for (auto& s : streams) s->reader->WaitForInitialMetadata();
+  int refused = 0;
+  const grpc::Status health = Health(health_.get());
+  EXPECT_TRUE(health.ok()) << "health with " << kWatches
+                           << " watch streams open: " << CodeName(health.error_code()) << " \""
+                           << health.error_message() << "\"";
+  auto cell = client_->GetCell("cells/c1");
+  EXPECT_TRUE(cell.ok()) << "GetCell with " << kWatches
+                         << " watch streams open: " << CodeName(cell.code()) << " \""
+                         << cell.status().error_message() << "\"";
+  std::cout << "[hostile] with " << kWatches << " watches open: health -> "
+            << CodeName(health.error_code()) << ", GetCell -> " << CodeName(cell.code()) << "\n";
+  for (auto& s : streams) s->context.TryCancel();
+  for (auto& s : streams) {
+    v1::ActivationEvent e;
+    while (s->reader->Read(&e)) {
+    }
+    const grpc::Status status = s->reader->Finish();
+    if (status.error_code() == StatusCode::RESOURCE_EXHAUSTED) ++refused;
+    EXPECT_TRUE(status.error_code() == StatusCode::CANCELLED ||
+                status.error_code() == StatusCode::RESOURCE_EXHAUSTED)
+        << CodeName(status.error_code()) << " " << status.error_message();
+  }
+  std::cout << "[hostile] " << refused << " of " << kWatches << " watches refused\n";
+  EXPECT_TRUE(ExpectServing("after " + std::to_string(kWatches) + " watch streams"));
+}
 }  // namespace
 }  // namespace handclasp
