@@ -1,12 +1,64 @@
 #include "db/sqlite_connection.h"
 
+#include <fcntl.h>
+#include <sys/statvfs.h>
+#include <unistd.h>
+
+#include <cerrno>
 #include <chrono>
 #include <cstdio>
+#include <cstring>
 #include <string>
 #include <thread>
 #include <utility>
 
 namespace handclasp::db::internal {
+namespace {
+
+// The database file of `db`, or "" (no handle, or a temporary database).
+std::string FileOf(sqlite3* db) {
+  if (db == nullptr) return {};
+  const char* file = sqlite3_db_filename(db, "main");
+  return file != nullptr ? file : "";
+}
+
+// The first of the file, its -wal and its folder that this process may not
+// write now, with the reason; "" when there is none. SQLite does not keep
+// the errno of a failed commit (sqlite3_system_errno() is 0 then), so an
+// I/O error is explained by looking at the files afterwards.
+std::string NotWritable(const std::string& file) {
+  if (file.empty()) return {};
+  const size_t slash = file.rfind('/');
+  const std::string folder = slash == std::string::npos ? "." : file.substr(0, slash + 1);
+  for (const std::string& path : {file, file + "-wal", folder}) {
+    if (faccessat(AT_FDCWD, path.c_str(), W_OK, AT_EACCESS) != 0 && errno != ENOENT) {
+      return path + ": " + std::strerror(errno);
+    }
+  }
+  return {};
+}
+
+bool VolumeFull(const std::string& file) {
+  struct statvfs volume;
+  if (file.empty() || statvfs(file.c_str(), &volume) != 0) return false;
+  return (geteuid() == 0 ? volume.f_bfree : volume.f_bavail) == 0;
+}
+
+// What the operator has to do, naming the file: nothing else in the message
+// says which volume.
+std::string DiskFullHint(const std::string& file) {
+  return " (disk full: no space is left on the volume holding " +
+         (file.empty() ? std::string("the database") : file) + "; free space there, then retry)";
+}
+
+std::string ReadOnlyHint(const std::string& file, const std::string& why) {
+  return " (the database " + (file.empty() ? std::string("file") : file) +
+         " is read-only for this process" + (why.empty() ? "" : ": " + why) +
+         "; make the file, its -wal and its folder writable for the server's user: check the "
+         "mount, the permissions and chattr)";
+}
+
+}  // namespace
 
 Error SqliteError(sqlite3* db, int rc, std::string_view context) {
   const char* detail = nullptr;
@@ -15,6 +67,23 @@ Error SqliteError(sqlite3* db, int rc, std::string_view context) {
   std::string message(context);
   message += ": ";
   message += detail;
+
+  // An I/O error may be a full volume (ENOSPC from an fsync or a shm
+  // extension) or a file that turned read-only under open descriptors
+  // (EROFS after an emergency remount, EPERM for chattr +i), which the
+  // operator fixes differently from a failing disk.
+  const std::string file = FileOf(db);
+  const int sys_errno = db != nullptr ? sqlite3_system_errno(db) : 0;
+  if ((rc & 0xff) == SQLITE_IOERR) {
+    if (sys_errno == ENOSPC || sys_errno == EDQUOT || VolumeFull(file)) {
+      message += DiskFullHint(file);
+      return Error{ErrorCode::kResourceExhausted, std::move(message), rc};
+    }
+    if (const std::string why = NotWritable(file); !why.empty()) {
+      message += ReadOnlyHint(file, why);
+      return Error{ErrorCode::kUnavailable, std::move(message), rc};
+    }
+  }
 
   ErrorCode code = ErrorCode::kInternal;
   switch (rc & 0xff) {
@@ -41,7 +110,7 @@ Error SqliteError(sqlite3* db, int rc, std::string_view context) {
       break;
     case SQLITE_FULL:
       code = ErrorCode::kResourceExhausted;
-      message += " (disk full: free space on the database volume)";
+      message += DiskFullHint(file);
       break;
     case SQLITE_NOMEM:
       code = ErrorCode::kResourceExhausted;
@@ -52,12 +121,22 @@ Error SqliteError(sqlite3* db, int rc, std::string_view context) {
       message += " (the database file is damaged or not a database)";
       break;
     case SQLITE_IOERR:
+      code = ErrorCode::kUnavailable;
+      message += " (an I/O error on the volume holding " + (file.empty() ? "the database" : file) +
+                 "; check the disk and the system log)";
+      break;
     case SQLITE_PROTOCOL:
     case SQLITE_SCHEMA:
     case SQLITE_INTERRUPT:
       code = ErrorCode::kUnavailable;
       break;
     case SQLITE_READONLY:
+      // Not the request's fault and fixed by the operator, after which the
+      // same request succeeds: UNAVAILABLE, so that clients keep it (the
+      // cell PC spool moves FAILED_PRECONDITION batches to rejected/).
+      code = ErrorCode::kUnavailable;
+      message += ReadOnlyHint(file, NotWritable(file));
+      break;
     case SQLITE_PERM:
     case SQLITE_CANTOPEN:
     case SQLITE_AUTH:
@@ -196,8 +275,28 @@ Result<std::unique_ptr<Connection>> Connection::Open(
   const int rc = sqlite3_open_v2(path.c_str(), &db, flags, nullptr);
   if (rc != SQLITE_OK) {
     Error error = SqliteError(db, rc, "open database file " + path);
+    // SQLite's errno here is the one of its read-only retry (ENOENT for a
+    // file it could not create), rarely the reason; a folder it may not
+    // write is.
+    if ((rc & 0xff) == SQLITE_CANTOPEN) {
+      if (const std::string why = NotWritable(path); !why.empty()) {
+        error.message += " (" + why + ")";
+      }
+    }
     (void)sqlite3_close_v2(db);  // safe on null; frees a failed handle
     return error;
+  }
+  // SQLite silently opens a file it may not write read-only; the writer would
+  // then start and fail on every write. Say so now, with the reason.
+  if (!options.reader && sqlite3_db_readonly(db, "main") == 1) {
+    const std::string why = NotWritable(path);
+    std::string message = "open database file " + path +
+                          " for writing: it is read-only for this process" +
+                          (why.empty() ? "" : " (" + why + ")") +
+                          "; the file, its folder (for the -wal and -shm files) and the volume "
+                          "must be writable by the user the server runs as";
+    (void)sqlite3_close_v2(db);
+    return Error{ErrorCode::kUnavailable, std::move(message), SQLITE_READONLY};
   }
   std::unique_ptr<Connection> connection(new Connection(db));
   Status configured = connection->Configure(options);

@@ -283,7 +283,7 @@ TEST(Connection, SqliteCodesMapToClearErrors) {
       {SQLITE_CORRUPT, ErrorCode::kDataLoss, "damaged"},
       {SQLITE_NOTADB, ErrorCode::kDataLoss, "damaged"},
       {SQLITE_IOERR_FSYNC, ErrorCode::kUnavailable, "I/O"},
-      {SQLITE_READONLY, ErrorCode::kFailedPrecondition, "readonly"},
+      {SQLITE_READONLY, ErrorCode::kUnavailable, "readonly"},
       {SQLITE_CANTOPEN, ErrorCode::kFailedPrecondition, "open"},
       {SQLITE_MISUSE, ErrorCode::kInternal, "misuse"},
       {SQLITE_ERROR, ErrorCode::kInternal, "error"},
