@@ -1,12 +1,14 @@
 #include "tests/e2e/server_process.h"
 
 #include <fcntl.h>
+#include <grp.h>
 #include <grpcpp/grpcpp.h>
 #include <signal.h>
 #include <sys/prctl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cstdlib>
 #include <filesystem>
@@ -84,7 +86,14 @@ bool ServerProcess::Start(std::string* error, const std::string& listen,
     if (out < 0 || err < 0) _exit(127);
     dup2(out, STDOUT_FILENO);
     dup2(err, STDERR_FILENO);
-    // Die with the test process, even when it crashes.
+    if (run_as_uid_ != 0 || run_as_gid_ != 0) {
+      // Group first: after setuid the child may no longer change it.
+      if (setgroups(0, nullptr) != 0 || setgid(run_as_gid_) != 0 || setuid(run_as_uid_) != 0) {
+        _exit(126);
+      }
+    }
+    // Die with the test process, even when it crashes. (After setuid, which
+    // clears this setting.)
     prctl(PR_SET_PDEATHSIG, SIGKILL);
     // Unblock everything the test runner may have blocked.
     sigset_t none;
@@ -103,6 +112,7 @@ bool ServerProcess::Start(std::string* error, const std::string& listen,
     if (eol != std::string::npos) {
       const std::string address = out.substr(at + marker.size(), eol - at - marker.size());
       port_ = std::atoi(address.substr(address.rfind(':') + 1).c_str());
+      if (port_ > 0) last_port_ = port_;
       return port_ > 0;
     }
     int status = 0;
@@ -118,6 +128,26 @@ bool ServerProcess::Start(std::string* error, const std::string& listen,
   *error = "handclaspd did not print 'listening on' in time: " + ReadFile(err_path_);
   Kill9();
   return false;
+}
+
+bool ServerProcess::Restart(std::string* error, std::chrono::milliseconds timeout) {
+  if (last_port_ == 0) {
+    *error = "Restart before a successful Start";
+    return false;
+  }
+  const std::string listen = "127.0.0.1:" + std::to_string(last_port_);
+  const auto deadline = std::chrono::steady_clock::now() + timeout;
+  while (true) {
+    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
+        deadline - std::chrono::steady_clock::now());
+    if (Start(error, listen, std::max(left, std::chrono::milliseconds(1000)))) return true;
+    // Only a port still held by the killed server is worth another try.
+    if (error->find("already in use") == std::string::npos ||
+        std::chrono::steady_clock::now() >= deadline) {
+      return false;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
 }
 
 bool ServerProcess::WaitServing(std::chrono::milliseconds timeout) {

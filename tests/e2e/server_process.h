@@ -32,11 +32,21 @@ class ServerProcess {
     credentials_ = std::move(credentials);
   }
   std::string stdout_text() const;
+  // Runs the next Start's child as this user and group (set between fork and
+  // exec; the test must be root), e.g. 65534 'nobody': as root, file modes do
+  // not stop writes. Log files are still opened as the caller.
+  void set_run_as(uid_t uid, gid_t gid) {
+    run_as_uid_ = uid;
+    run_as_gid_ = gid;
+  }
 
   // Starts the server (listen = "127.0.0.1:0" by default) and waits up to
   // `timeout` for its "listening on" line. False with `error` on failure.
   bool Start(std::string* error, const std::string& listen = "127.0.0.1:0",
              std::chrono::milliseconds timeout = std::chrono::seconds(20));
+  // Starts again on the port of the previous Start (clients reconnect to the
+  // same target), retrying while the port is still held, for up to `timeout`.
+  bool Restart(std::string* error, std::chrono::milliseconds timeout = std::chrono::seconds(20));
   // Waits up to `timeout` for the standard health service to say SERVING.
   bool WaitServing(std::chrono::milliseconds timeout = std::chrono::seconds(10));
   // SIGTERM, then waits; the exit status (WEXITSTATUS), or -1 on a timeout
@@ -57,6 +67,9 @@ class ServerProcess {
   std::string db_path_;
   pid_t pid_ = -1;
   int port_ = 0;
+  int last_port_ = 0;  // of the last successful Start, for Restart
+  uid_t run_as_uid_ = 0;
+  gid_t run_as_gid_ = 0;
   std::string out_path_;
   std::string err_path_;
   std::vector<std::string> extra_args_;
