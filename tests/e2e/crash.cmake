@@ -1,0 +1,18 @@
+# Reliability end-to-end tests: the real handclaspd killed with SIGKILL under
+# load and restarted on the same file and port (crash_e2e_test), and on a full
+# or read-only store (disk_e2e_test: tmpfs mounts, so it needs root; it skips
+# with the reason otherwise). Both open the database file with the SQLite C
+# API afterwards for PRAGMA integrity_check.
+if(TARGET handclaspd AND TARGET handclasp_client)
+  find_package(OpenSSL REQUIRED)  # the point-set SHA-256 the test recomputes
+  foreach(name crash_e2e_test)
+    add_executable(${name} ${name}.cc server_process.cc)
+    target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
+    target_link_libraries(${name} PRIVATE handclasp_client handclasp_core handclasp_proto
+                          SQLite::SQLite3 OpenSSL::Crypto GTest::gtest_main Threads::Threads)
+    target_compile_definitions(${name} PRIVATE HANDCLASPD_PATH="$<TARGET_FILE:handclaspd>")
+    add_dependencies(${name} handclaspd)
+    handclasp_warnings(${name})
+    gtest_discover_tests(${name} PROPERTIES TIMEOUT 150 DISCOVERY_TIMEOUT 60)
+  endforeach()
+endif()
