@@ -5,7 +5,7 @@
 # API afterwards for PRAGMA integrity_check.
 if(TARGET handclaspd AND TARGET handclasp_client)
   find_package(OpenSSL REQUIRED)  # the point-set SHA-256 the test recomputes
-  foreach(name crash_e2e_test)
+  foreach(name crash_e2e_test disk_e2e_test)
     add_executable(${name} ${name}.cc server_process.cc)
     target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
     target_link_libraries(${name} PRIVATE handclasp_client handclasp_core handclasp_proto
