@@ -58,6 +58,13 @@ Client::Client(ConnectionOptions options) : options_(std::move(options)) {
   // to 100,000 points) is larger than gRPC's default 4 MiB receive limit.
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(64 * 1024 * 1024);
+  // After a server restart gRPC's defaults (1 s backoff growing to 120 s,
+  // 30 s between re-resolutions) kept clients away for up to 9 s in the
+  // crash test; a cell PC or job should be back within a second or so.
+  args.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, 250);
+  args.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, 250);
+  args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, 5000);
+  args.SetInt(GRPC_ARG_DNS_MIN_TIME_BETWEEN_RESOLUTIONS_MS, 1000);
   channel_ = grpc::CreateCustomChannel(options_.target, credentials, args);
   stub_ = v1::HandclaspService::NewStub(channel_);
 }

@@ -9,7 +9,8 @@ if(TARGET handclaspd AND TARGET handclasp_client)
     add_executable(${name} ${name}.cc server_process.cc)
     target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
     target_link_libraries(${name} PRIVATE handclasp_client handclasp_core handclasp_proto
-                          SQLite::SQLite3 OpenSSL::Crypto GTest::gtest_main Threads::Threads)
+                          SQLite::SQLite3 OpenSSL::Crypto nlohmann_json::nlohmann_json GTest::gtest_main
+                          Threads::Threads)
     target_compile_definitions(${name} PRIVATE HANDCLASPD_PATH="$<TARGET_FILE:handclaspd>")
     add_dependencies(${name} handclaspd)
     handclasp_warnings(${name})

@@ -30,6 +30,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <nlohmann/json.hpp>
 #include <random>
 #include <set>
 #include <string>
@@ -637,6 +638,36 @@ TEST_F(CrashE2e, KilledServerKeepsExactlyWhatItAcknowledged) {
                                       : ever_active.count(c.version()) ? v1::SUPERSEDED
                                                                        : v1::CANDIDATE;
     EXPECT_EQ(c.state(), want) << c.name();
+  }
+
+  // The audit log was written in the same transactions: one event per stored
+  // batch, calibration and activation, never one for a change that is absent.
+  {
+    std::vector<v1::Point> final_points;
+    ASSERT_TRUE(testing::ListAllPoints(*check, push_session->name(), &final_points).ok());
+    std::set<std::string> final_requests;
+    for (const auto& p : final_points) final_requests.insert(p.request_id());
+    std::map<std::string, int> by_action;
+    std::set<std::string> audited_requests;
+    v1::ListAuditEventsRequest request;
+    request.set_parent(kCell);
+    request.set_page_size(1000);
+    do {
+      auto page = check->ListAuditEvents(request);
+      ASSERT_TRUE(page.ok()) << page.status().error_message();
+      for (const auto& e : page->events()) {
+        ++by_action[e.action()];
+        if (e.action() == "AddPoints" && e.resource() == push_session->name()) {
+          auto details = nlohmann::json::parse(e.details_json());
+          EXPECT_TRUE(audited_requests.insert(details["request_id"].get<std::string>()).second)
+              << "one batch audited twice: " << e.details_json();
+        }
+      }
+      request.set_page_token(page->next_page_token());
+    } while (!request.page_token().empty());
+    EXPECT_EQ(audited_requests, final_requests);
+    EXPECT_EQ(by_action["CreateCalibration"], static_cast<int>(calibrations.size()));
+    EXPECT_EQ(by_action["ActivateCalibration"], static_cast<int>(events.size()));
   }
 
   // --- the file itself, after a clean stop.
