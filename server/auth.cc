@@ -50,11 +50,13 @@ struct MethodRule {
   unsigned roles;
 };
 
-constexpr unsigned kRead = kCellPc | kEngineer | kAdmin;
+// A job reads too: `handclasp recalibrate` compares its solve with the active
+// calibration before it activates, and rejects a solve far off its limits.
+constexpr unsigned kRead = kCellPc | kEngineer | kJob | kAdmin;
 constexpr MethodRule kRules[] = {
     {"CreateCell", kAdmin},
     {"GetCell", kRead},
-    {"ListCells", kEngineer | kAdmin},  // spans cells: not for a cell PC
+    {"ListCells", kEngineer | kJob | kAdmin},  // spans cells: not for a cell PC
     {"CreateSession", kCellPc | kAdmin},
     {"GetSession", kRead},
     {"ListSessions", kRead},
@@ -66,7 +68,7 @@ constexpr MethodRule kRules[] = {
     {"ListCalibrations", kRead},
     {"GetCalibration", kRead},
     {"ActivateCalibration", kEngineer | kJob | kAdmin},
-    {"RejectCalibration", kEngineer | kAdmin},
+    {"RejectCalibration", kEngineer | kJob | kAdmin},
     {"CompareCalibrations", kRead},
     {"WatchCalibrations", kRead},
     {"ListAuditEvents", kRead},

@@ -483,12 +483,12 @@ TEST_F(TokensTest, EachRoleIsAllowedAndDeniedAsSpecified) {
       {kCellPc, "CreateCell", kDenied, create_cell},
       {kAdmin, "ListCells", kOk, list_cells},
       {kEngineer, "ListCells", kOk, list_cells},
-      {kJob, "ListCells", kDenied, list_cells},
+      {kJob, "ListCells", kOk, list_cells},
       {kCellPc, "ListCells", kDenied, list_cells},
       {kEngineer, "GetCell c2", kOk, get_cell("c2")},
       {kCellPc, "GetCell c1", kOk, get_cell("c1")},
       {kCellPc, "GetCell c2 (foreign)", kDenied, get_cell("c2")},
-      {kJob, "GetCell c1", kDenied, get_cell("c1")},
+      {kJob, "GetCell c1", kOk, get_cell("c1")},
       // Sessions and points: the cell PC on its own cells (and the admin).
       {kCellPc, "CreateSession c1", kOk, create_session("c1")},
       {kCellPc, "CreateSession c2 (foreign)", kDenied, create_session("c2")},
@@ -513,20 +513,20 @@ TEST_F(TokensTest, EachRoleIsAllowedAndDeniedAsSpecified) {
       {kEngineer, "ActivateCalibration", kOk, activate},
       {kCellPc, "ActivateCalibration", kDenied, activate},
       {kEngineer, "RejectCalibration", kOk, reject},
-      {kJob, "RejectCalibration", kDenied, reject},
+      {kJob, "RejectCalibration", kOk, reject},
       {kCellPc, "RejectCalibration", kDenied, reject},
       {kEngineer, "CompareCalibrations c1 c2", kOk, compare("c1", "c2")},
       {kCellPc, "CompareCalibrations c1 c1", kOk, compare("c1", "c1")},
       {kCellPc, "CompareCalibrations c1 c2 (foreign)", kDenied, compare("c1", "c2")},
       {kCellPc, "WatchCalibrations c1", kOk, watch("c1")},
       {kCellPc, "WatchCalibrations c2 (foreign)", kDenied, watch("c2")},
-      {kJob, "WatchCalibrations c1", kDenied, watch("c1")},
+      {kJob, "WatchCalibrations c1", kOk, watch("c1")},
       // The audit log: read access.
       {kEngineer, "ListAuditEvents c2", kOk, audit("c2")},
       {kAdmin, "ListAuditEvents c1", kOk, audit("c1")},
       {kCellPc, "ListAuditEvents c1", kOk, audit("c1")},
       {kCellPc, "ListAuditEvents c2 (foreign)", kDenied, audit("c2")},
-      {kJob, "ListAuditEvents c1", kDenied, audit("c1")},
+      {kJob, "ListAuditEvents c1", kOk, audit("c1")},
   };
   for (const Case& c : cases) {
     Client as(Options({}, c.token));
@@ -614,6 +614,33 @@ TEST_F(TokensTest, CliTakesTokenFlagOrEnvironmentAndExits6WhenDenied) {
       &status);
   EXPECT_EQ(status, 0) << out;
   EXPECT_NE(out.find("c1"), std::string::npos) << out;
+}
+
+TEST_F(TokensTest, RecalibrateRunsWithAJobToken) {
+  // The points come from the cell PC; the nightly job solves, checks the
+  // drift against the active version and activates, with its token only.
+  const std::string session = NewSession("c1");
+  ASSERT_FALSE(session.empty());
+  const std::string cli = "HANDCLASP_TOKEN=" + std::string(kJob) + " " +
+                          std::string(HANDCLASP_CLI_PATH) + " --server " + server_->target() +
+                          " --format json recalibrate --cell c1 --session " +
+                          session.substr(session.rfind('/') + 1) + " --activate --max-rms-mm 5";
+  for (const char* verdict : {"ACTIVATED", "ACTIVATED"}) {
+    int status = -1;
+    const std::string out = Capture(cli, &status);
+    EXPECT_EQ(status, 0) << out;
+    EXPECT_NE(out.find(std::string("\"verdict\": \"") + verdict + "\""), std::string::npos)
+        << out;
+  }
+  v1::ListAuditEventsRequest request;
+  request.set_parent("cells/c1");
+  auto events = admin_->ListAuditEvents(request);
+  ASSERT_TRUE(events.ok()) << events.status().error_message();
+  ASSERT_GE(events->events_size(), 2);
+  EXPECT_EQ(events->events(0).action(), "ActivateCalibration");
+  EXPECT_EQ(events->events(0).actor(), "recalibration-job");
+  EXPECT_EQ(events->events(1).action(), "CreateCalibration");
+  EXPECT_EQ(events->events(1).actor(), "recalibration-job");
 }
 #endif
 
