@@ -10,6 +10,7 @@ add_library(handclasp_server
   status_map.cc
   convert.cc
   service.cc
+  parse_error_interceptor.cc
 )
 target_include_directories(handclasp_server PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(handclasp_server

@@ -32,9 +32,11 @@
 #include <optional>
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include "db/store.h"
 #include "server/auth.h"
+#include "server/parse_error_interceptor.h"
 #include "server/service.h"
 #include "server/sha256.h"
 
@@ -208,6 +210,7 @@ int main(int argc, char** argv) {
 
   handclasp::server::ServiceOptions service_options;
   service_options.tokens = tokens ? &*tokens : nullptr;
+  service_options.max_watches = max_threads / 4;
   handclasp::server::HandclaspServiceImpl service(store->get(), service_options);
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
@@ -222,6 +225,9 @@ int main(int argc, char** argv) {
   builder.SetResourceQuota(quota);
   builder.AddListeningPort(listen, credentials, &selected_port);
   builder.RegisterService(&service);
+  std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> interceptors;
+  interceptors.push_back(std::make_unique<handclasp::server::ParseErrorInterceptorFactory>());
+  builder.experimental().SetInterceptorCreators(std::move(interceptors));
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
   if (server == nullptr || selected_port == 0) {
     spdlog::critical(

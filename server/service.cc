@@ -37,6 +37,9 @@ constexpr size_t kMaxRequestId = 128;
 constexpr double kMaxToolOffset_mm = 10'000.0;
 constexpr double kDefaultWorkspaceRadius_mm = 2000.0;
 constexpr double kMaxWorkspaceRadius_mm = 1e6;
+constexpr double kMaxPriorSigma_mm = 1000.0;  // as core::ValidateOptions
+constexpr double kMaxTiltSigma_deg = 90.0;    // as core::ValidateOptions
+constexpr size_t kMaxMount = 64;              // "tilted:<deg>" is far shorter
 constexpr const char* kActorKey = "x-handclasp-actor";
 
 const char* CodeName(StatusCode code) {
@@ -221,6 +224,8 @@ grpc::Status CanonicalMount(const std::string& text, const std::string& what,
     *canonical = "unknown";
     return grpc::Status::OK;
   }
+  // Checked before parsing so that an error never echoes a huge input.
+  if (auto s = CheckText(text, what.c_str(), kMaxMount); !s.ok()) return s;
   auto mount = handclasp::ParseMount(text);
   if (!mount.ok()) {
     return InvalidArgumentError(what + ": " + mount.status().message());
@@ -364,7 +369,7 @@ grpc::Status HandclaspServiceImpl::GetCell(ServerContext* context,
                                            const v1::GetCellRequest* request, v1::Cell* response) {
   return Run("GetCell", context, request, [&](std::string& cell_id) {
     if (auto err = ParseCellName(request->name(), &cell_id); !err.empty()) {
-      return InvalidArgumentError(err);
+      return InvalidArgumentError("name: " + err);
     }
     auto cell = store_->GetCell(cell_id);
     if (!cell.ok()) return ToGrpcStatus(cell.error());
@@ -393,7 +398,7 @@ grpc::Status HandclaspServiceImpl::CreateSession(ServerContext* context,
                                                  v1::Session* response) {
   return Run("CreateSession", context, request, [&](std::string& cell_id) {
     if (auto err = ParseCellName(request->parent(), &cell_id); !err.empty()) {
-      return InvalidArgumentError(err);
+      return InvalidArgumentError("parent: " + err);
     }
     const v1::Session& in = request->session();
     db::Session session;
@@ -441,7 +446,7 @@ grpc::Status HandclaspServiceImpl::GetSession(ServerContext* context,
   return Run("GetSession", context, request, [&](std::string& cell_id) {
     int64_t session_id = 0;
     if (auto err = ParseSessionName(request->name(), &cell_id, &session_id); !err.empty()) {
-      return InvalidArgumentError(err);
+      return InvalidArgumentError("name: " + err);
     }
     auto session = store_->GetSession(cell_id, session_id);
     if (!session.ok()) return ToGrpcStatus(session.error());
@@ -455,7 +460,7 @@ grpc::Status HandclaspServiceImpl::ListSessions(ServerContext* context,
                                                 v1::ListSessionsResponse* response) {
   return Run("ListSessions", context, request, [&](std::string& cell_id) {
     if (auto err = ParseCellName(request->parent(), &cell_id); !err.empty()) {
-      return InvalidArgumentError(err);
+      return InvalidArgumentError("parent: " + err);
     }
     if (auto s = CheckPageSize(request->page_size()); !s.ok()) return s;
     auto page = store_->ListSessions(cell_id, request->page_size(), request->page_token());
@@ -472,7 +477,7 @@ grpc::Status HandclaspServiceImpl::CloseSession(ServerContext* context,
   return Run("CloseSession", context, request, [&](std::string& cell_id) {
     int64_t session_id = 0;
     if (auto err = ParseSessionName(request->name(), &cell_id, &session_id); !err.empty()) {
-      return InvalidArgumentError(err);
+      return InvalidArgumentError("name: " + err);
     }
     if (context->IsCancelled()) return Cancelled();
     auto session = store_->CloseSession(cell_id, session_id, Actor(context), context->peer());
@@ -490,7 +495,7 @@ grpc::Status HandclaspServiceImpl::AddPoints(ServerContext* context,
   return Run("AddPoints", context, request, [&](std::string& cell_id) {
     int64_t session_id = 0;
     if (auto err = ParseSessionName(request->parent(), &cell_id, &session_id); !err.empty()) {
-      return InvalidArgumentError(err);
+      return InvalidArgumentError("parent: " + err);
     }
     const int n = request->points_size();
     if (n == 0) return InvalidArgumentError("points is empty: send 1 or more");
@@ -512,6 +517,14 @@ grpc::Status HandclaspServiceImpl::AddPoints(ServerContext* context,
       const std::string where = "points[" + std::to_string(i) + "]";
       if (!p.has_b1_p_mm() || !p.has_b2_p_mm()) {
         return InvalidArgumentError(where + ": b1_p_mm and b2_p_mm are required");
+      }
+      if (auto s = CheckVector(p.b1_p_mm(), where + ".b1_p_mm", tol::kMaxAbsCoordinate_mm);
+          !s.ok()) {
+        return s;
+      }
+      if (auto s = CheckVector(p.b2_p_mm(), where + ".b2_p_mm", tol::kMaxAbsCoordinate_mm);
+          !s.ok()) {
+        return s;
       }
       PointPair pair;
       pair.b1_p_mm = Eigen::Vector3d(p.b1_p_mm().x(), p.b1_p_mm().y(), p.b1_p_mm().z());
@@ -571,7 +584,7 @@ grpc::Status HandclaspServiceImpl::ListPoints(ServerContext* context,
   return Run("ListPoints", context, request, [&](std::string& cell_id) {
     int64_t session_id = 0;
     if (auto err = ParseSessionName(request->parent(), &cell_id, &session_id); !err.empty()) {
-      return InvalidArgumentError(err);
+      return InvalidArgumentError("parent: " + err);
     }
     if (auto s = CheckPageSize(request->page_size()); !s.ok()) return s;
     auto page =
@@ -590,7 +603,7 @@ grpc::Status HandclaspServiceImpl::ExcludePoint(ServerContext* context,
     int64_t session_id = 0, point_id = 0;
     if (auto err = ParsePointName(request->name(), &cell_id, &session_id, &point_id);
         !err.empty()) {
-      return InvalidArgumentError(err);
+      return InvalidArgumentError("name: " + err);
     }
     if (auto s = CheckText(request->reason(), "reason", kMaxReason); !s.ok()) {
       return s;
@@ -613,7 +626,7 @@ grpc::Status HandclaspServiceImpl::SolveSession(ServerContext* context,
   return Run("SolveSession", context, request, [&](std::string& cell_id) {
     int64_t session_id = 0;
     if (auto err = ParseSessionName(request->name(), &cell_id, &session_id); !err.empty()) {
-      return InvalidArgumentError(err);
+      return InvalidArgumentError("name: " + err);
     }
     const v1::SolveOptions& options = request->options();
     EstimatorKind kind = EstimatorKind::kOptimal;
@@ -634,8 +647,23 @@ grpc::Status HandclaspServiceImpl::SolveSession(ServerContext* context,
       default:
         return InvalidArgumentError("unknown estimator " + std::to_string(options.estimator()));
     }
-    if (!std::isfinite(options.prior_sigma_mm()) || options.prior_sigma_mm() < 0) {
-      return InvalidArgumentError("options.prior_sigma_mm must be finite and >= 0");
+    if (!std::isfinite(options.prior_sigma_mm()) || options.prior_sigma_mm() < 0 ||
+        options.prior_sigma_mm() > kMaxPriorSigma_mm) {
+      return InvalidArgumentError(
+          "options.prior_sigma_mm must be 0 (estimate the scale from the residuals) or a "
+          "positive number of millimetres up to 1000");
+    }
+    if (options.has_tilt_sigma_deg()) {
+      const double s_deg = options.tilt_sigma_deg();
+      if (!(std::isfinite(s_deg) && s_deg > 0 && s_deg <= kMaxTiltSigma_deg)) {
+        return InvalidArgumentError(
+            "options.tilt_sigma_deg must be a positive number of degrees up to 90");
+      }
+      if (kind == EstimatorKind::kPaper) {
+        return InvalidArgumentError(
+            "options.tilt_sigma_deg works with the OPTIMAL, ROBUST and AUTO estimators, not "
+            "PAPER (the paper's constraint is exact)");
+      }
     }
     if (auto s = CheckText(request->label(), "label", kMaxShortText); !s.ok()) {
       return s;
@@ -800,7 +828,7 @@ grpc::Status HandclaspServiceImpl::ListCalibrations(ServerContext* context,
                                                     v1::ListCalibrationsResponse* response) {
   return Run("ListCalibrations", context, request, [&](std::string& cell_id) {
     if (auto err = ParseCellName(request->parent(), &cell_id); !err.empty()) {
-      return InvalidArgumentError(err);
+      return InvalidArgumentError("parent: " + err);
     }
     if (auto s = CheckPageSize(request->page_size()); !s.ok()) return s;
     db::CalibrationFilter filter;
@@ -847,7 +875,7 @@ grpc::Status HandclaspServiceImpl::ResolveCalibration(const std::string& name,
                                                       db::Calibration* out) {
   CalibrationRef ref;
   if (auto err = ParseCalibrationName(name, &ref); !err.empty()) {
-    return InvalidArgumentError(err);
+    return InvalidArgumentError("name: " + err);
   }
   if (ref.version) {
     if (at_time != nullptr) {
@@ -896,7 +924,7 @@ grpc::Status HandclaspServiceImpl::ActivateCalibration(
   return Run("ActivateCalibration", context, request, [&](std::string& cell_id) {
     CalibrationRef ref;
     if (auto err = ParseCalibrationName(request->name(), &ref); !err.empty()) {
-      return InvalidArgumentError(err);
+      return InvalidArgumentError("name: " + err);
     }
     cell_id = ref.cell;
     if (!ref.version) {
@@ -930,7 +958,7 @@ grpc::Status HandclaspServiceImpl::RejectCalibration(ServerContext* context,
   return Run("RejectCalibration", context, request, [&](std::string& cell_id) {
     CalibrationRef ref;
     if (auto err = ParseCalibrationName(request->name(), &ref); !err.empty()) {
-      return InvalidArgumentError(err);
+      return InvalidArgumentError("name: " + err);
     }
     cell_id = ref.cell;
     if (!ref.version) {
@@ -1003,7 +1031,7 @@ grpc::Status HandclaspServiceImpl::WatchCalibrations(
     grpc::ServerWriter<v1::ActivationEvent>* writer) {
   return Run("WatchCalibrations", context, request, [&](std::string& cell_id) {
     if (auto err = ParseCellName(request->parent(), &cell_id); !err.empty()) {
-      return InvalidArgumentError(err);
+      return InvalidArgumentError("parent: " + err);
     }
     if (request->has_after_sequence() && request->after_sequence() < 0) {
       return InvalidArgumentError("after_sequence must be >= 0");
@@ -1013,6 +1041,16 @@ grpc::Status HandclaspServiceImpl::WatchCalibrations(
     const grpc::Status shutting_down(StatusCode::UNAVAILABLE,
                                      "the server is shutting down; reconnect");
     if (shutting_down_.load()) return shutting_down;
+    struct WatchSlot {
+      std::atomic<int>& open;
+      ~WatchSlot() { --open; }
+    } slot{open_watches_};
+    if (++open_watches_ > options_.max_watches) {
+      return grpc::Status(StatusCode::RESOURCE_EXHAUSTED,
+                          "too many watch streams are open on this server (" +
+                              std::to_string(options_.max_watches) +
+                              "); close one, or poll ListCalibrations instead");
+    }
 
     int64_t last_seq = 0;
     if (request->has_after_sequence()) {
@@ -1062,7 +1100,7 @@ grpc::Status HandclaspServiceImpl::ListAuditEvents(ServerContext* context,
                                                    v1::ListAuditEventsResponse* response) {
   return Run("ListAuditEvents", context, request, [&](std::string& cell_id) {
     if (auto err = ParseCellName(request->parent(), &cell_id); !err.empty()) {
-      return InvalidArgumentError(err);
+      return InvalidArgumentError("parent: " + err);
     }
     if (auto s = CheckPageSize(request->page_size()); !s.ok()) return s;
     auto page = store_->ListAuditEvents(cell_id, request->page_size(), request->page_token());

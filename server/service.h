@@ -28,6 +28,11 @@ struct ServiceOptions {
   // Tokens every call must present (server/auth.h); null: no authentication
   // (loopback only, enforced by handclaspd). Must outlive the service.
   const TokenStore* tokens = nullptr;
+  // Each watch stream holds a server thread for its whole life; beyond this
+  // many open at once a new one gets RESOURCE_EXHAUSTED, so that watchers
+  // cannot take every thread from the other calls (keep it well below the
+  // server's thread limit).
+  int max_watches = 64;
 };
 
 class HandclaspServiceImpl final : public v1::HandclaspService::Service {
@@ -101,6 +106,7 @@ class HandclaspServiceImpl final : public v1::HandclaspService::Service {
   std::condition_variable watch_cv_;
   uint64_t activation_generation_ = 0;  // guarded by watch_mutex_
   std::atomic<bool> shutting_down_{false};
+  std::atomic<int> open_watches_{0};
 };
 
 }  // namespace handclasp::server

@@ -397,7 +397,7 @@ TEST_F(E2eTest, ErrorCodesAndNothingWritten) {
   request.mutable_points(1)->mutable_b2_p_mm()->set_y(std::nan(""));
   auto nan_result = client_->AddPoints(request);
   EXPECT_EQ(nan_result.code(), grpc::StatusCode::INVALID_ARGUMENT);
-  EXPECT_NE(nan_result.status().error_message().find("point 2"), std::string::npos)
+  EXPECT_NE(nan_result.status().error_message().find("points[1].b2_p_mm"), std::string::npos)
       << nan_result.status().error_message();
   request.mutable_points(1)->mutable_b2_p_mm()->set_y(1e9);
   EXPECT_EQ(client_->AddPoints(request).code(), grpc::StatusCode::INVALID_ARGUMENT);

@@ -1362,10 +1362,12 @@ TEST_F(HostileTest, InvalidUtf8InEveryStringField) {
   std::vector<Case> cases;
   for (const Field& f : fields) {
     for (const auto& [label, bytes] : bad) {
-      // Appended after the valid request: the last occurrence wins.
+      // Appended after the valid request: the last occurrence wins. Protobuf
+      // refuses the whole message before any handler runs, so the message
+      // names the cause (UTF-8) and the method, not the field.
       cases.push_back(RawCase(f.method + " " + f.names + " with " + label, f.method,
                               f.base + f.wrap(f.prefix + bytes), StatusCode::INVALID_ARGUMENT,
-                              f.names));
+                              "not valid UTF-8"));
     }
   }
   CheckAll(cases);
