@@ -4,6 +4,7 @@
 #include <string>
 
 #include "core/rotation.h"
+#include "core/tolerances.h"
 
 namespace handclasp {
 namespace {
@@ -16,12 +17,22 @@ constexpr double kQuaternionNormTolerance = 1e-3;
 Eigen::Matrix3d FromZyx(double a, double b, double c) { return Rz(a) * Ry(b) * Rx(c); }
 
 // Inverse of FromZyx; returns {a, b, c} in radians.
+//
+// Near the singularity a = atan2(r10, r00) is ill-conditioned (both are
+// cos(b) times rounding), so c is not read from r21, r22 (as ill-conditioned,
+// with independent errors) but from Rz(a)^T r = Ry(b) Rx(c), whose second row
+// is (0, cos c, -sin c) for whatever a came out: the product Rz(a) Ry(b) Rx(c)
+// then reproduces r to rounding however close b is to +-90 deg. (fuzz_pose:
+// through a quaternion, b 1e-10 deg off 90 came back 3e-4 rad off.)
 Eigen::Vector3d ToZyx(const Eigen::Matrix3d& r) {
   const double b = std::atan2(-r(2, 0), std::hypot(r(0, 0), r(1, 0)));
   if (std::abs(std::cos(b)) < kGimbalLock) {
     return {std::atan2(-r(0, 1), r(1, 1)), b, 0.0};
   }
-  return {std::atan2(r(1, 0), r(0, 0)), b, std::atan2(r(2, 1), r(2, 2))};
+  const double a = std::atan2(r(1, 0), r(0, 0));
+  const double sa = std::sin(a), ca = std::cos(a);
+  const double c = std::atan2(sa * r(0, 2) - ca * r(1, 2), ca * r(1, 1) - sa * r(0, 1));
+  return {a, b, c};
 }
 
 }  // namespace
@@ -83,6 +94,15 @@ StatusOr<Pose> PoseFromController(Convention c, const std::vector<double>& value
     if (!std::isfinite(values[i])) {
       return InvalidArgument(ErrorKind::kNonFinite,
                              "pose value " + names[i] + " is not a finite number");
+    }
+  }
+  for (int i = 0; i < 3; ++i) {
+    // Beyond any cell: a unit mistake, and large enough that position + R * tool
+    // could overflow to Inf.
+    if (std::abs(values[i]) > tol::kMaxAbsCoordinate_mm) {
+      return InvalidArgument(ErrorKind::kOutOfRange,
+                             "pose value " + names[i] + " = " + std::to_string(values[i]) +
+                                 " mm is beyond the 100 m limit (positions are millimetres)");
     }
   }
   Pose pose;

@@ -35,7 +35,8 @@ struct Pose {
 };
 
 // Reads a controller pose. Fails with kInvalidArgument on a wrong value count,
-// a non-finite value, or an ABB quaternion whose norm is not 1 within 1e-3
+// a non-finite value, a position coordinate beyond tol::kMaxAbsCoordinate_mm
+// (kOutOfRange), or an ABB quaternion whose norm is not 1 within 1e-3
 // (controllers print 4-6 decimals; a larger error means a typo).
 StatusOr<Pose> PoseFromController(Convention c, const std::vector<double>& values);
 

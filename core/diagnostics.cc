@@ -78,7 +78,11 @@ void Conditioning(const PointPairs& used, const RotationFamily& family, const Ei
   const Eigen::Vector3d axis = Canonical(g * eig.eigenvectors().col(0));
   std::string shape;
   const Eigen::JacobiSVD<Eigen::MatrixX3d> svd(cloud, Eigen::ComputeFullV);
-  const Eigen::Vector3d sv = svd.singularValues();
+  // min(n, 3) values: two points (enough for the 1-DOF families) have two, and
+  // the missing one is 0 (fuzz_solve_request: reading it as a Vector3d read
+  // past the end).
+  Eigen::Vector3d sv = Eigen::Vector3d::Zero();
+  sv.head(svd.singularValues().size()) = svd.singularValues();
   if (sv[1] < kThinSpread * sv[0]) {
     shape = "the points lie close to one line along " + Vec(Canonical(svd.matrixV().col(0)));
   } else if (sv[2] < kThinSpread * sv[0]) {

@@ -118,10 +118,12 @@ Status ValidateOptions(const SolveOptions& options) {
     return InvalidArgument(ErrorKind::kBadOption,
                            "--sigma-mm must be a positive number of millimetres (at most 1000)");
   }
-  if (options.tilt_sigma_deg && !(std::isfinite(*options.tilt_sigma_deg) &&
-                                  *options.tilt_sigma_deg > 0 && *options.tilt_sigma_deg <= 90)) {
+  if (options.tilt_sigma_deg &&
+      !(std::isfinite(*options.tilt_sigma_deg) &&
+        *options.tilt_sigma_deg >= tol::kMinTiltSigma_deg && *options.tilt_sigma_deg <= 90)) {
     return InvalidArgument(ErrorKind::kBadOption,
-                           "--tilt-sigma-deg must be a positive number of degrees (at most 90)");
+                           "--tilt-sigma-deg must be a number of degrees from 1e-6 to 90 (for a "
+                           "tilt known better than 1e-6 deg leave it out: the tilt is then exact)");
   }
   return Status::Ok();
 }

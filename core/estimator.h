@@ -54,8 +54,9 @@ struct SolveOptions {
   // when 3n - k is near zero.
   std::optional<double> sigma_mm;
   // Treat the installation tilt as a soft prior of this standard deviation
-  // (deg) instead of a hard constraint: the fit is over SO(3) with the
-  // relative tilt pulled towards the model's. Ignored for the free family.
+  // (deg, tol::kMinTiltSigma_deg..90) instead of a hard constraint: the fit is
+  // over SO(3) with the relative tilt pulled towards the model's. Ignored for
+  // the free family.
   std::optional<double> tilt_sigma_deg;
 };
 

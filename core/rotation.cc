@@ -54,7 +54,10 @@ EulerZyz EulerZyzFromMatrix(const Eigen::Matrix3d& r) {
     e.phi_rad = std::atan2(ay, ax);
   }
   const double sp = std::sin(e.phi_rad), cp = std::cos(e.phi_rad);
-  e.theta_rad = std::atan2(sp * ay + cp * ax, az);
+  // sp * ay + cp * ax is hypot(ax, ay) >= 0 when phi = atan2(ay, ax); with phi
+  // forced to 0 it is ax, whose rounding sign made theta -0 or -pi (found by
+  // fuzz_pose: Rz(t) * Rx(pi), a floor:ceiling rotation, gave theta = -180).
+  e.theta_rad = std::atan2(std::abs(sp * ay + cp * ax), az);
   e.psi_rad = std::atan2(-sp * nx + cp * ny, -sp * ox + cp * oy);
   return e;
 }

@@ -48,4 +48,11 @@ inline constexpr double kMinRobustScale_mm = 1e-6;
 // auto: robust needs this many points beyond the family's minimum.
 inline constexpr int kRobustExtraPoints = 4;
 
+// Tilt prior (SolveOptions::tilt_sigma_deg): below this no installation is
+// known (1e-6 deg is 35 nm over 2 m), and the prior would outweigh the points
+// by so many orders of magnitude that the fit fails in double precision
+// (fuzz_solve_request: 1e-20 deg). A tilt known that well is the hard
+// constraint: leave the prior out.
+inline constexpr double kMinTiltSigma_deg = 1e-6;
+
 }  // namespace handclasp::tol

@@ -7,6 +7,7 @@
 #include <sstream>
 
 #include "core/rotation.h"
+#include "core/tolerances.h"
 
 namespace handclasp::cli {
 namespace {
@@ -53,6 +54,14 @@ std::string Lower(std::string s) {
 }
 
 const char* const kAxes[3] = {"x", "y", "z"};
+
+// A tool offset longer than any cell is a unit mistake, as a position beyond
+// that is (PoseFromController refuses those), and position + R * tool could
+// overflow to Inf.
+bool ToolInRange(const Eigen::Vector3d& tool_mm) {
+  return tool_mm.cwiseAbs().maxCoeff() <= tol::kMaxAbsCoordinate_mm;
+}
+const char* const kToolRange = "beyond the 100 m limit (offsets are millimetres)";
 
 }  // namespace
 
@@ -128,6 +137,9 @@ StatusOr<PoseTip> TipFromFlags(const RobotPoseFlags& flags, int robot,
                      std::to_string(tool->size()) + " values");
     }
     out.tool_mm = Eigen::Vector3d((*tool)[0], (*tool)[1], (*tool)[2]);
+    if (!ToolInRange(out.tool_mm)) {
+      return Invalid("--tool" + n + " \"" + flags.tool + "\": " + kToolRange);
+    }
   }
   out.tip_mm = TipPoint(out.flange, out.tool_mm);
   return out;
@@ -256,6 +268,7 @@ StatusOr<PosePointsFile> ParsePosePointsCsv(const std::string& text, const std::
         if (!list.ok()) return list.status();
         if (list->size() != 3) return Invalid("--tool" + n + ": expected DX,DY,DZ in mm");
         tool = Eigen::Vector3d((*list)[0], (*list)[1], (*list)[2]);
+        if (!ToolInRange(tool)) return Invalid("--tool" + n + ": " + kToolRange);
       }
       int tool_columns = 0;
       for (int a = 0; a < 3; ++a) tool_columns += column("tool" + n + "_" + kAxes[a]) ? 1 : 0;
@@ -266,6 +279,9 @@ StatusOr<PosePointsFile> ParsePosePointsCsv(const std::string& text, const std::
       if (tool_columns == 3) {
         for (int a = 0; a < 3; ++a) {
           if (auto s = number("tool" + n + "_" + kAxes[a], &tool[a]); !s.ok()) return s;
+        }
+        if (!ToolInRange(tool)) {
+          return Invalid(where(line_number) + ": tool" + n + "_x,_y,_z: " + kToolRange);
         }
       }
       tip = TipPoint(*flange, tool);

@@ -69,8 +69,12 @@ Status ApplyTiltPrior(const Problem& problem, Solution& solution) {
   ceres::Solver::Summary s;
   ceres::Solve(options, &ceres_problem, &s);
   if (!s.IsSolutionUsable()) {
-    return Status::Error(StatusCode::kInternal, ErrorKind::kNone,
-                         "the tilt-prior fit did not converge: " + s.BriefReport());
+    // Valid options the data cannot honour (the weights of prior and points
+    // too far apart), not a bug: FAILED_PRECONDITION, exit 3.
+    return FailedPrecondition(ErrorKind::kBadOption,
+                              "the fit with the tilt prior failed (" + s.BriefReport() +
+                                  "): the prior and the point errors differ too much; use a larger "
+                                  "--tilt-sigma-deg, or leave it out to keep the tilt exact");
   }
   solution.b1_R_b2 = MatrixFromRotationVector(w);
   solution.b1_t_b2_mm = t;

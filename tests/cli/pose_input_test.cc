@@ -104,5 +104,31 @@ TEST(PoseInput, CsvErrorsNameTheLineAndColumn) {
   EXPECT_FALSE(CsvHasPoseColumns("# c\np1_x,p1_y,p1_z,p2_x,p2_y,p2_z\n"));
 }
 
+// Found by fuzz_pose: finite but huge positions or tool offsets gave an Inf
+// tool tip, which the server then called "not a finite number".
+TEST(PoseInput, RefusesPositionsAndToolsBeyondTheCell) {
+  for (const RobotPoseFlags& far : {RobotPoseFlags{"1e308,0,0,0,0,0", "kuka", ""},
+                                    RobotPoseFlags{"0,0,0,0,0,0", "kuka", "0,1e308,0"},
+                                    RobotPoseFlags{"0,0,0,0,0,0", "kuka", "0,0,100001"}}) {
+    auto tip = TipFromFlags(far, 1, Eigen::Vector3d::Zero());
+    ASSERT_FALSE(tip.ok()) << far.pose << " tool " << far.tool;
+    EXPECT_NE(tip.status().message().find("100 m"), std::string::npos) << tip.status().message();
+  }
+  EXPECT_TRUE(TipFromFlags({"0,0,0,0,0,0", "kuka", "0,0,100000"}, 1, Eigen::Vector3d::Zero()).ok());
+
+  const std::string head = "pose1_x,pose1_y,pose1_z,pose1_a,pose1_b,pose1_c,p2_x,p2_y,p2_z";
+  PointPoseFlags defaults;
+  defaults.robot[0].convention = "kuka";
+  auto file = ParsePosePointsCsv(head + ",tool1_x,tool1_y,tool1_z\n0,0,0,0,0,0,1,2,3,0,0,-2e5\n",
+                                 "t.csv", defaults, kNoTool);
+  ASSERT_FALSE(file.ok());
+  EXPECT_NE(file.status().message().find("t.csv:2: tool1_x"), std::string::npos)
+      << file.status().message();
+  defaults.robot[0].tool = "1e300,0,0";
+  file = ParsePosePointsCsv(head + "\n0,0,0,0,0,0,1,2,3\n", "t.csv", defaults, kNoTool);
+  ASSERT_FALSE(file.ok());
+  EXPECT_NE(file.status().message().find("--tool1"), std::string::npos) << file.status().message();
+}
+
 }  // namespace
 }  // namespace handclasp::cli

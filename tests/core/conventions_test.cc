@@ -5,6 +5,7 @@
 #include <random>
 
 #include "core/rotation.h"
+#include "core/tolerances.h"
 #include "test_util.h"
 
 namespace handclasp {
@@ -53,6 +54,30 @@ TEST(Conventions, GimbalLockRoundTrips) {
       const auto back = PoseFromController(c, ControllerFromPose(c, pose));
       ASSERT_TRUE(back.ok());
       EXPECT_EIGEN_NEAR(back->rotation, pose.rotation, kTight);
+    }
+  }
+}
+
+// Found by fuzz_pose: a rotation with rounding in every entry (from a
+// quaternion, a solve) and B just off +-90 deg came back up to 3e-4 rad off,
+// because A and C were each read from entries of size cos(B).
+TEST(Conventions, NearGimbalLockRoundTripsThroughAQuaternion) {
+  std::mt19937_64 rng(12);
+  for (const Convention c : {Convention::kKuka, Convention::kFanuc, Convention::kYaskawa}) {
+    for (const double off_deg : {1e-3, 1e-6, 1e-8, 1e-10}) {
+      for (const double sign : {1.0, -1.0}) {
+        for (int i = 0; i < 100; ++i) {
+          const Eigen::Matrix3d exact = Rz(testing::Uniform(rng, -kPi, kPi)) *
+                                        Ry(sign * DegToRad(90 - off_deg)) *
+                                        Rx(testing::Uniform(rng, -kPi, kPi));
+          Pose pose;
+          pose.rotation = MatrixFromQuaternionWxyz(QuaternionWxyzFromMatrix(exact));
+          const auto back = PoseFromController(c, ControllerFromPose(c, pose));
+          ASSERT_TRUE(back.ok());
+          ASSERT_LT(GeodesicAngle(back->rotation, pose.rotation), 1e-14)
+              << ConventionName(c) << " " << off_deg << " deg off " << sign * 90;
+        }
+      }
     }
   }
 }
@@ -109,6 +134,13 @@ TEST(Conventions, RejectsBadValues) {
   auto norm = PoseFromController(Convention::kAbb, {0, 0, 0, 0.5, 0, 0, 0});
   ASSERT_FALSE(norm.ok());
   EXPECT_EQ(norm.status().kind(), ErrorKind::kOutOfRange);
+  // Found by fuzz_pose: 1e308 mm positions made the tool tip Inf.
+  auto far = PoseFromController(Convention::kFanuc, {0, -1e308, 0, 0, 0, 0});
+  ASSERT_FALSE(far.ok());
+  EXPECT_EQ(far.status().kind(), ErrorKind::kOutOfRange);
+  EXPECT_NE(far.status().message().find("Y"), std::string::npos) << far.status().message();
+  EXPECT_TRUE(
+      PoseFromController(Convention::kFanuc, {0, -tol::kMaxAbsCoordinate_mm, 0, 0, 0, 0}).ok());
 }
 
 }  // namespace

@@ -7,6 +7,7 @@
 
 #include "core/family_fit.h"
 #include "core/rotation.h"
+#include "core/tolerances.h"
 #include "test_util.h"
 
 namespace handclasp {
@@ -196,6 +197,49 @@ TEST(Estimator, ParseNamesAndInterface) {
     EXPECT_EQ(MakeEstimator(kind)->kind(), kind);
     EXPECT_EQ(*ParseEstimatorKind(EstimatorName(kind)), kind);
   }
+}
+
+// Found by fuzz_solve_request: tilt_sigma_deg 1e-20 outweighed the points by
+// ~40 orders of magnitude and the prior fit failed (then INTERNAL).
+TEST(Estimator, TiltSigmaHasAFloor) {
+  std::mt19937_64 rng(6);
+  const Eigen::Matrix3d r = Rz(0.3) * Ry(kPi / 2) * Rz(-1.1);
+  PointPairs points = ExactPoints(rng, 8, r, Eigen::Vector3d(1300, -100, 1400));
+  for (auto& p : points) p.b1_p_mm += Eigen::Vector3d(Uniform(rng, -1, 1), 0, Uniform(rng, -1, 1));
+  Problem problem{points, *ParseModel("floor:wall")};
+  for (const double below : {1e-20, 0.99 * tol::kMinTiltSigma_deg}) {
+    problem.options.tilt_sigma_deg = below;
+    EXPECT_FALSE(ValidateOptions(problem.options).ok()) << below;
+    const auto s = Solve(problem, EstimatorKind::kOptimal);
+    ASSERT_FALSE(s.ok()) << below;
+    EXPECT_EQ(s.status().code(), StatusCode::kInvalidArgument);
+    EXPECT_NE(s.status().message().find("1e-6"), std::string::npos) << s.status().message();
+  }
+  for (const double sigma_mm : {1e-6, 1000.0}) {
+    problem.options.tilt_sigma_deg = tol::kMinTiltSigma_deg;
+    problem.options.sigma_mm = sigma_mm;
+    const auto s = Solve(problem, EstimatorKind::kOptimal);
+    ASSERT_TRUE(s.ok()) << sigma_mm << " mm: " << s.status().message();
+    EXPECT_TRUE(s->tilt_prior);
+  }
+}
+
+// Found by fuzz_solve_request (an Eigen assertion in the fuzz build, a read
+// past the singular values in Release): two points, as many as a 1-DOF family
+// needs, far apart in z, so the rotation about z is poorly conditioned.
+TEST(Estimator, TwoPointsGetTheirConditioningDiagnosed) {
+  const Eigen::Matrix3d r = Rz(0.8);
+  const Eigen::Vector3d t(200, -50, 10);
+  PointPairs points(2);
+  points[0].b2_p_mm = Eigen::Vector3d(1248.8, -327.9, 410.3);
+  points[1].b2_p_mm = Eigen::Vector3d(1009.3, 340.1, 39500.9);
+  for (auto& p : points) p.b1_p_mm = r * p.b2_p_mm + t;
+  const auto s = Solve(Problem{points, *ParseModel("ceiling:ceiling")}, EstimatorKind::kOptimal);
+  ASSERT_TRUE(s.ok()) << s.status().message();
+  EXPECT_GT(s->diagnostics.condition_number, tol::kPoorCondition);
+  ASSERT_TRUE(s->diagnostics.weakest_direction.has_value());
+  EXPECT_NE(s->diagnostics.weakest_direction->find("close to one line"), std::string::npos)
+      << *s->diagnostics.weakest_direction;
 }
 
 TEST(Estimator, ResidualsAreInInputOrder) {

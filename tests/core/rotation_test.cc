@@ -62,6 +62,12 @@ TEST(Rotation, EulerZyzNearAndAtTheSingularities) {
       ASSERT_EQ(e.phi_rad, 0.0);
       ASSERT_EIGEN_NEAR(MatrixFromEulerZyz(e), r, kTight);
     }
+    // theta stays in [0, pi] whatever sign rounding gives the near-zero a_x, a_y
+    // (fuzz_pose found theta = -pi for a floor:ceiling rotation).
+    const Eigen::Matrix3d floor_ceiling = Rz(psi) * Rx(kPi);
+    ASSERT_EQ(EulerZyzFromMatrix(floor_ceiling).theta_rad, kPi) << "psi " << psi;
+    ASSERT_GE(EulerZyzFromMatrix(Rz(psi) * Ry(-1e-300)).theta_rad, 0.0) << "psi " << psi;
+    ASSERT_EIGEN_NEAR(MatrixFromEulerZyz(EulerZyzFromMatrix(floor_ceiling)), floor_ceiling, kTight);
     // Within 1e-8 of the singularity the decomposition still reproduces r.
     for (const double theta : {1e-8, kPi - 1e-8}) {
       const Eigen::Matrix3d r = Rz(Uniform(rng, -kPi, kPi)) * Ry(theta) * Rz(psi);
