@@ -1,9 +1,17 @@
 cmake_minimum_required(VERSION 3.25)
 project(handclasp VERSION 0.1.0 LANGUAGES CXX)
 
+option(HANDCLASP_FUZZ
+  "Instrument for libFuzzer with ASan and UBSan (clang only) and build tests/fuzz as fuzzers" OFF)
+
 # Release by default: the benchmarks and the Ceres solves are meaningless in -O0.
+# A fuzz build keeps assertions (Eigen's included): a failed one is a finding.
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
-  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+  if(HANDCLASP_FUZZ)
+    set(CMAKE_BUILD_TYPE Debug CACHE STRING "Build type" FORCE)
+  else()
+    set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+  endif()
 endif()
 
 set(CMAKE_CXX_STANDARD 17)
@@ -18,6 +26,22 @@ endif()
 
 option(HANDCLASP_BUILD_TESTS "Build the tests" ON)
 option(HANDCLASP_BUILD_SERVICE "Build the gRPC service (proto, db, server, client library)" ON)
+
+# Everything compiled here is project code (third-party libraries are the
+# prebuilt, uninstrumented Debian packages), so the sanitizer flags go on every
+# target. They come after the build type's flags, so -O1 (fast enough to fuzz,
+# still debuggable) and -gline-tables-only win over Debug's -g: line tables are
+# all that sanitizer stack traces need, and full -g made the cold build, which
+# CI pays for, take 6 min instead of 4. UBSan findings abort (no recovery) so
+# that libFuzzer stops on them.
+if(HANDCLASP_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "HANDCLASP_FUZZ needs clang: configure with CC=clang-14 CXX=clang++-14")
+  endif()
+  add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=all
+                      -fsanitize=fuzzer-no-link -fno-omit-frame-pointer -O1 -gline-tables-only)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 
 # Warnings apply to project targets only (added through this helper), never to
 # third-party headers, which are included as SYSTEM by their imported targets.

@@ -11,6 +11,7 @@ packages=(
   libgtest-dev libgmock-dev
   libcli11-dev nlohmann-json3-dev
   openssl libssl-dev
+  clang-14 libclang-rt-14-dev
 )
 
 missing=()
