@@ -5,7 +5,7 @@
 #   2. starts handclaspd on loopback (a free port) with a fresh SQLite file
 #      under ./var, creates a demo cell, opens a session, pushes the example
 #      through the CLI (twice: the second import is a replay that stores
-#      nothing), solves, activates the result and prints the history;
+#      nothing), solves, activates the result and prints the history and the audit log;
 #   3. stops the server (SIGTERM; it must exit 0), also on errors.
 # Works from any directory.
 # Usage: deploy/run.sh [EXAMPLE.csv [MODEL]]    (MODEL default floor:wall)
@@ -124,5 +124,6 @@ echo "stored calibration version $version ($state)"
 hc show --cell demo --version "$version"
 hc activate --cell demo --version "$version" --reason "demo: first calibration"
 hc history --cell demo
+hc audit --cell demo
 
 section "3. stop the server"
