@@ -2105,6 +2105,21 @@ TEST_F(HostileTest, ManyWatchStreamsLeaveRoomForOtherCalls) {
         << CodeName(status.error_code()) << " " << status.error_message();
   }
   std::cout << "[hostile] " << refused << " of " << kWatches << " watches refused\n";
+  // The server notices a cancelled watch within its poll interval (150 ms),
+  // and holds the slot until then: wait until a new watch is taken again
+  // (the snapshot at the end reads the log through one).
+  bool accepted = false;
+  for (int attempt = 0; attempt < 100 && !accepted; ++attempt) {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(300));
+    auto reader = stub->WatchCalibrations(&context, request);
+    v1::ActivationEvent e;
+    while (reader->Read(&e)) {
+    }
+    accepted = reader->Finish().error_code() != StatusCode::RESOURCE_EXHAUSTED;
+    if (!accepted) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  EXPECT_TRUE(accepted) << "watch slots were not released after the streams were cancelled";
   EXPECT_TRUE(ExpectServing("after " + std::to_string(kWatches) + " watch streams"));
 }
 }  // namespace
