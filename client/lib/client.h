@@ -165,4 +165,8 @@ class Client {
   std::shared_ptr<v1::HandclaspService::StubInterface> stub_;
 };
 
+// "OK", "NOT_FOUND", ... (the spelling of grpc's status codes); "?" for a
+// number that is not one.
+const char* StatusCodeName(grpc::StatusCode code);
+
 }  // namespace handclasp::client

@@ -108,33 +108,13 @@ struct Recorder {
   void Record(const std::string& method, Clock::time_point start, const grpc::Status& status) {
     latency_ms[method].push_back(
         std::chrono::duration<double, std::milli>(Clock::now() - start).count());
-    if (!status.ok()) Fail(method, CodeName(status.error_code()) + ": " + status.error_message());
+    if (!status.ok())
+      Fail(method, std::string(handclasp::client::StatusCodeName(status.error_code())) + ": " +
+                       status.error_message());
   }
   void Fail(const std::string& method, const std::string& what) {
     ++errors[method];
     if (error_lines.size() < kMaxErrorLines) error_lines.push_back(method + ": " + what);
-  }
-
-  static std::string CodeName(grpc::StatusCode code) {
-    static const char* const kNames[] = {"OK",
-                                         "CANCELLED",
-                                         "UNKNOWN",
-                                         "INVALID_ARGUMENT",
-                                         "DEADLINE_EXCEEDED",
-                                         "NOT_FOUND",
-                                         "ALREADY_EXISTS",
-                                         "PERMISSION_DENIED",
-                                         "RESOURCE_EXHAUSTED",
-                                         "FAILED_PRECONDITION",
-                                         "ABORTED",
-                                         "OUT_OF_RANGE",
-                                         "UNIMPLEMENTED",
-                                         "INTERNAL",
-                                         "UNAVAILABLE",
-                                         "DATA_LOSS",
-                                         "UNAUTHENTICATED"};
-    const int i = static_cast<int>(code);
-    return i >= 0 && i < 17 ? kNames[i] : "code " + std::to_string(i);
   }
 };
 

@@ -79,28 +79,6 @@ const double kInf = std::numeric_limits<double>::infinity();
 const std::vector<std::pair<std::string, double>> kBadNumbers = {
     {"NaN", kNaN}, {"Inf", kInf}, {"-Inf", -kInf}, {"1e308", 1e308}};
 
-const char* CodeName(StatusCode code) {
-  static const char* const kNames[] = {"OK",
-                                       "CANCELLED",
-                                       "UNKNOWN",
-                                       "INVALID_ARGUMENT",
-                                       "DEADLINE_EXCEEDED",
-                                       "NOT_FOUND",
-                                       "ALREADY_EXISTS",
-                                       "PERMISSION_DENIED",
-                                       "RESOURCE_EXHAUSTED",
-                                       "FAILED_PRECONDITION",
-                                       "ABORTED",
-                                       "OUT_OF_RANGE",
-                                       "UNIMPLEMENTED",
-                                       "INTERNAL",
-                                       "UNAVAILABLE",
-                                       "DATA_LOSS",
-                                       "UNAUTHENTICATED"};
-  const int i = static_cast<int>(code);
-  return i >= 0 && i < 17 ? kNames[i] : "?";
-}
-
 // Printable and short: the first 160 bytes, non-printable bytes as \xNN.
 std::string Printable(const std::string& s, size_t max = 160) {
   std::string out;
@@ -469,16 +447,17 @@ class HostileTest : public ::testing::Test {
       auto fresh = grpc::health::v1::Health::NewStub(grpc::CreateCustomChannel(
           server_->target(), grpc::InsecureChannelCredentials(), FreshChannelArgs()));
       const grpc::Status again = Health(fresh.get());
-      ADD_FAILURE() << what
-                    << ": health on the caller's connection: " << CodeName(health.error_code())
-                    << " \"" << health.error_message()
-                    << "\"; on a new connection: " << CodeName(again.error_code()) << " \""
-                    << again.error_message() << "\"";
+      ADD_FAILURE() << what << ": health on the caller's connection: "
+                    << client::StatusCodeName(health.error_code()) << " \""
+                    << health.error_message()
+                    << "\"; on a new connection: " << client::StatusCodeName(again.error_code())
+                    << " \"" << again.error_message() << "\"";
     }
     auto cell = client_->GetCell("cells/c1");
     if (!cell.ok() || cell->display_name() != "hostile c1") {
-      ADD_FAILURE() << what << ": a real read (GetCell cells/c1) failed: " << CodeName(cell.code())
-                    << " \"" << cell.status().error_message() << "\"";
+      ADD_FAILURE() << what << ": a real read (GetCell cells/c1) failed: "
+                    << client::StatusCodeName(cell.code()) << " \"" << cell.status().error_message()
+                    << "\"";
     }
     return true;
   }
@@ -521,13 +500,14 @@ class HostileTest : public ::testing::Test {
     const grpc::Status status = c.call();
     const std::string& message = status.error_message();
     // The observed outcome of every case, for the record.
-    std::cout << "[hostile] " << c.what << " -> " << CodeName(status.error_code())
+    std::cout << "[hostile] " << c.what << " -> " << client::StatusCodeName(status.error_code())
               << (message.empty() ? "" : " \"" + Printable(message, 100) + "\"") << "\n";
     // One line per broken expectation, so that the list of failures reads as
     // the list of fixes.
     if (status.error_code() != c.code) {
-      ADD_FAILURE() << c.what << ": want " << CodeName(c.code) << ", got "
-                    << CodeName(status.error_code()) << " \"" << Printable(message) << "\"";
+      ADD_FAILURE() << c.what << ": want " << client::StatusCodeName(c.code) << ", got "
+                    << client::StatusCodeName(status.error_code()) << " \"" << Printable(message)
+                    << "\"";
     } else if (c.code != StatusCode::OK) {
       if (message.empty()) {
         ADD_FAILURE() << c.what << ": empty message";
@@ -1914,11 +1894,11 @@ TEST_F(HostileTest, ConcurrentActivationsKeepTheLogAChain) {
   for (const auto& per_thread : outcomes) {
     for (const Outcome& o : per_thread) {
       if (o.version == 4) {
-        EXPECT_EQ(CodeName(o.code), std::string("FAILED_PRECONDITION"))
+        EXPECT_EQ(client::StatusCodeName(o.code), std::string("FAILED_PRECONDITION"))
             << o.reason << ": " << o.message;
       } else {
         EXPECT_TRUE(o.code == StatusCode::OK || o.code == StatusCode::ALREADY_EXISTS)
-            << o.reason << ": " << CodeName(o.code) << " " << o.message;
+            << o.reason << ": " << client::StatusCodeName(o.code) << " " << o.message;
       }
       if (o.code == StatusCode::OK) ok_reasons.insert(o.reason);
     }
@@ -2007,8 +1987,8 @@ TEST_F(HostileTest, ConcurrentActivateAndRejectNeverLeaveARejectedVersionActive)
       // REJECTED, or it is the ACTIVE one.
       EXPECT_TRUE(o.code == StatusCode::OK || o.code == StatusCode::ALREADY_EXISTS ||
                   o.code == StatusCode::FAILED_PRECONDITION)
-          << (o.activate ? "activate " : "reject ") << o.reason << ": " << CodeName(o.code) << " "
-          << o.message;
+          << (o.activate ? "activate " : "reject ") << o.reason << ": "
+          << client::StatusCodeName(o.code) << " " << o.message;
       if (o.code != StatusCode::OK) continue;
       if (o.activate) ++activations;
       if (!o.activate) ++rejections[o.version];
@@ -2085,14 +2065,15 @@ TEST_F(HostileTest, ManyWatchStreamsLeaveRoomForOtherCalls) {
   int refused = 0;
   const grpc::Status health = Health(health_.get());
   EXPECT_TRUE(health.ok()) << "health with " << kWatches
-                           << " watch streams open: " << CodeName(health.error_code()) << " \""
-                           << health.error_message() << "\"";
+                           << " watch streams open: " << client::StatusCodeName(health.error_code())
+                           << " \"" << health.error_message() << "\"";
   auto cell = client_->GetCell("cells/c1");
   EXPECT_TRUE(cell.ok()) << "GetCell with " << kWatches
-                         << " watch streams open: " << CodeName(cell.code()) << " \""
+                         << " watch streams open: " << client::StatusCodeName(cell.code()) << " \""
                          << cell.status().error_message() << "\"";
   std::cout << "[hostile] with " << kWatches << " watches open: health -> "
-            << CodeName(health.error_code()) << ", GetCell -> " << CodeName(cell.code()) << "\n";
+            << client::StatusCodeName(health.error_code()) << ", GetCell -> "
+            << client::StatusCodeName(cell.code()) << "\n";
   for (auto& s : streams) s->context.TryCancel();
   for (auto& s : streams) {
     v1::ActivationEvent e;
@@ -2102,7 +2083,7 @@ TEST_F(HostileTest, ManyWatchStreamsLeaveRoomForOtherCalls) {
     if (status.error_code() == StatusCode::RESOURCE_EXHAUSTED) ++refused;
     EXPECT_TRUE(status.error_code() == StatusCode::CANCELLED ||
                 status.error_code() == StatusCode::RESOURCE_EXHAUSTED)
-        << CodeName(status.error_code()) << " " << status.error_message();
+        << client::StatusCodeName(status.error_code()) << " " << status.error_message();
   }
   std::cout << "[hostile] " << refused << " of " << kWatches << " watches refused\n";
   // The server notices a cancelled watch within its poll interval (150 ms),
