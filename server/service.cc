@@ -16,7 +16,6 @@
 #include "core/model.h"
 #include "core/rotation.h"
 #include "core/tolerances.h"
-#include "core/validation.h"
 #include "server/auth.h"
 #include "server/compare.h"
 #include "server/convert.h"
@@ -509,8 +508,6 @@ grpc::Status HandclaspServiceImpl::AddPoints(ServerContext* context,
     if (auto s = CheckText(request->source(), "source", kMaxShortText); !s.ok()) {
       return s;
     }
-    PointPairs pairs;
-    pairs.reserve(n);
     std::vector<db::NewPoint> points(n);
     for (int i = 0; i < n; ++i) {
       const v1::Point& p = request->points(i);
@@ -526,10 +523,6 @@ grpc::Status HandclaspServiceImpl::AddPoints(ServerContext* context,
           !s.ok()) {
         return s;
       }
-      PointPair pair;
-      pair.b1_p_mm = Eigen::Vector3d(p.b1_p_mm().x(), p.b1_p_mm().y(), p.b1_p_mm().z());
-      pair.b2_p_mm = Eigen::Vector3d(p.b2_p_mm().x(), p.b2_p_mm().y(), p.b2_p_mm().z());
-      pairs.push_back(pair);
       points[i].p1_mm = FromVector3(p.b1_p_mm());
       points[i].p2_mm = FromVector3(p.b2_p_mm());
       if (p.has_robot1_pose()) {
@@ -545,9 +538,6 @@ grpc::Status HandclaspServiceImpl::AddPoints(ServerContext* context,
         }
       }
     }
-    // "point 3, p1_x: coordinate is not a finite number" (1-based in batch).
-    if (auto s = ValidateCoordinates(pairs); !s.ok()) return ToGrpcStatus(s);
-
     const std::string actor = Actor(context);
     const std::string source = request->source().empty() ? context->peer() : request->source();
     if (context->IsCancelled()) return Cancelled();
