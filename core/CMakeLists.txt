@@ -1,3 +1,10 @@
+# What every layer shares and that needs nothing but the standard library: the
+# one error type (status.h) and the API's resource names (resource_names.h).
+# Its own target so that db/ and client/ use it without linking Ceres.
+add_library(handclasp_common status.cc resource_names.cc)
+target_include_directories(handclasp_common PUBLIC ${PROJECT_SOURCE_DIR})
+handclasp_warnings(handclasp_common)
+
 # The calibration mathematics: Eigen and Ceres only, no I/O.
 add_library(handclasp_core
   rotation.cc
@@ -16,5 +23,5 @@ add_library(handclasp_core
   advice.cc
 )
 target_include_directories(handclasp_core PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(handclasp_core PUBLIC Eigen3::Eigen Ceres::ceres)
+target_link_libraries(handclasp_core PUBLIC handclasp_common Eigen3::Eigen Ceres::ceres)
 handclasp_warnings(handclasp_core)

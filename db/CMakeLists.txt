@@ -1,12 +1,12 @@
 # The store: SQLite behind the Store interface (db/store.h). No gRPC, no
 # proto, no Ceres: plain C++ structs over SQLite.
 add_library(handclasp_db
-  status.cc
+  records.cc
   sqlite_connection.cc
   migrations.cc
   audit.cc
   sqlite_store.cc
 )
 target_include_directories(handclasp_db PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(handclasp_db PUBLIC SQLite::SQLite3 Threads::Threads)
+target_link_libraries(handclasp_db PUBLIC handclasp_common SQLite::SQLite3 Threads::Threads)
 handclasp_warnings(handclasp_db)

@@ -8,7 +8,7 @@
 #include <string_view>
 
 #include "db/sqlite_connection.h"
-#include "db/status.h"
+#include "core/status.h"
 
 namespace handclasp::db::internal {
 

@@ -362,7 +362,7 @@ constexpr const char* kMigrations[] = {kMigration1, kMigration2, kMigration3,
 static_assert(sizeof(kMigrations) / sizeof(kMigrations[0]) ==
               kLatestSchemaVersion);
 
-Result<int64_t> QueryInt(sqlite3* db, const char* sql) {
+StatusOr<int64_t> QueryInt(sqlite3* db, const char* sql) {
   sqlite3_stmt* stmt = nullptr;
   int rc = sqlite3_prepare_v2(db, sql, -1, &stmt, nullptr);
   if (rc != SQLITE_OK) {
@@ -371,9 +371,8 @@ Result<int64_t> QueryInt(sqlite3* db, const char* sql) {
   }
   rc = sqlite3_step(stmt);
   if (rc != SQLITE_ROW) {
-    Error error = rc == SQLITE_DONE
-                      ? MakeError(ErrorCode::kInternal,
-                                  std::string(sql) + " returned no row")
+    Status error = rc == SQLITE_DONE
+                      ? InternalError(std::string(sql) + " returned no row")
                       : SqliteError(db, rc, sql);
     (void)sqlite3_finalize(stmt);
     return error;
@@ -407,20 +406,17 @@ class RollbackGuard {
 
 Status CheckCompatible(sqlite3* db, int64_t version, int64_t app_id) {
   if (version > kLatestSchemaVersion) {
-    return MakeError(ErrorCode::kFailedPrecondition,
-                     "database schema version " + std::to_string(version) +
+    return FailedPreconditionError("database schema version " + std::to_string(version) +
                          " is newer than this handclaspd (supports up to " +
                          std::to_string(kLatestSchemaVersion) +
                          "); upgrade handclaspd");
   }
   if (version < 0) {
-    return MakeError(ErrorCode::kFailedPrecondition,
-                     "database schema version " + std::to_string(version) +
+    return FailedPreconditionError("database schema version " + std::to_string(version) +
                          " is invalid; this is not a handclasp database");
   }
   if (app_id != kApplicationId && (app_id != 0 || version != 0)) {
-    return MakeError(ErrorCode::kFailedPrecondition,
-                     "the file is not a handclasp database (application_id " +
+    return FailedPreconditionError("the file is not a handclasp database (application_id " +
                          std::to_string(app_id) + ", schema version " +
                          std::to_string(version) + ")");
   }
@@ -436,25 +432,24 @@ Status ApplyOne(sqlite3* db, int to) {
   if (!begin.ok()) return begin;
   RollbackGuard guard(db);
 
-  Result<int64_t> version = QueryInt(db, "PRAGMA user_version");
-  if (!version.ok()) return version.error();
-  Result<int64_t> app_id = QueryInt(db, "PRAGMA application_id");
-  if (!app_id.ok()) return app_id.error();
+  StatusOr<int64_t> version = QueryInt(db, "PRAGMA user_version");
+  if (!version.ok()) return version.status();
+  StatusOr<int64_t> app_id = QueryInt(db, "PRAGMA application_id");
+  if (!app_id.ok()) return app_id.status();
   Status compatible = CheckCompatible(db, *version, *app_id);
   if (!compatible.ok()) return compatible;
 
   if (*version < to) {
     if (*version != to - 1) {
-      return MakeError(ErrorCode::kInternal, step + ": file is at version " +
+      return InternalError(step + ": file is at version " +
                                                  std::to_string(*version));
     }
     if (to == 1) {
-      Result<int64_t> objects =
+      StatusOr<int64_t> objects =
           QueryInt(db, "SELECT count(*) FROM sqlite_schema");
-      if (!objects.ok()) return objects.error();
+      if (!objects.ok()) return objects.status();
       if (*objects != 0) {
-        return MakeError(ErrorCode::kFailedPrecondition,
-                         "the file is not a handclasp database (it has "
+        return FailedPreconditionError("the file is not a handclasp database (it has "
                          "tables but no handclasp schema version)");
       }
       Status id =
@@ -478,13 +473,12 @@ Status ApplyOne(sqlite3* db, int to) {
 
 Status MigrateTo(sqlite3* db, int target) {
   if (target < 0 || target > kLatestSchemaVersion) {
-    return MakeError(ErrorCode::kInternal,
-                     "no schema version " + std::to_string(target));
+    return InternalError("no schema version " + std::to_string(target));
   }
-  Result<int64_t> version = QueryInt(db, "PRAGMA user_version");
-  if (!version.ok()) return version.error();
-  Result<int64_t> app_id = QueryInt(db, "PRAGMA application_id");
-  if (!app_id.ok()) return app_id.error();
+  StatusOr<int64_t> version = QueryInt(db, "PRAGMA user_version");
+  if (!version.ok()) return version.status();
+  StatusOr<int64_t> app_id = QueryInt(db, "PRAGMA application_id");
+  if (!app_id.ok()) return app_id.status();
   Status compatible = CheckCompatible(db, *version, *app_id);
   if (!compatible.ok()) return compatible;
   for (int to = static_cast<int>(*version) + 1; to <= target; ++to) {

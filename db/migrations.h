@@ -5,7 +5,7 @@
 
 #include <sqlite3.h>
 
-#include "db/status.h"
+#include "core/status.h"
 
 namespace handclasp::db::internal {
 

@@ -60,7 +60,7 @@ std::string ReadOnlyHint(const std::string& file, const std::string& why) {
 
 }  // namespace
 
-Error SqliteError(sqlite3* db, int rc, std::string_view context) {
+Status SqliteError(sqlite3* db, int rc, std::string_view context) {
   const char* detail = nullptr;
   if (db != nullptr) detail = sqlite3_errmsg(db);
   if (detail == nullptr || *detail == '\0') detail = sqlite3_errstr(rc);
@@ -77,79 +77,79 @@ Error SqliteError(sqlite3* db, int rc, std::string_view context) {
   if ((rc & 0xff) == SQLITE_IOERR) {
     if (sys_errno == ENOSPC || sys_errno == EDQUOT || VolumeFull(file)) {
       message += DiskFullHint(file);
-      return Error{ErrorCode::kResourceExhausted, std::move(message), rc};
+      return ResourceExhaustedError(std::move(message)).set_engine_code(rc);
     }
     if (const std::string why = NotWritable(file); !why.empty()) {
       message += ReadOnlyHint(file, why);
-      return Error{ErrorCode::kUnavailable, std::move(message), rc};
+      return UnavailableError(std::move(message)).set_engine_code(rc);
     }
   }
 
-  ErrorCode code = ErrorCode::kInternal;
+  StatusCode code = StatusCode::kInternal;
   switch (rc & 0xff) {
     case SQLITE_BUSY:
     case SQLITE_LOCKED:
-      code = ErrorCode::kUnavailable;
+      code = StatusCode::kUnavailable;
       message += " (the database is locked by another writer; retry)";
       break;
     case SQLITE_CONSTRAINT:
       switch (rc) {
         case SQLITE_CONSTRAINT_PRIMARYKEY:
         case SQLITE_CONSTRAINT_UNIQUE:
-          code = ErrorCode::kAlreadyExists;
+          code = StatusCode::kAlreadyExists;
           break;
         case SQLITE_CONSTRAINT_CHECK:
         case SQLITE_CONSTRAINT_NOTNULL:
         case SQLITE_CONSTRAINT_DATATYPE:
-          code = ErrorCode::kInvalidArgument;
+          code = StatusCode::kInvalidArgument;
           break;
         default:  // FOREIGNKEY, TRIGGER (immutability guards), ...
-          code = ErrorCode::kFailedPrecondition;
+          code = StatusCode::kFailedPrecondition;
           break;
       }
       break;
     case SQLITE_FULL:
-      code = ErrorCode::kResourceExhausted;
+      code = StatusCode::kResourceExhausted;
       message += DiskFullHint(file);
       break;
     case SQLITE_NOMEM:
-      code = ErrorCode::kResourceExhausted;
+      code = StatusCode::kResourceExhausted;
       break;
     case SQLITE_CORRUPT:
     case SQLITE_NOTADB:
-      code = ErrorCode::kDataLoss;
+      code = StatusCode::kDataLoss;
       message += " (the database file is damaged or not a database)";
       break;
     case SQLITE_IOERR:
-      code = ErrorCode::kUnavailable;
+      code = StatusCode::kUnavailable;
       message += " (an I/O error on the volume holding " + (file.empty() ? "the database" : file) +
                  "; check the disk and the system log)";
       break;
     case SQLITE_PROTOCOL:
     case SQLITE_SCHEMA:
     case SQLITE_INTERRUPT:
-      code = ErrorCode::kUnavailable;
+      code = StatusCode::kUnavailable;
       break;
     case SQLITE_READONLY:
       // Not the request's fault and fixed by the operator, after which the
       // same request succeeds: UNAVAILABLE, so that clients keep it (the
       // cell PC spool moves FAILED_PRECONDITION batches to rejected/).
-      code = ErrorCode::kUnavailable;
+      code = StatusCode::kUnavailable;
       message += ReadOnlyHint(file, NotWritable(file));
       break;
     case SQLITE_PERM:
     case SQLITE_CANTOPEN:
     case SQLITE_AUTH:
-      code = ErrorCode::kFailedPrecondition;
+      code = StatusCode::kFailedPrecondition;
       break;
     case SQLITE_TOOBIG:
-      code = ErrorCode::kInvalidArgument;
+      code = StatusCode::kInvalidArgument;
       break;
     default:  // SQLITE_ERROR, MISUSE, RANGE, MISMATCH, INTERNAL, ...
-      code = ErrorCode::kInternal;
+      code = StatusCode::kInternal;
       break;
   }
-  return Error{code, std::move(message), rc};
+  return Status(code, std::move(message)).set_engine_code(rc);
 }
 
 // --- Statement -------------------------------------------------------------
@@ -203,7 +203,7 @@ Status Statement::BindOne(int index, const std::optional<int64_t>& value) {
   return BindOne(index, *value);
 }
 
-Result<bool> Statement::Step() {
+StatusOr<bool> Statement::Step() {
   if (column_error_) {
     return SqliteError(connection_->raw(), SQLITE_NOMEM,
                        "read column of [" + std::string(sql_) + "]");
@@ -217,8 +217,8 @@ Result<bool> Statement::Step() {
 
 Status Statement::Run() {
   while (true) {
-    Result<bool> row = Step();
-    if (!row.ok()) return row.error();
+    StatusOr<bool> row = Step();
+    if (!row.ok()) return row.status();
     if (!*row) return OkStatus();
   }
 }
@@ -267,20 +267,21 @@ void Statement::Reset() {
 
 // --- Connection ------------------------------------------------------------
 
-Result<std::unique_ptr<Connection>> Connection::Open(
+StatusOr<std::unique_ptr<Connection>> Connection::Open(
     const std::string& path, const ConnectionOptions& options) {
   int flags = SQLITE_OPEN_READWRITE | SQLITE_OPEN_NOMUTEX;
   if (options.create_if_missing && !options.reader) flags |= SQLITE_OPEN_CREATE;
   sqlite3* db = nullptr;
   const int rc = sqlite3_open_v2(path.c_str(), &db, flags, nullptr);
   if (rc != SQLITE_OK) {
-    Error error = SqliteError(db, rc, "open database file " + path);
+    Status error = SqliteError(db, rc, "open database file " + path);
     // SQLite's errno here is the one of its read-only retry (ENOENT for a
     // file it could not create), rarely the reason; a folder it may not
     // write is.
     if ((rc & 0xff) == SQLITE_CANTOPEN) {
       if (const std::string why = NotWritable(path); !why.empty()) {
-        error.message += " (" + why + ")";
+        error = Status(error.code(), error.message() + " (" + why + ")")
+                    .set_engine_code(error.engine_code());
       }
     }
     (void)sqlite3_close_v2(db);  // safe on null; frees a failed handle
@@ -296,14 +297,12 @@ Result<std::unique_ptr<Connection>> Connection::Open(
                           "; the file, its folder (for the -wal and -shm files) and the volume "
                           "must be writable by the user the server runs as";
     (void)sqlite3_close_v2(db);
-    return Error{ErrorCode::kUnavailable, std::move(message), SQLITE_READONLY};
+    return UnavailableError(std::move(message)).set_engine_code(SQLITE_READONLY);
   }
   std::unique_ptr<Connection> connection(new Connection(db));
   Status configured = connection->Configure(options);
   if (!configured.ok()) {
-    Error error = configured.error();
-    error.message = path + ": " + error.message;
-    return error;
+    return configured.Annotated(path);
   }
   return connection;
 }
@@ -324,21 +323,21 @@ Status Connection::Configure(const ConnectionOptions& options) {
                           std::chrono::milliseconds(options.busy_timeout_ms);
     std::string mode;
     while (true) {
-      Error error;
+      Status error;
       {
-        Result<StatementRef> st = Prepare("PRAGMA journal_mode=WAL");
+        StatusOr<StatementRef> st = Prepare("PRAGMA journal_mode=WAL");
         if (!st.ok()) {
-          error = st.error();
+          error = st.status();
         } else {
-          Result<bool> row = (*st)->Step();
+          StatusOr<bool> row = (*st)->Step();
           if (row.ok()) {
             mode = *row ? (*st)->Text(0) : std::string();
             break;
           }
-          error = row.error();
+          error = row.status();
         }
       }
-      const int primary = error.sqlite_code & 0xff;
+      const int primary = error.engine_code() & 0xff;
       if ((primary != SQLITE_BUSY && primary != SQLITE_LOCKED) ||
           std::chrono::steady_clock::now() >= deadline) {
         return error;
@@ -346,8 +345,7 @@ Status Connection::Configure(const ConnectionOptions& options) {
       std::this_thread::sleep_for(std::chrono::milliseconds(2));
     }
     if (mode != "wal") {
-      return MakeError(ErrorCode::kFailedPrecondition,
-                       "cannot enable WAL journal mode (got '" + mode +
+      return FailedPreconditionError("cannot enable WAL journal mode (got '" + mode +
                            "'); put the database on a local file system");
     }
   }
@@ -366,11 +364,10 @@ Status Connection::Configure(const ConnectionOptions& options) {
   for (const Setting& s : settings) {
     Status set = Exec(s.set, s.set);
     if (!set.ok()) return set;
-    Result<int64_t> got = QueryInt(s.get);
-    if (!got.ok()) return got.error();
+    StatusOr<int64_t> got = QueryInt(s.get);
+    if (!got.ok()) return got.status();
     if (*got != s.want) {
-      return MakeError(ErrorCode::kInternal,
-                       std::string("SQLite did not accept ") + s.set +
+      return InternalError(std::string("SQLite did not accept ") + s.set +
                            " (reads back " + std::to_string(*got) + ")");
     }
   }
@@ -389,7 +386,7 @@ Connection::~Connection() {
   }
 }
 
-Result<StatementRef> Connection::Prepare(const char* sql) {
+StatusOr<StatementRef> Connection::Prepare(const char* sql) {
   auto it = cache_.find(sql);
   if (it == cache_.end()) {
     sqlite3_stmt* stmt = nullptr;
@@ -400,8 +397,7 @@ Result<StatementRef> Connection::Prepare(const char* sql) {
       return SqliteError(db_, rc, "prepare [" + std::string(sql) + "]");
     }
     if (stmt == nullptr) {
-      return MakeError(ErrorCode::kInternal,
-                       "prepare [" + std::string(sql) + "]: empty statement");
+      return InternalError("prepare [" + std::string(sql) + "]: empty statement");
     }
     it =
         cache_.emplace(sql, std::make_unique<Statement>(this, stmt, sql)).first;
@@ -417,37 +413,36 @@ Status Connection::Exec(const char* sql, std::string_view context) {
   return OkStatus();
 }
 
-Result<int64_t> Connection::QueryInt(const char* sql) {
-  Result<StatementRef> st = Prepare(sql);
-  if (!st.ok()) return st.error();
-  Result<bool> row = (*st)->Step();
-  if (!row.ok()) return row.error();
+StatusOr<int64_t> Connection::QueryInt(const char* sql) {
+  StatusOr<StatementRef> st = Prepare(sql);
+  if (!st.ok()) return st.status();
+  StatusOr<bool> row = (*st)->Step();
+  if (!row.ok()) return row.status();
   if (!*row) {
-    return MakeError(ErrorCode::kInternal,
-                     "[" + std::string(sql) + "] returned no row");
+    return InternalError("[" + std::string(sql) + "] returned no row");
   }
   return (*st)->Int64(0);
 }
 
 // --- Transaction -----------------------------------------------------------
 
-Result<Transaction> Transaction::Begin(Connection& connection, Mode mode) {
+StatusOr<Transaction> Transaction::Begin(Connection& connection, Mode mode) {
   const char* sql = mode == Mode::kWrite ? "BEGIN IMMEDIATE" : "BEGIN";
-  Result<StatementRef> st = connection.Prepare(sql);
-  if (!st.ok()) return st.error();
+  StatusOr<StatementRef> st = connection.Prepare(sql);
+  if (!st.ok()) return st.status();
   Status run = (*st)->Run();
-  if (!run.ok()) return run.error();
+  if (!run.ok()) return run;
   return Transaction(&connection);
 }
 
 Status Transaction::Commit() {
   if (connection_ == nullptr) {
-    return MakeError(ErrorCode::kInternal, "commit of a finished transaction");
+    return InternalError("commit of a finished transaction");
   }
   Status run;
   {
-    Result<StatementRef> st = connection_->Prepare("COMMIT");
-    if (!st.ok()) return st.error();  // destructor rolls back
+    StatusOr<StatementRef> st = connection_->Prepare("COMMIT");
+    if (!st.ok()) return st.status();  // destructor rolls back
     run = (*st)->Run();
   }
   if (!run.ok()) return run;  // destructor rolls back what is left

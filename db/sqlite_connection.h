@@ -1,6 +1,6 @@
 // Internal to db/: RAII over a SQLite connection, its cached prepared
 // statements and its transactions, with every SQLite return code checked and
-// mapped to a db::Error. Not part of the Store interface; tests use it to
+// mapped to a Status. Not part of the Store interface; tests use it to
 // reach the raw file.
 //
 // A Connection is used by one thread at a time (the store hands connections
@@ -16,13 +16,13 @@
 #include <string_view>
 #include <unordered_map>
 
-#include "db/status.h"
+#include "core/status.h"
 
 namespace handclasp::db::internal {
 
 // Maps an SQLite result code (primary or extended) to an Error carrying
 // `context` and sqlite3_errmsg(db) (or sqlite3_errstr(rc) when db is null).
-Error SqliteError(sqlite3* db, int rc, std::string_view context);
+Status SqliteError(sqlite3* db, int rc, std::string_view context);
 
 // A text value bound as NULL when empty.
 struct TextOrNull {
@@ -65,7 +65,7 @@ class Statement {
   Status BindOne(int index, const std::optional<int64_t>& value);
 
   // true: a row is available; false: done.
-  Result<bool> Step();
+  StatusOr<bool> Step();
   // Steps to completion, ignoring rows.
   Status Run();
 
@@ -118,7 +118,7 @@ class Connection {
   // Opens the file and applies the per-connection settings: extended result
   // codes, busy timeout, foreign_keys=ON, synchronous=FULL, and (writer)
   // journal_mode=WAL, each checked by reading the setting back.
-  static Result<std::unique_ptr<Connection>> Open(
+  static StatusOr<std::unique_ptr<Connection>> Open(
       const std::string& path, const ConnectionOptions& options);
   ~Connection();
   Connection(const Connection&) = delete;
@@ -128,11 +128,11 @@ class Connection {
 
   // A cached prepared statement for `sql` (which must outlive the
   // connection: pass string literals). Not re-entrant per SQL text.
-  Result<StatementRef> Prepare(const char* sql);
+  StatusOr<StatementRef> Prepare(const char* sql);
   // Runs a script of one or more statements without caching.
   Status Exec(const char* sql, std::string_view context);
   // Reads a single-integer PRAGMA (or any one-value query).
-  Result<int64_t> QueryInt(const char* sql);
+  StatusOr<int64_t> QueryInt(const char* sql);
 
   // A connection whose transaction state is unknown (a failed ROLLBACK) is
   // broken and must be discarded.
@@ -154,7 +154,7 @@ class Connection {
 class Transaction {
  public:
   enum class Mode { kRead, kWrite };
-  static Result<Transaction> Begin(Connection& connection, Mode mode);
+  static StatusOr<Transaction> Begin(Connection& connection, Mode mode);
   Transaction(Transaction&& other) noexcept : connection_(other.connection_) {
     other.connection_ = nullptr;
   }

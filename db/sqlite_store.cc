@@ -26,6 +26,7 @@
 #include "db/sqlite_connection.h"
 #include "db/sqlite_queries.h"
 #include "db/store.h"
+#include "core/resource_names.h"
 
 namespace handclasp::db {
 namespace {
@@ -50,40 +51,11 @@ int64_t SystemClockUs() {
 
 // --- names and validation --------------------------------------------------
 
-std::string CellName(const std::string& cell) { return "cells/" + cell; }
-std::string SessionName(const std::string& cell, int64_t session) {
-  return CellName(cell) + "/sessions/" + std::to_string(session);
-}
-std::string PointName(const std::string& cell, int64_t session, int64_t point) {
-  return SessionName(cell, session) + "/points/" + std::to_string(point);
-}
-std::string CalibrationName(const std::string& cell, int64_t version) {
-  return CellName(cell) + "/calibrations/" + std::to_string(version);
-}
-
-Error NotFound(const std::string& name) {
-  return MakeError(ErrorCode::kNotFound, name + " does not exist");
-}
-Error InvalidArgument(std::string message) {
-  return MakeError(ErrorCode::kInvalidArgument, std::move(message));
-}
-Error FailedPrecondition(std::string message) {
-  return MakeError(ErrorCode::kFailedPrecondition, std::move(message));
-}
-
-// [a-z]([a-z0-9-]{0,61}[a-z0-9])?  (AIP-122 style)
-bool ValidCellId(const std::string& id) {
-  if (id.empty() || id.size() > 63) return false;
-  if (id.front() < 'a' || id.front() > 'z') return false;
-  if (id.back() == '-') return false;
-  return std::all_of(id.begin(), id.end(), [](char c) {
-    return (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '-';
-  });
-}
+Status NotFound(const std::string& name) { return NotFoundError(name + " does not exist"); }
 
 Status CheckCellId(const std::string& id) {
-  if (ValidCellId(id)) return OkStatus();
-  return InvalidArgument("invalid cell id '" + id +
+  if (IsValidCellId(id)) return OkStatus();
+  return InvalidArgumentError("invalid cell id '" + id +
                          "': use 1-63 characters a-z, 0-9 and '-', starting "
                          "with a letter and not ending with '-'");
 }
@@ -93,7 +65,7 @@ Status CheckFinite(const std::array<double, N>& values,
                    const std::string& what) {
   for (size_t i = 0; i < N; ++i) {
     if (!std::isfinite(values[i])) {
-      return InvalidArgument(what + "[" + std::to_string(i) +
+      return InvalidArgumentError(what + "[" + std::to_string(i) +
                              "] is not a finite number");
     }
   }
@@ -106,9 +78,9 @@ bool IsLowerHex64(const std::string& s) {
          });
 }
 
-Result<int> EffectivePageSize(int page_size) {
+StatusOr<int> EffectivePageSize(int page_size) {
   if (page_size < 0) {
-    return InvalidArgument("page_size must not be negative");
+    return InvalidArgumentError("page_size must not be negative");
   }
   if (page_size == 0) return kDefaultPageSize;
   return std::min(page_size, kMaxPageSize);
@@ -151,29 +123,29 @@ std::string MakePageToken(const std::string& fingerprint,
 
 // The cursor of a token made for the same fingerprint; kInvalidArgument
 // otherwise.
-Result<std::string> ParsePageToken(const std::string& token,
+StatusOr<std::string> ParsePageToken(const std::string& token,
                                    const std::string& fingerprint) {
   std::string raw;
   const std::string prefix = fingerprint + "|";
   if (!HexDecode(token, &raw) || raw.compare(0, prefix.size(), prefix) != 0) {
-    return InvalidArgument(
+    return InvalidArgumentError(
         "invalid page_token: it must come from the previous response of the "
         "same list call with the same filter");
   }
   return raw.substr(prefix.size());
 }
 
-Result<int64_t> ParseIntCursor(const std::string& token,
+StatusOr<int64_t> ParseIntCursor(const std::string& token,
                                const std::string& fingerprint) {
-  Result<std::string> cursor = ParsePageToken(token, fingerprint);
-  if (!cursor.ok()) return cursor.error();
+  StatusOr<std::string> cursor = ParsePageToken(token, fingerprint);
+  if (!cursor.ok()) return cursor.status();
   try {
     size_t used = 0;
     const long long value = std::stoll(*cursor, &used);
     if (used == cursor->size()) return static_cast<int64_t>(value);
   } catch (const std::exception&) {
   }
-  return InvalidArgument("invalid page_token");
+  return InvalidArgumentError("invalid page_token");
 }
 
 std::string PointIdsJson(const std::vector<int64_t>& ids) {
@@ -187,7 +159,7 @@ std::string PointIdsJson(const std::vector<int64_t>& ids) {
 }
 
 // Parses the "[1,2,3]" this file writes.
-Result<std::vector<int64_t>> ParsePointIds(const std::string& json) {
+StatusOr<std::vector<int64_t>> ParsePointIds(const std::string& json) {
   std::vector<int64_t> ids;
   size_t i = 0;
   auto skip = [&] {
@@ -195,7 +167,7 @@ Result<std::vector<int64_t>> ParsePointIds(const std::string& json) {
   };
   skip();
   if (i >= json.size() || json[i] != '[') {
-    return MakeError(ErrorCode::kDataLoss, "stored point_ids is not a list");
+    return DataLossError("stored point_ids is not a list");
   }
   ++i;
   skip();
@@ -206,7 +178,7 @@ Result<std::vector<int64_t>> ParsePointIds(const std::string& json) {
     try {
       ids.push_back(std::stoll(json.substr(i, 24), &used));
     } catch (const std::exception&) {
-      return MakeError(ErrorCode::kDataLoss, "stored point_ids is damaged");
+      return DataLossError("stored point_ids is damaged");
     }
     i += used;
     skip();
@@ -217,13 +189,7 @@ Result<std::vector<int64_t>> ParsePointIds(const std::string& json) {
     if (i < json.size() && json[i] == ']') return ids;
     break;
   }
-  return MakeError(ErrorCode::kDataLoss, "stored point_ids is damaged");
-}
-
-// Rewrites an engine error in terms of the resource it concerns.
-Error Annotate(Error error, const std::string& what) {
-  error.message = what + ": " + error.message;
-  return error;
+  return DataLossError("stored point_ids is damaged");
 }
 
 // --- row readers -------------------------------------------------------------
@@ -293,7 +259,7 @@ Point ReadPoint(internal::Statement& st) {
   return p;
 }
 
-Result<Calibration> ReadCalibration(internal::Statement& st) {
+StatusOr<Calibration> ReadCalibration(internal::Statement& st) {
   Calibration c;
   c.cell_id = st.Text(0);
   c.version = st.Int64(1);
@@ -305,9 +271,9 @@ Result<Calibration> ReadCalibration(internal::Statement& st) {
   c.model = st.Text(22);
   c.estimator = st.Text(23);
   c.options_json = st.Text(24);
-  Result<std::vector<int64_t>> ids = ParsePointIds(st.Text(25));
+  StatusOr<std::vector<int64_t>> ids = ParsePointIds(st.Text(25));
   if (!ids.ok()) {
-    return Annotate(ids.error(), CalibrationName(c.cell_id, c.version));
+    return ids.status().Annotated(CalibrationName(c.cell_id, c.version));
   }
   c.point_ids = std::move(*ids);
   c.point_set_sha256 = st.Text(26);
@@ -358,126 +324,126 @@ ActivationEvent ReadActivation(internal::Statement& st) {
 
 // --- queries shared by several methods (run inside a transaction) ----------
 
-Result<bool> CellExists(Connection& c, const std::string& cell) {
-  Result<StatementRef> st = c.Prepare("SELECT 1 FROM cells WHERE id = ?1");
-  if (!st.ok()) return st.error();
+StatusOr<bool> CellExists(Connection& c, const std::string& cell) {
+  StatusOr<StatementRef> st = c.Prepare("SELECT 1 FROM cells WHERE id = ?1");
+  if (!st.ok()) return st.status();
   Status bound = (*st)->BindAll(cell);
-  if (!bound.ok()) return bound.error();
+  if (!bound.ok()) return bound;
   return (*st)->Step();
 }
 
 Status RequireCell(Connection& c, const std::string& cell) {
-  Result<bool> exists = CellExists(c, cell);
-  if (!exists.ok()) return exists.error();
+  StatusOr<bool> exists = CellExists(c, cell);
+  if (!exists.ok()) return exists.status();
   if (!*exists) return NotFound(CellName(cell));
   return OkStatus();
 }
 
-Result<Cell> SelectCell(Connection& c, const std::string& cell) {
-  Result<StatementRef> st =
+StatusOr<Cell> SelectCell(Connection& c, const std::string& cell) {
+  StatusOr<StatementRef> st =
       c.Prepare("SELECT " HC_CELL_COLUMNS " FROM cells WHERE id = ?1");
-  if (!st.ok()) return st.error();
+  if (!st.ok()) return st.status();
   Status bound = (*st)->BindAll(cell);
-  if (!bound.ok()) return bound.error();
-  Result<bool> row = (*st)->Step();
-  if (!row.ok()) return row.error();
+  if (!bound.ok()) return bound;
+  StatusOr<bool> row = (*st)->Step();
+  if (!row.ok()) return row.status();
   if (!*row) return NotFound(CellName(cell));
   Cell result = ReadCell(**st);
   Status columns = (*st)->CheckColumns();
-  if (!columns.ok()) return columns.error();
+  if (!columns.ok()) return columns;
   return result;
 }
 
 // kNotFound names the cell when it is the cell that is missing.
-Result<Session> SelectSession(Connection& c, const std::string& cell,
+StatusOr<Session> SelectSession(Connection& c, const std::string& cell,
                               int64_t session) {
   {
-    Result<StatementRef> st =
+    StatusOr<StatementRef> st =
         c.Prepare(HC_SESSION_SELECT "WHERE s.cell_id = ?1 AND s.id = ?2");
-    if (!st.ok()) return st.error();
+    if (!st.ok()) return st.status();
     Status bound = (*st)->BindAll(cell, session);
-    if (!bound.ok()) return bound.error();
-    Result<bool> row = (*st)->Step();
-    if (!row.ok()) return row.error();
+    if (!bound.ok()) return bound;
+    StatusOr<bool> row = (*st)->Step();
+    if (!row.ok()) return row.status();
     if (*row) {
       Session result = ReadSession(**st);
       Status columns = (*st)->CheckColumns();
-      if (!columns.ok()) return columns.error();
+      if (!columns.ok()) return columns;
       return result;
     }
   }
   Status cell_exists = RequireCell(c, cell);
-  if (!cell_exists.ok()) return cell_exists.error();
+  if (!cell_exists.ok()) return cell_exists;
   return NotFound(SessionName(cell, session));
 }
 
-Result<Point> SelectPoint(Connection& c, const std::string& cell,
+StatusOr<Point> SelectPoint(Connection& c, const std::string& cell,
                           int64_t session, int64_t point) {
   {
-    Result<StatementRef> st =
+    StatusOr<StatementRef> st =
         c.Prepare(HC_POINT_SELECT
                   "WHERE p.cell_id = ?1 AND p.session_id = ?2 AND p.id = ?3");
-    if (!st.ok()) return st.error();
+    if (!st.ok()) return st.status();
     Status bound = (*st)->BindAll(cell, session, point);
-    if (!bound.ok()) return bound.error();
-    Result<bool> row = (*st)->Step();
-    if (!row.ok()) return row.error();
+    if (!bound.ok()) return bound;
+    StatusOr<bool> row = (*st)->Step();
+    if (!row.ok()) return row.status();
     if (*row) {
       Point result = ReadPoint(**st);
       Status columns = (*st)->CheckColumns();
-      if (!columns.ok()) return columns.error();
+      if (!columns.ok()) return columns;
       return result;
     }
   }
-  Result<Session> s = SelectSession(c, cell, session);
-  if (!s.ok()) return s.error();
+  StatusOr<Session> s = SelectSession(c, cell, session);
+  if (!s.ok()) return s.status();
   return NotFound(PointName(cell, session, point));
 }
 
 // The cell's latest activation event, or nullopt.
-Result<std::optional<ActivationEvent>> LatestActivation(
+StatusOr<std::optional<ActivationEvent>> LatestActivation(
     Connection& c, const std::string& cell) {
-  Result<StatementRef> st = c.Prepare(internal::kLatestActivationSql);
-  if (!st.ok()) return st.error();
+  StatusOr<StatementRef> st = c.Prepare(internal::kLatestActivationSql);
+  if (!st.ok()) return st.status();
   Status bound = (*st)->BindAll(cell);
-  if (!bound.ok()) return bound.error();
-  Result<bool> row = (*st)->Step();
-  if (!row.ok()) return row.error();
+  if (!bound.ok()) return bound;
+  StatusOr<bool> row = (*st)->Step();
+  if (!row.ok()) return row.status();
   if (!*row) return std::optional<ActivationEvent>();
   ActivationEvent e = ReadActivation(**st);
   Status columns = (*st)->CheckColumns();
-  if (!columns.ok()) return columns.error();
+  if (!columns.ok()) return columns;
   return std::optional<ActivationEvent>(std::move(e));
 }
 
-Result<std::optional<int64_t>> ActiveVersion(Connection& c,
+StatusOr<std::optional<int64_t>> ActiveVersion(Connection& c,
                                              const std::string& cell) {
-  Result<std::optional<ActivationEvent>> latest = LatestActivation(c, cell);
-  if (!latest.ok()) return latest.error();
+  StatusOr<std::optional<ActivationEvent>> latest = LatestActivation(c, cell);
+  if (!latest.ok()) return latest.status();
   if (!latest->has_value()) return std::optional<int64_t>();
   return std::optional<int64_t>((*latest)->version);
 }
 
-Result<Calibration> SelectCalibration(Connection& c, const std::string& cell,
+StatusOr<Calibration> SelectCalibration(Connection& c, const std::string& cell,
                                       int64_t version) {
-  Result<std::optional<int64_t>> active = ActiveVersion(c, cell);
-  if (!active.ok()) return active.error();
+  StatusOr<std::optional<int64_t>> active = ActiveVersion(c, cell);
+  if (!active.ok()) return active.status();
   {
-    Result<StatementRef> st = c.Prepare(internal::kSelectCalibrationSql);
-    if (!st.ok()) return st.error();
+    StatusOr<StatementRef> st = c.Prepare(internal::kSelectCalibrationSql);
+    if (!st.ok()) return st.status();
     Status bound = (*st)->BindAll(cell, *active, 1, version);
-    if (!bound.ok()) return bound.error();
-    Result<bool> row = (*st)->Step();
-    if (!row.ok()) return row.error();
+    if (!bound.ok()) return bound;
+    StatusOr<bool> row = (*st)->Step();
+    if (!row.ok()) return row.status();
     if (*row) {
-      Result<Calibration> result = ReadCalibration(**st);
+      StatusOr<Calibration> result = ReadCalibration(**st);
       Status columns = (*st)->CheckColumns();
-      if (!columns.ok()) return columns.error();
+      if (!columns.ok()) return columns;
       return result;
     }
   }
   Status cell_exists = RequireCell(c, cell);
-  if (!cell_exists.ok()) return cell_exists.error();
+  if (!cell_exists.ok()) return cell_exists;
   return NotFound(CalibrationName(cell, version));
 }
 
@@ -486,14 +452,14 @@ Result<Calibration> SelectCalibration(Connection& c, const std::string& cell,
 Status CheckJson(Connection& c, const std::string& text,
                  const std::string& field) {
   if (text.empty()) return OkStatus();
-  Result<StatementRef> st = c.Prepare("SELECT json_valid(?1)");
-  if (!st.ok()) return st.error();
+  StatusOr<StatementRef> st = c.Prepare("SELECT json_valid(?1)");
+  if (!st.ok()) return st.status();
   Status bound = (*st)->BindAll(text);
-  if (!bound.ok()) return bound.error();
-  Result<bool> row = (*st)->Step();
-  if (!row.ok()) return row.error();
+  if (!bound.ok()) return bound;
+  StatusOr<bool> row = (*st)->Step();
+  if (!row.ok()) return row.status();
   if (!*row || (*st)->Int64(0) != 1) {
-    return InvalidArgument(field + " is not valid JSON");
+    return InvalidArgumentError(field + " is not valid JSON");
   }
   return OkStatus();
 }
@@ -517,41 +483,40 @@ class SqliteStore final : public Store {
   }
 
   Status Ping() override {
-    Result<int> one = Read<int>([](Connection& c) -> Result<int> {
-      Result<int64_t> v = c.QueryInt("SELECT 1");
-      if (!v.ok()) return v.error();
+    StatusOr<int> one = Read<int>([](Connection& c) -> StatusOr<int> {
+      StatusOr<int64_t> v = c.QueryInt("SELECT 1");
+      if (!v.ok()) return v.status();
       return static_cast<int>(*v);
     });
-    if (!one.ok()) return one.error();
+    if (!one.ok()) return one.status();
     return OkStatus();
   }
 
   // --- cells ---------------------------------------------------------------
 
-  Result<Cell> CreateCell(const Cell& cell, const std::string& peer) override {
+  StatusOr<Cell> CreateCell(const Cell& cell, const std::string& peer) override {
     Status id = CheckCellId(cell.id);
-    if (!id.ok()) return id.error();
+    if (!id.ok()) return id;
     if (cell.robot1.mount.empty() || cell.robot2.mount.empty()) {
-      return InvalidArgument("both robots need a mount");
+      return InvalidArgumentError("both robots need a mount");
     }
     Status finite =
         CheckFinite(cell.robot1.tool_offset_mm, "robot1.tool_offset_mm");
     if (finite.ok()) {
       finite = CheckFinite(cell.robot2.tool_offset_mm, "robot2.tool_offset_mm");
     }
-    if (!finite.ok()) return finite.error();
-    return Write<Cell>([&](Connection& c) -> Result<Cell> {
-      Result<bool> exists = CellExists(c, cell.id);
-      if (!exists.ok()) return exists.error();
+    if (!finite.ok()) return finite;
+    return Write<Cell>([&](Connection& c) -> StatusOr<Cell> {
+      StatusOr<bool> exists = CellExists(c, cell.id);
+      if (!exists.ok()) return exists.status();
       if (*exists) {
-        return MakeError(ErrorCode::kAlreadyExists,
-                         CellName(cell.id) + " already exists");
+        return AlreadyExistsError(CellName(cell.id) + " already exists");
       }
-      Result<StatementRef> st = c.Prepare(
+      StatusOr<StatementRef> st = c.Prepare(
           "INSERT INTO cells (" HC_CELL_COLUMNS
           ") VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, "
           "?14, ?15, ?16, ?17)");
-      if (!st.ok()) return st.error();
+      if (!st.ok()) return st.status();
       const Robot& r1 = cell.robot1;
       const Robot& r2 = cell.robot2;
       Status bound = (*st)->BindAll(
@@ -560,10 +525,10 @@ class SqliteStore final : public Store {
           r1.tool_offset_mm[2], r2.name, r2.model, r2.mount,
           r2.tool_offset_mm[0], r2.tool_offset_mm[1], r2.tool_offset_mm[2],
           cell.created_by, options_.clock_us());
-      if (!bound.ok()) return bound.error();
+      if (!bound.ok()) return bound;
       Status run = (*st)->Run();
-      if (!run.ok()) return Annotate(run.error(), CellName(cell.id));
-      Result<Cell> created = SelectCell(c, cell.id);
+      if (!run.ok()) return run.Annotated(CellName(cell.id));
+      StatusOr<Cell> created = SelectCell(c, cell.id);
       if (!created.ok()) return created;
       Status audit = AppendAudit(
           c, {cell.id, created->create_time_us, cell.created_by, peer,
@@ -572,53 +537,53 @@ class SqliteStore final : public Store {
                   .Add("robot1_mount", cell.robot1.mount)
                   .Add("robot2_mount", cell.robot2.mount)
                   .str()});
-      if (!audit.ok()) return audit.error();
+      if (!audit.ok()) return audit;
       return created;
     });
   }
 
-  Result<Cell> GetCell(const std::string& cell_id) override {
+  StatusOr<Cell> GetCell(const std::string& cell_id) override {
     return Read<Cell>(
-        [&](Connection& c) -> Result<Cell> { return SelectCell(c, cell_id); });
+        [&](Connection& c) -> StatusOr<Cell> { return SelectCell(c, cell_id); });
   }
 
-  Result<Page<Cell>> ListCells(int page_size,
+  StatusOr<Page<Cell>> ListCells(int page_size,
                                const std::string& page_token) override {
-    Result<int> size = EffectivePageSize(page_size);
-    if (!size.ok()) return size.error();
+    StatusOr<int> size = EffectivePageSize(page_size);
+    if (!size.ok()) return size.status();
     std::string after;
     if (!page_token.empty()) {
-      Result<std::string> cursor = ParsePageToken(page_token, "cells");
-      if (!cursor.ok()) return cursor.error();
+      StatusOr<std::string> cursor = ParsePageToken(page_token, "cells");
+      if (!cursor.ok()) return cursor.status();
       after = *cursor;
     }
-    return Read<Page<Cell>>([&](Connection& c) -> Result<Page<Cell>> {
-      Result<StatementRef> st =
+    return Read<Page<Cell>>([&](Connection& c) -> StatusOr<Page<Cell>> {
+      StatusOr<StatementRef> st =
           c.Prepare("SELECT " HC_CELL_COLUMNS
                     " FROM cells WHERE id > ?1 ORDER BY id LIMIT ?2");
-      if (!st.ok()) return st.error();
+      if (!st.ok()) return st.status();
       Status bound = (*st)->BindAll(after, *size + 1);
-      if (!bound.ok()) return bound.error();
+      if (!bound.ok()) return bound;
       Page<Cell> page;
       return CollectPage<Cell>(
           **st, *size, &page,
-          [](internal::Statement& s) -> Result<Cell> { return ReadCell(s); },
+          [](internal::Statement& s) -> StatusOr<Cell> { return ReadCell(s); },
           [](const Cell& last) { return MakePageToken("cells", last.id); });
     });
   }
 
   // --- sessions ------------------------------------------------------------
 
-  Result<Session> CreateSession(const Session& session,
+  StatusOr<Session> CreateSession(const Session& session,
                                 const std::string& peer) override {
     Status finite = CheckFinite(session.tool_offset1_mm, "tool_offset1_mm");
     if (finite.ok()) {
       finite = CheckFinite(session.tool_offset2_mm, "tool_offset2_mm");
     }
-    if (!finite.ok()) return finite.error();
-    return Write<Session>([&](Connection& c) -> Result<Session> {
-      Result<Cell> cell = SelectCell(c, session.cell_id);
-      if (!cell.ok()) return cell.error();
+    if (!finite.ok()) return finite;
+    return Write<Session>([&](Connection& c) -> StatusOr<Session> {
+      StatusOr<Cell> cell = SelectCell(c, session.cell_id);
+      if (!cell.ok()) return cell.status();
       Session s = session;
       if (s.mount1.empty()) {
         s.mount1 = cell->robot1.mount;
@@ -628,30 +593,30 @@ class SqliteStore final : public Store {
         s.mount2 = cell->robot2.mount;
         s.tool_offset2_mm = cell->robot2.tool_offset_mm;
       }
-      Result<StatementRef> next = c.Prepare(
+      StatusOr<StatementRef> next = c.Prepare(
           "SELECT coalesce(max(id), 0) + 1 FROM sessions WHERE cell_id = ?1");
-      if (!next.ok()) return next.error();
+      if (!next.ok()) return next.status();
       Status bound = (*next)->BindAll(s.cell_id);
-      if (!bound.ok()) return bound.error();
-      Result<bool> row = (*next)->Step();
-      if (!row.ok()) return row.error();
+      if (!bound.ok()) return bound;
+      StatusOr<bool> row = (*next)->Step();
+      if (!row.ok()) return row.status();
       const int64_t id = (*next)->Int64(0);
 
-      Result<StatementRef> st = c.Prepare(
+      StatusOr<StatementRef> st = c.Prepare(
           "INSERT INTO sessions (cell_id, id, state, description, mount1, "
           "mount2, tool1_x, tool1_y, tool1_z, tool2_x, tool2_y, tool2_z, "
           "opened_by, open_time) VALUES (?1, ?2, 1, ?3, ?4, ?5, ?6, ?7, ?8, "
           "?9, ?10, ?11, ?12, ?13)");
-      if (!st.ok()) return st.error();
+      if (!st.ok()) return st.status();
       bound = (*st)->BindAll(s.cell_id, id, s.description, s.mount1, s.mount2,
                              s.tool_offset1_mm[0], s.tool_offset1_mm[1],
                              s.tool_offset1_mm[2], s.tool_offset2_mm[0],
                              s.tool_offset2_mm[1], s.tool_offset2_mm[2],
                              s.opened_by, options_.clock_us());
-      if (!bound.ok()) return bound.error();
+      if (!bound.ok()) return bound;
       Status run = (*st)->Run();
-      if (!run.ok()) return Annotate(run.error(), SessionName(s.cell_id, id));
-      Result<Session> created = SelectSession(c, s.cell_id, id);
+      if (!run.ok()) return run.Annotated(SessionName(s.cell_id, id));
+      StatusOr<Session> created = SelectSession(c, s.cell_id, id);
       if (!created.ok()) return created;
       Status audit = AppendAudit(
           c, {s.cell_id, created->open_time_us, s.opened_by, peer,
@@ -660,42 +625,42 @@ class SqliteStore final : public Store {
                   .Add("mount1", s.mount1)
                   .Add("mount2", s.mount2)
                   .str()});
-      if (!audit.ok()) return audit.error();
+      if (!audit.ok()) return audit;
       return created;
     });
   }
 
-  Result<Session> GetSession(const std::string& cell_id,
+  StatusOr<Session> GetSession(const std::string& cell_id,
                              int64_t session_id) override {
-    return Read<Session>([&](Connection& c) -> Result<Session> {
+    return Read<Session>([&](Connection& c) -> StatusOr<Session> {
       return SelectSession(c, cell_id, session_id);
     });
   }
 
-  Result<Page<Session>> ListSessions(const std::string& cell_id, int page_size,
+  StatusOr<Page<Session>> ListSessions(const std::string& cell_id, int page_size,
                                      const std::string& page_token) override {
-    Result<int> size = EffectivePageSize(page_size);
-    if (!size.ok()) return size.error();
+    StatusOr<int> size = EffectivePageSize(page_size);
+    if (!size.ok()) return size.status();
     const std::string fingerprint = "sessions|" + cell_id;
     int64_t before = kMaxInt64;
     if (!page_token.empty()) {
-      Result<int64_t> cursor = ParseIntCursor(page_token, fingerprint);
-      if (!cursor.ok()) return cursor.error();
+      StatusOr<int64_t> cursor = ParseIntCursor(page_token, fingerprint);
+      if (!cursor.ok()) return cursor.status();
       before = *cursor;
     }
-    return Read<Page<Session>>([&](Connection& c) -> Result<Page<Session>> {
+    return Read<Page<Session>>([&](Connection& c) -> StatusOr<Page<Session>> {
       Status cell = RequireCell(c, cell_id);
-      if (!cell.ok()) return cell.error();
-      Result<StatementRef> st = c.Prepare(HC_SESSION_SELECT
+      if (!cell.ok()) return cell;
+      StatusOr<StatementRef> st = c.Prepare(HC_SESSION_SELECT
                                           "WHERE s.cell_id = ?1 AND s.id < ?2 "
                                           "ORDER BY s.id DESC LIMIT ?3");
-      if (!st.ok()) return st.error();
+      if (!st.ok()) return st.status();
       Status bound = (*st)->BindAll(cell_id, before, *size + 1);
-      if (!bound.ok()) return bound.error();
+      if (!bound.ok()) return bound;
       Page<Session> page;
       return CollectPage<Session>(
           **st, *size, &page,
-          [](internal::Statement& s) -> Result<Session> {
+          [](internal::Statement& s) -> StatusOr<Session> {
             return ReadSession(s);
           },
           [&](const Session& last) {
@@ -704,46 +669,46 @@ class SqliteStore final : public Store {
     });
   }
 
-  Result<Session> CloseSession(const std::string& cell_id, int64_t session_id,
+  StatusOr<Session> CloseSession(const std::string& cell_id, int64_t session_id,
                                const std::string& actor,
                                const std::string& peer) override {
-    return Write<Session>([&](Connection& c) -> Result<Session> {
-      Result<Session> s = SelectSession(c, cell_id, session_id);
-      if (!s.ok()) return s.error();
+    return Write<Session>([&](Connection& c) -> StatusOr<Session> {
+      StatusOr<Session> s = SelectSession(c, cell_id, session_id);
+      if (!s.ok()) return s.status();
       if (s->state == SessionState::kClosed) {
-        return FailedPrecondition(SessionName(cell_id, session_id) +
+        return FailedPreconditionError(SessionName(cell_id, session_id) +
                                   " is already closed");
       }
-      Result<StatementRef> st = c.Prepare(
+      StatusOr<StatementRef> st = c.Prepare(
           "UPDATE sessions SET state = 2, close_time = ?3, closed_by = ?4 "
           "WHERE cell_id = ?1 AND id = ?2 AND state = 1");
-      if (!st.ok()) return st.error();
+      if (!st.ok()) return st.status();
       Status bound =
           (*st)->BindAll(cell_id, session_id, options_.clock_us(), actor);
-      if (!bound.ok()) return bound.error();
+      if (!bound.ok()) return bound;
       Status run = (*st)->Run();
       if (!run.ok()) {
-        return Annotate(run.error(), SessionName(cell_id, session_id));
+        return run.Annotated(SessionName(cell_id, session_id));
       }
       if (sqlite3_changes(c.raw()) != 1) {
-        return MakeError(
-            ErrorCode::kInternal,
+        return Status(
+            StatusCode::kInternal,
             "closing " + SessionName(cell_id, session_id) + " changed no row");
       }
-      Result<Session> closed = SelectSession(c, cell_id, session_id);
+      StatusOr<Session> closed = SelectSession(c, cell_id, session_id);
       if (!closed.ok()) return closed;
       Status audit = AppendAudit(
           c, {cell_id, closed->close_time_us.value_or(0), actor, peer,
               "CloseSession", SessionName(cell_id, session_id),
               JsonObject().Add("points", closed->point_count).str()});
-      if (!audit.ok()) return audit.error();
+      if (!audit.ok()) return audit;
       return closed;
     });
   }
 
   // --- points --------------------------------------------------------------
 
-  Result<AddPointsResult> AddPoints(const std::string& cell_id,
+  StatusOr<AddPointsResult> AddPoints(const std::string& cell_id,
                                     int64_t session_id,
                                     const std::string& request_id,
                                     const std::vector<NewPoint>& points,
@@ -751,11 +716,11 @@ class SqliteStore final : public Store {
                                     const std::string& source,
                                     const std::string& peer) override {
     if (request_id.size() > kMaxRequestIdLength) {
-      return InvalidArgument("request_id is longer than 128 characters");
+      return InvalidArgumentError("request_id is longer than 128 characters");
     }
-    if (points.empty()) return InvalidArgument("no points to add");
+    if (points.empty()) return InvalidArgumentError("no points to add");
     if (points.size() > static_cast<size_t>(kMaxPointsPerBatch)) {
-      return InvalidArgument("a batch has at most " +
+      return InvalidArgumentError("a batch has at most " +
                              std::to_string(kMaxPointsPerBatch) +
                              " points; split it");
     }
@@ -763,10 +728,10 @@ class SqliteStore final : public Store {
       const std::string at = "points[" + std::to_string(i) + "].";
       Status finite = CheckFinite(points[i].p1_mm, at + "p1_mm");
       if (finite.ok()) finite = CheckFinite(points[i].p2_mm, at + "p2_mm");
-      if (!finite.ok()) return finite.error();
+      if (!finite.ok()) return finite;
     }
     return Write<AddPointsResult>(
-        [&](Connection& c) -> Result<AddPointsResult> {
+        [&](Connection& c) -> StatusOr<AddPointsResult> {
           for (size_t i = 0; i < points.size(); ++i) {
             const std::string at = "points[" + std::to_string(i) + "].";
             Status json =
@@ -775,24 +740,24 @@ class SqliteStore final : public Store {
               json =
                   CheckJson(c, points[i].raw_pose2_json, at + "raw_pose2_json");
             }
-            if (!json.ok()) return json.error();
+            if (!json.ok()) return json;
           }
-          Result<Session> s = SelectSession(c, cell_id, session_id);
-          if (!s.ok()) return s.error();
+          StatusOr<Session> s = SelectSession(c, cell_id, session_id);
+          if (!s.ok()) return s.status();
           if (!request_id.empty()) {
-            Result<std::optional<AddPointsResult>> replay =
+            StatusOr<std::optional<AddPointsResult>> replay =
                 Replay(c, cell_id, session_id, request_id, points);
-            if (!replay.ok()) return replay.error();
+            if (!replay.ok()) return replay.status();
             if (replay->has_value()) return std::move(**replay);
           }
           if (s->state != SessionState::kOpen) {
-            return FailedPrecondition(SessionName(cell_id, session_id) +
+            return FailedPreconditionError(SessionName(cell_id, session_id) +
                                       " is closed; open a new session");
           }
           if (s->point_count + static_cast<int64_t>(points.size()) >
               kMaxPointsPerSession) {
-            return MakeError(
-                ErrorCode::kResourceExhausted,
+            return Status(
+                StatusCode::kResourceExhausted,
                 SessionName(cell_id, session_id) + " holds " +
                     std::to_string(s->point_count) + " points; adding " +
                     std::to_string(points.size()) + " would pass the limit of " +
@@ -804,100 +769,100 @@ class SqliteStore final : public Store {
         });
   }
 
-  Result<Page<Point>> ListPoints(const std::string& cell_id, int64_t session_id,
+  StatusOr<Page<Point>> ListPoints(const std::string& cell_id, int64_t session_id,
                                  int page_size,
                                  const std::string& page_token) override {
-    Result<int> size = EffectivePageSize(page_size);
-    if (!size.ok()) return size.error();
+    StatusOr<int> size = EffectivePageSize(page_size);
+    if (!size.ok()) return size.status();
     const std::string fingerprint =
         "points|" + cell_id + "|" + std::to_string(session_id);
     int64_t after = 0;
     if (!page_token.empty()) {
-      Result<int64_t> cursor = ParseIntCursor(page_token, fingerprint);
-      if (!cursor.ok()) return cursor.error();
+      StatusOr<int64_t> cursor = ParseIntCursor(page_token, fingerprint);
+      if (!cursor.ok()) return cursor.status();
       after = *cursor;
     }
-    return Read<Page<Point>>([&](Connection& c) -> Result<Page<Point>> {
-      Result<Session> s = SelectSession(c, cell_id, session_id);
-      if (!s.ok()) return s.error();
-      Result<StatementRef> st = PreparePointList(c);
-      if (!st.ok()) return st.error();
+    return Read<Page<Point>>([&](Connection& c) -> StatusOr<Page<Point>> {
+      StatusOr<Session> s = SelectSession(c, cell_id, session_id);
+      if (!s.ok()) return s.status();
+      StatusOr<StatementRef> st = PreparePointList(c);
+      if (!st.ok()) return st.status();
       Status bound = (*st)->BindAll(cell_id, session_id, after, *size + 1);
-      if (!bound.ok()) return bound.error();
+      if (!bound.ok()) return bound;
       Page<Point> page;
       return CollectPage<Point>(
           **st, *size, &page,
-          [](internal::Statement& r) -> Result<Point> { return ReadPoint(r); },
+          [](internal::Statement& r) -> StatusOr<Point> { return ReadPoint(r); },
           [&](const Point& last) {
             return MakePageToken(fingerprint, std::to_string(last.id));
           });
     });
   }
 
-  Result<std::vector<Point>> GetAllPoints(const std::string& cell_id,
+  StatusOr<std::vector<Point>> GetAllPoints(const std::string& cell_id,
                                           int64_t session_id) override {
     return Read<std::vector<Point>>(
-        [&](Connection& c) -> Result<std::vector<Point>> {
-          Result<Session> s = SelectSession(c, cell_id, session_id);
-          if (!s.ok()) return s.error();
-          Result<StatementRef> st = PreparePointList(c);
-          if (!st.ok()) return st.error();
+        [&](Connection& c) -> StatusOr<std::vector<Point>> {
+          StatusOr<Session> s = SelectSession(c, cell_id, session_id);
+          if (!s.ok()) return s.status();
+          StatusOr<StatementRef> st = PreparePointList(c);
+          if (!st.ok()) return st.status();
           Status bound = (*st)->BindAll(cell_id, session_id, 0, -1);
-          if (!bound.ok()) return bound.error();
+          if (!bound.ok()) return bound;
           std::vector<Point> points;
           while (true) {
-            Result<bool> row = (*st)->Step();
-            if (!row.ok()) return row.error();
+            StatusOr<bool> row = (*st)->Step();
+            if (!row.ok()) return row.status();
             if (!*row) break;
             points.push_back(ReadPoint(**st));
           }
           Status columns = (*st)->CheckColumns();
-          if (!columns.ok()) return columns.error();
+          if (!columns.ok()) return columns;
           return points;
         });
   }
 
-  Result<Point> ExcludePoint(const std::string& cell_id, int64_t session_id,
+  StatusOr<Point> ExcludePoint(const std::string& cell_id, int64_t session_id,
                              int64_t point_id, const std::string& reason,
                              const std::string& actor,
                              const std::string& peer) override {
-    return Write<Point>([&](Connection& c) -> Result<Point> {
-      Result<Point> p = SelectPoint(c, cell_id, session_id, point_id);
-      if (!p.ok()) return p.error();
+    return Write<Point>([&](Connection& c) -> StatusOr<Point> {
+      StatusOr<Point> p = SelectPoint(c, cell_id, session_id, point_id);
+      if (!p.ok()) return p.status();
       if (p->excluded) {
-        return MakeError(
-            ErrorCode::kAlreadyExists,
+        return Status(
+            StatusCode::kAlreadyExists,
             PointName(cell_id, session_id, point_id) + " is already excluded");
       }
-      Result<StatementRef> st = c.Prepare(
+      StatusOr<StatementRef> st = c.Prepare(
           "INSERT INTO point_exclusions (cell_id, session_id, point_id, "
           "reason, actor, exclusion_time) VALUES (?1, ?2, ?3, ?4, ?5, ?6)");
-      if (!st.ok()) return st.error();
+      if (!st.ok()) return st.status();
       Status bound = (*st)->BindAll(cell_id, session_id, point_id, reason,
                                     actor, options_.clock_us());
-      if (!bound.ok()) return bound.error();
+      if (!bound.ok()) return bound;
       Status run = (*st)->Run();
       if (!run.ok()) {
-        return Annotate(run.error(), PointName(cell_id, session_id, point_id));
+        return run.Annotated(PointName(cell_id, session_id, point_id));
       }
-      Result<Point> excluded = SelectPoint(c, cell_id, session_id, point_id);
+      StatusOr<Point> excluded = SelectPoint(c, cell_id, session_id, point_id);
       if (!excluded.ok()) return excluded;
       Status audit = AppendAudit(
           c, {cell_id, excluded->exclusion_time_us, actor, peer, "ExcludePoint",
               PointName(cell_id, session_id, point_id),
               JsonObject().Add("reason", reason).str()});
-      if (!audit.ok()) return audit.error();
+      if (!audit.ok()) return audit;
       return excluded;
     });
   }
 
   // --- calibrations --------------------------------------------------------
 
-  Result<Calibration> InsertCalibration(const Calibration& record,
+  StatusOr<Calibration> InsertCalibration(const Calibration& record,
                                         const std::string& peer) override {
     Status valid = ValidateCalibration(record);
-    if (!valid.ok()) return valid.error();
-    return Write<Calibration>([&](Connection& c) -> Result<Calibration> {
+    if (!valid.ok()) return valid;
+    return Write<Calibration>([&](Connection& c) -> StatusOr<Calibration> {
       const Calibration& r = record;
       const std::pair<const std::string*, const char*> json_fields[] = {
           {&r.options_json, "options_json"},
@@ -907,33 +872,33 @@ class SqliteStore final : public Store {
       };
       for (const auto& [text, field] : json_fields) {
         Status json = CheckJson(c, *text, field);
-        if (!json.ok()) return json.error();
+        if (!json.ok()) return json;
       }
       Status cell = RequireCell(c, r.cell_id);
-      if (!cell.ok()) return cell.error();
+      if (!cell.ok()) return cell;
       const std::string ids_json = PointIdsJson(r.point_ids);
       if (r.session_id.has_value()) {
-        Result<Session> s = SelectSession(c, r.cell_id, *r.session_id);
-        if (!s.ok()) return s.error();
+        StatusOr<Session> s = SelectSession(c, r.cell_id, *r.session_id);
+        if (!s.ok()) return s.status();
         Status points = RequirePoints(c, r.cell_id, *r.session_id, ids_json);
-        if (!points.ok()) return points.error();
+        if (!points.ok()) return points;
       }
       // Next version, and a create time that never goes backwards.
       int64_t version = 1;
       int64_t now = options_.clock_us();
       {
-        Result<StatementRef> last = c.Prepare(internal::kLastCalibrationSql);
-        if (!last.ok()) return last.error();
+        StatusOr<StatementRef> last = c.Prepare(internal::kLastCalibrationSql);
+        if (!last.ok()) return last.status();
         Status bound = (*last)->BindAll(r.cell_id);
-        if (!bound.ok()) return bound.error();
-        Result<bool> row = (*last)->Step();
-        if (!row.ok()) return row.error();
+        if (!bound.ok()) return bound;
+        StatusOr<bool> row = (*last)->Step();
+        if (!row.ok()) return row.status();
         if (*row) {
           version = (*last)->Int64(0) + 1;
           now = std::max(now, (*last)->Int64(1));
         }
       }
-      Result<StatementRef> st = c.Prepare(
+      StatusOr<StatementRef> st = c.Prepare(
           "INSERT INTO calibrations (cell_id, version, session_id, r11, r12, "
           "r13, r21, r22, r23, r31, r32, r33, tx, ty, tz, qw, qx, qy, qz, "
           "euler_z1_deg, euler_y_deg, euler_z2_deg, model, estimator, "
@@ -942,7 +907,7 @@ class SqliteStore final : public Store {
           "create_time) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, "
           "?12, ?13, ?14, ?15, ?16, ?17, ?18, ?19, ?20, ?21, ?22, ?23, ?24, "
           "?25, ?26, ?27, ?28, ?29, ?30, ?31, ?32, ?33, ?34, ?35)");
-      if (!st.ok()) return st.error();
+      if (!st.ok()) return st.status();
       const auto& m = r.b1_R_b2;
       const auto& t = r.b1_t_b2_mm;
       const auto& q = r.quaternion_wxyz;
@@ -955,10 +920,10 @@ class SqliteStore final : public Store {
           r.point_set_sha256, TextOrNull{r.residuals_json},
           TextOrNull{r.uncertainty_json}, TextOrNull{r.diagnostics_json},
           r.solver_summary, r.label, r.author, now);
-      if (!bound.ok()) return bound.error();
+      if (!bound.ok()) return bound;
       Status run = (*st)->Run();
       if (!run.ok()) {
-        return Annotate(run.error(), CalibrationName(r.cell_id, version));
+        return run.Annotated(CalibrationName(r.cell_id, version));
       }
       Status audit = AppendAudit(
           c, {r.cell_id, now, r.author, peer, "CreateCalibration",
@@ -971,65 +936,64 @@ class SqliteStore final : public Store {
                   .Add("points", static_cast<int64_t>(r.point_ids.size()))
                   .Add("label", r.label)
                   .str()});
-      if (!audit.ok()) return audit.error();
+      if (!audit.ok()) return audit;
       return SelectCalibration(c, r.cell_id, version);
     });
   }
 
-  Result<Calibration> GetCalibration(const std::string& cell_id,
+  StatusOr<Calibration> GetCalibration(const std::string& cell_id,
                                      int64_t version) override {
-    return Read<Calibration>([&](Connection& c) -> Result<Calibration> {
+    return Read<Calibration>([&](Connection& c) -> StatusOr<Calibration> {
       return SelectCalibration(c, cell_id, version);
     });
   }
 
-  Result<ActiveCalibration> GetActiveCalibration(
+  StatusOr<ActiveCalibration> GetActiveCalibration(
       const std::string& cell_id, std::optional<int64_t> at_time_us) override {
     return Read<ActiveCalibration>(
-        [&](Connection& c) -> Result<ActiveCalibration> {
+        [&](Connection& c) -> StatusOr<ActiveCalibration> {
           Status cell = RequireCell(c, cell_id);
-          if (!cell.ok()) return cell.error();
+          if (!cell.ok()) return cell;
           std::optional<ActivationEvent> event;
           if (!at_time_us.has_value()) {
-            Result<std::optional<ActivationEvent>> latest =
+            StatusOr<std::optional<ActivationEvent>> latest =
                 LatestActivation(c, cell_id);
-            if (!latest.ok()) return latest.error();
+            if (!latest.ok()) return latest.status();
             event = std::move(*latest);
             if (!event.has_value()) {
-              return MakeError(
-                  ErrorCode::kNotFound,
+              return Status(
+                  StatusCode::kNotFound,
                   CellName(cell_id) + " has no active calibration yet");
             }
           } else {
-            Result<StatementRef> st = c.Prepare(internal::kActiveAtSql);
-            if (!st.ok()) return st.error();
+            StatusOr<StatementRef> st = c.Prepare(internal::kActiveAtSql);
+            if (!st.ok()) return st.status();
             Status bound = (*st)->BindAll(cell_id, *at_time_us);
-            if (!bound.ok()) return bound.error();
-            Result<bool> row = (*st)->Step();
-            if (!row.ok()) return row.error();
+            if (!bound.ok()) return bound;
+            StatusOr<bool> row = (*st)->Step();
+            if (!row.ok()) return row.status();
             if (!*row) {
-              return MakeError(ErrorCode::kNotFound,
-                               "no calibration of " + CellName(cell_id) +
+              return NotFoundError("no calibration of " + CellName(cell_id) +
                                    " was active at " +
                                    std::to_string(*at_time_us) +
                                    " us (before its first activation)");
             }
             event = ReadActivation(**st);
             Status columns = (*st)->CheckColumns();
-            if (!columns.ok()) return columns.error();
+            if (!columns.ok()) return columns;
           }
-          Result<Calibration> calibration =
+          StatusOr<Calibration> calibration =
               SelectCalibration(c, cell_id, event->version);
-          if (!calibration.ok()) return calibration.error();
+          if (!calibration.ok()) return calibration.status();
           return ActiveCalibration{std::move(*calibration), std::move(*event)};
         });
   }
 
-  Result<Page<Calibration>> ListCalibrations(
+  StatusOr<Page<Calibration>> ListCalibrations(
       const std::string& cell_id, const CalibrationFilter& filter,
       int page_size, const std::string& page_token) override {
-    Result<int> size = EffectivePageSize(page_size);
-    if (!size.ok()) return size.error();
+    StatusOr<int> size = EffectivePageSize(page_size);
+    if (!size.ok()) return size.status();
     const int state =
         filter.state.has_value() ? static_cast<int>(*filter.state) : 0;
     auto opt = [](const std::optional<int64_t>& v) {
@@ -1041,40 +1005,40 @@ class SqliteStore final : public Store {
         (filter.view == CalibrationView::kFull ? "full" : "basic");
     int64_t below = kMaxInt64;  // versions < below
     if (!page_token.empty()) {
-      Result<int64_t> cursor = ParseIntCursor(page_token, fingerprint);
-      if (!cursor.ok()) return cursor.error();
+      StatusOr<int64_t> cursor = ParseIntCursor(page_token, fingerprint);
+      if (!cursor.ok()) return cursor.status();
       below = *cursor;
     }
     return Read<Page<Calibration>>(
-        [&](Connection& c) -> Result<Page<Calibration>> {
+        [&](Connection& c) -> StatusOr<Page<Calibration>> {
           Status cell = RequireCell(c, cell_id);
-          if (!cell.ok()) return cell.error();
+          if (!cell.ok()) return cell;
           // Create times never decrease with the version, so the time
           // window is a version range, found with two index seeks.
           int64_t lo = 1;
           int64_t hi = below - 1;
           if (filter.since_us.has_value()) {
-            Result<std::optional<int64_t>> v =
+            StatusOr<std::optional<int64_t>> v =
                 FirstVersionAtOrAfter(c, cell_id, *filter.since_us);
-            if (!v.ok()) return v.error();
+            if (!v.ok()) return v.status();
             lo = v->has_value() ? **v : kMaxInt64;
           }
           if (filter.until_us.has_value()) {
-            Result<std::optional<int64_t>> v =
+            StatusOr<std::optional<int64_t>> v =
                 LastVersionBefore(c, cell_id, *filter.until_us);
-            if (!v.ok()) return v.error();
+            if (!v.ok()) return v.status();
             hi = std::min(hi, v->has_value() ? **v : int64_t{0});
           }
           Page<Calibration> page;
           if (lo > hi) return page;
-          Result<std::optional<int64_t>> active = ActiveVersion(c, cell_id);
-          if (!active.ok()) return active.error();
-          Result<StatementRef> st = c.Prepare(internal::kListCalibrationsSql);
-          if (!st.ok()) return st.error();
+          StatusOr<std::optional<int64_t>> active = ActiveVersion(c, cell_id);
+          if (!active.ok()) return active.status();
+          StatusOr<StatementRef> st = c.Prepare(internal::kListCalibrationsSql);
+          if (!st.ok()) return st.status();
           const int full = filter.view == CalibrationView::kFull ? 1 : 0;
           Status bound =
               (*st)->BindAll(cell_id, *active, full, lo, hi, state, *size + 1);
-          if (!bound.ok()) return bound.error();
+          if (!bound.ok()) return bound;
           return CollectPage<Calibration>(
               **st, *size, &page, ReadCalibration,
               [&](const Calibration& last) {
@@ -1083,26 +1047,25 @@ class SqliteStore final : public Store {
         });
   }
 
-  Result<ActivationEvent> Activate(const std::string& cell_id, int64_t version,
+  StatusOr<ActivationEvent> Activate(const std::string& cell_id, int64_t version,
                                    const std::string& actor,
                                    const std::string& reason,
                                    const std::string& peer) override {
     return Write<ActivationEvent>(
-        [&](Connection& c) -> Result<ActivationEvent> {
-          Result<Calibration> target = SelectCalibration(c, cell_id, version);
-          if (!target.ok()) return target.error();
+        [&](Connection& c) -> StatusOr<ActivationEvent> {
+          StatusOr<Calibration> target = SelectCalibration(c, cell_id, version);
+          if (!target.ok()) return target.status();
           if (target->state == CalibrationState::kRejected) {
-            return FailedPrecondition(CalibrationName(cell_id, version) +
+            return FailedPreconditionError(CalibrationName(cell_id, version) +
                                       " was rejected and cannot be activated");
           }
           if (target->state == CalibrationState::kActive) {
-            return MakeError(ErrorCode::kAlreadyExists,
-                             CalibrationName(cell_id, version) +
+            return AlreadyExistsError(CalibrationName(cell_id, version) +
                                  " is already the active calibration");
           }
-          Result<std::optional<ActivationEvent>> latest =
+          StatusOr<std::optional<ActivationEvent>> latest =
               LatestActivation(c, cell_id);
-          if (!latest.ok()) return latest.error();
+          if (!latest.ok()) return latest.status();
           ActivationEvent e;
           e.cell_id = cell_id;
           e.seq = 1;
@@ -1117,18 +1080,17 @@ class SqliteStore final : public Store {
                 std::max(e.activated_time_us, prev.activated_time_us);
             e.previous_version = prev.version;
           }
-          Result<StatementRef> st =
+          StatusOr<StatementRef> st =
               c.Prepare("INSERT INTO activations (" HC_ACTIVATION_COLUMNS
                         ") VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)");
-          if (!st.ok()) return st.error();
+          if (!st.ok()) return st.status();
           Status bound =
               (*st)->BindAll(e.cell_id, e.seq, e.version, e.activated_time_us,
                              e.actor, e.reason, e.previous_version);
-          if (!bound.ok()) return bound.error();
+          if (!bound.ok()) return bound;
           Status run = (*st)->Run();
           if (!run.ok()) {
-            return Annotate(run.error(),
-                            "activate " + CalibrationName(cell_id, version));
+            return run.Annotated("activate " + CalibrationName(cell_id, version));
           }
           Status audit = AppendAudit(
               c, {cell_id, e.activated_time_us, actor, peer,
@@ -1139,109 +1101,108 @@ class SqliteStore final : public Store {
                       .Add("sequence", e.seq)
                       .Add("reason", reason)
                       .str()});
-          if (!audit.ok()) return audit.error();
+          if (!audit.ok()) return audit;
           return e;
         });
   }
 
-  Result<Rejection> Reject(const std::string& cell_id, int64_t version,
+  StatusOr<Rejection> Reject(const std::string& cell_id, int64_t version,
                            const std::string& actor,
                            const std::string& reason,
                            const std::string& peer) override {
-    return Write<Rejection>([&](Connection& c) -> Result<Rejection> {
-      Result<Calibration> target = SelectCalibration(c, cell_id, version);
-      if (!target.ok()) return target.error();
+    return Write<Rejection>([&](Connection& c) -> StatusOr<Rejection> {
+      StatusOr<Calibration> target = SelectCalibration(c, cell_id, version);
+      if (!target.ok()) return target.status();
       if (target->state == CalibrationState::kRejected) {
-        return MakeError(
-            ErrorCode::kAlreadyExists,
+        return Status(
+            StatusCode::kAlreadyExists,
             CalibrationName(cell_id, version) + " is already rejected");
       }
       if (target->state == CalibrationState::kActive) {
-        return FailedPrecondition(
+        return FailedPreconditionError(
             CalibrationName(cell_id, version) +
             " is the active calibration; activate another version first");
       }
       Rejection r{cell_id, version, options_.clock_us(), actor, reason};
-      Result<StatementRef> st = c.Prepare(
+      StatusOr<StatementRef> st = c.Prepare(
           "INSERT INTO rejections (cell_id, version, reject_time, actor, "
           "reason) VALUES (?1, ?2, ?3, ?4, ?5)");
-      if (!st.ok()) return st.error();
+      if (!st.ok()) return st.status();
       Status bound = (*st)->BindAll(r.cell_id, r.version, r.reject_time_us,
                                     r.actor, r.reason);
-      if (!bound.ok()) return bound.error();
+      if (!bound.ok()) return bound;
       Status run = (*st)->Run();
       if (!run.ok()) {
-        return Annotate(run.error(),
-                        "reject " + CalibrationName(cell_id, version));
+        return run.Annotated("reject " + CalibrationName(cell_id, version));
       }
       Status audit = AppendAudit(
           c, {cell_id, r.reject_time_us, actor, peer, "RejectCalibration",
               CalibrationName(cell_id, version),
               JsonObject().Add("version", version).Add("reason", reason).str()});
-      if (!audit.ok()) return audit.error();
+      if (!audit.ok()) return audit;
       return r;
     });
   }
 
-  Result<std::vector<ActivationEvent>> ListActivations(
+  StatusOr<std::vector<ActivationEvent>> ListActivations(
       const std::string& cell_id, int64_t after_seq, int limit) override {
-    if (limit < 0) return InvalidArgument("limit must not be negative");
+    if (limit < 0) return InvalidArgumentError("limit must not be negative");
     if (limit == 0 || limit > kDefaultActivationLimit) {
       limit = kDefaultActivationLimit;
     }
     return Read<std::vector<ActivationEvent>>(
-        [&](Connection& c) -> Result<std::vector<ActivationEvent>> {
+        [&](Connection& c) -> StatusOr<std::vector<ActivationEvent>> {
           Status cell = RequireCell(c, cell_id);
-          if (!cell.ok()) return cell.error();
-          Result<StatementRef> st =
+          if (!cell.ok()) return cell;
+          StatusOr<StatementRef> st =
               c.Prepare("SELECT " HC_ACTIVATION_COLUMNS
                         " FROM activations WHERE cell_id = ?1 AND seq > ?2 "
                         "ORDER BY seq LIMIT ?3");
-          if (!st.ok()) return st.error();
+          if (!st.ok()) return st.status();
           Status bound = (*st)->BindAll(cell_id, after_seq, limit);
-          if (!bound.ok()) return bound.error();
+          if (!bound.ok()) return bound;
           std::vector<ActivationEvent> events;
           while (true) {
-            Result<bool> row = (*st)->Step();
-            if (!row.ok()) return row.error();
+            StatusOr<bool> row = (*st)->Step();
+            if (!row.ok()) return row.status();
             if (!*row) break;
             events.push_back(ReadActivation(**st));
           }
           Status columns = (*st)->CheckColumns();
-          if (!columns.ok()) return columns.error();
+          if (!columns.ok()) return columns;
           return events;
         });
   }
 
   // --- audit ---------------------------------------------------------------
 
-  Result<Page<AuditEvent>> ListAuditEvents(
+  StatusOr<Page<AuditEvent>> ListAuditEvents(
       const std::string& cell_id, int page_size,
       const std::string& page_token) override {
-    Result<int> size = EffectivePageSize(page_size);
-    if (!size.ok()) return size.error();
+    StatusOr<int> size = EffectivePageSize(page_size);
+    if (!size.ok()) return size.status();
     const std::string fingerprint = "audit|" + cell_id;
     int64_t before = kMaxInt64;
     if (!page_token.empty()) {
-      Result<int64_t> cursor = ParseIntCursor(page_token, fingerprint);
-      if (!cursor.ok()) return cursor.error();
+      StatusOr<int64_t> cursor = ParseIntCursor(page_token, fingerprint);
+      if (!cursor.ok()) return cursor.status();
       before = *cursor;
     }
     return Read<Page<AuditEvent>>(
-        [&](Connection& c) -> Result<Page<AuditEvent>> {
+        [&](Connection& c) -> StatusOr<Page<AuditEvent>> {
           Status cell = RequireCell(c, cell_id);
-          if (!cell.ok()) return cell.error();
-          Result<StatementRef> st = c.Prepare(
+          if (!cell.ok()) return cell;
+          StatusOr<StatementRef> st = c.Prepare(
               "SELECT seq, cell_id, event_time, actor, peer, action, "
               "resource, details FROM audit_events "
               "WHERE cell_id = ?1 AND seq < ?2 ORDER BY seq DESC LIMIT ?3");
-          if (!st.ok()) return st.error();
+          if (!st.ok()) return st.status();
           Status bound = (*st)->BindAll(cell_id, before, *size + 1);
-          if (!bound.ok()) return bound.error();
+          if (!bound.ok()) return bound;
           Page<AuditEvent> page;
           return CollectPage<AuditEvent>(
               **st, *size, &page,
-              [](internal::Statement& r) -> Result<AuditEvent> {
+              [](internal::Statement& r) -> StatusOr<AuditEvent> {
                 AuditEvent e;
                 e.seq = r.Int64(0);
                 e.cell_id = r.Text(1);
@@ -1264,7 +1225,7 @@ class SqliteStore final : public Store {
 
   // Runs body(connection) in a read transaction on a pooled reader.
   template <typename T, typename Body>
-  Result<T> Read(Body&& body) {
+  StatusOr<T> Read(Body&& body) {
     std::unique_ptr<Connection> connection;
     {
       std::unique_lock<std::mutex> lock(readers_mu_);
@@ -1282,15 +1243,15 @@ class SqliteStore final : public Store {
       ConnectionOptions copts;
       copts.busy_timeout_ms = options_.busy_timeout_ms;
       copts.reader = true;
-      Result<std::unique_ptr<Connection>> opened =
+      StatusOr<std::unique_ptr<Connection>> opened =
           Connection::Open(path_, copts);
       if (!opened.ok()) {
         ReturnReader(nullptr);
-        return opened.error();
+        return opened.status();
       }
       connection = std::move(*opened);
     }
-    Result<T> result =
+    StatusOr<T> result =
         RunInTransaction<T>(*connection, Transaction::Mode::kRead, body);
     ReturnReader(std::move(connection));
     return result;
@@ -1308,100 +1269,99 @@ class SqliteStore final : public Store {
 
   // Runs body(connection) in a BEGIN IMMEDIATE transaction on the writer.
   template <typename T, typename Body>
-  Result<T> Write(Body&& body) {
+  StatusOr<T> Write(Body&& body) {
     std::lock_guard<std::mutex> lock(writer_mu_);
     if (writer_ == nullptr || writer_->broken()) {
       writer_.reset();
       ConnectionOptions copts;
       copts.busy_timeout_ms = options_.busy_timeout_ms;
       copts.create_if_missing = false;
-      Result<std::unique_ptr<Connection>> opened =
+      StatusOr<std::unique_ptr<Connection>> opened =
           Connection::Open(path_, copts);
-      if (!opened.ok()) return opened.error();
+      if (!opened.ok()) return opened.status();
       writer_ = std::move(*opened);
     }
     return RunInTransaction<T>(*writer_, Transaction::Mode::kWrite, body);
   }
 
   template <typename T, typename Body>
-  static Result<T> RunInTransaction(Connection& connection,
+  static StatusOr<T> RunInTransaction(Connection& connection,
                                     Transaction::Mode mode, Body& body) {
-    Result<Transaction> tx = Transaction::Begin(connection, mode);
-    if (!tx.ok()) return tx.error();
-    Result<T> result = body(connection);
+    StatusOr<Transaction> tx = Transaction::Begin(connection, mode);
+    if (!tx.ok()) return tx.status();
+    StatusOr<T> result = body(connection);
     if (!result.ok()) return result;  // ~Transaction rolls back
     Status commit = tx->Commit();
-    if (!commit.ok()) return commit.error();
+    if (!commit.ok()) return commit;
     return result;
   }
 
   // Reads up to `size` rows into page (the statement was bound with
   // LIMIT size + 1); a row beyond them means there is a next page.
   template <typename T, typename ReadRow, typename TokenOf>
-  static Result<Page<T>> CollectPage(internal::Statement& st, int size,
+  static StatusOr<Page<T>> CollectPage(internal::Statement& st, int size,
                                      Page<T>* page, ReadRow&& read_row,
                                      TokenOf&& token_of) {
     while (true) {
-      Result<bool> row = st.Step();
-      if (!row.ok()) return row.error();
+      StatusOr<bool> row = st.Step();
+      if (!row.ok()) return row.status();
       if (!*row) break;
       if (static_cast<int>(page->items.size()) == size) {
         page->next_page_token = token_of(page->items.back());
         break;
       }
-      Result<T> item = read_row(st);
-      if (!item.ok()) return item.error();
+      StatusOr<T> item = read_row(st);
+      if (!item.ok()) return item.status();
       page->items.push_back(std::move(*item));
     }
     Status columns = st.CheckColumns();
-    if (!columns.ok()) return columns.error();
+    if (!columns.ok()) return columns;
     return std::move(*page);
   }
 
   // --- helpers -------------------------------------------------------------
 
-  static Result<StatementRef> PreparePointList(Connection& c) {
+  static StatusOr<StatementRef> PreparePointList(Connection& c) {
     return c.Prepare(HC_POINT_SELECT
                      "WHERE p.cell_id = ?1 AND p.session_id = ?2 AND p.id > ?3 "
                      "ORDER BY p.id LIMIT ?4");
   }
 
   // The earlier result of this request_id, or nullopt if it is new.
-  static Result<std::optional<AddPointsResult>> Replay(
+  static StatusOr<std::optional<AddPointsResult>> Replay(
       Connection& c, const std::string& cell, int64_t session,
       const std::string& request_id, const std::vector<NewPoint>& points) {
     int64_t first = 0;
     int64_t count = 0;
     {
-      Result<StatementRef> st = c.Prepare(
+      StatusOr<StatementRef> st = c.Prepare(
           "SELECT first_point_id, point_count FROM point_requests "
           "WHERE cell_id = ?1 AND session_id = ?2 AND request_id = ?3");
-      if (!st.ok()) return st.error();
+      if (!st.ok()) return st.status();
       Status bound = (*st)->BindAll(cell, session, request_id);
-      if (!bound.ok()) return bound.error();
-      Result<bool> row = (*st)->Step();
-      if (!row.ok()) return row.error();
+      if (!bound.ok()) return bound;
+      StatusOr<bool> row = (*st)->Step();
+      if (!row.ok()) return row.status();
       if (!*row) return std::optional<AddPointsResult>();
       first = (*st)->Int64(0);
       count = (*st)->Int64(1);
     }
-    const Error different = InvalidArgument(
+    const Status different = InvalidArgumentError(
         "request_id '" + request_id + "' was already used in " +
         SessionName(cell, session) +
         " for a different batch of points; use a new request_id");
     if (count != static_cast<int64_t>(points.size())) return different;
-    Result<StatementRef> st = PreparePointList(c);
-    if (!st.ok()) return st.error();
+    StatusOr<StatementRef> st = PreparePointList(c);
+    if (!st.ok()) return st.status();
     Status bound = (*st)->BindAll(cell, session, first - 1, count);
-    if (!bound.ok()) return bound.error();
+    if (!bound.ok()) return bound;
     AddPointsResult result;
     result.replayed = true;
     for (const NewPoint& want : points) {
-      Result<bool> row = (*st)->Step();
-      if (!row.ok()) return row.error();
+      StatusOr<bool> row = (*st)->Step();
+      if (!row.ok()) return row.status();
       if (!*row) {
-        return MakeError(ErrorCode::kDataLoss,
-                         "points of request_id '" + request_id + "' in " +
+        return DataLossError("points of request_id '" + request_id + "' in " +
                              SessionName(cell, session) + " are missing");
       }
       const Point have = ReadPoint(**st);
@@ -1413,11 +1373,11 @@ class SqliteStore final : public Store {
       result.point_ids.push_back(have.id);
     }
     Status columns = (*st)->CheckColumns();
-    if (!columns.ok()) return columns.error();
+    if (!columns.ok()) return columns;
     return std::optional<AddPointsResult>(std::move(result));
   }
 
-  Result<AddPointsResult> InsertPoints(Connection& c, const std::string& cell,
+  StatusOr<AddPointsResult> InsertPoints(Connection& c, const std::string& cell,
                                        int64_t session,
                                        const std::string& request_id,
                                        const std::vector<NewPoint>& points,
@@ -1426,24 +1386,24 @@ class SqliteStore final : public Store {
                                        const std::string& peer) {
     int64_t first = 1;
     {
-      Result<StatementRef> st = c.Prepare(
+      StatusOr<StatementRef> st = c.Prepare(
           "SELECT coalesce(max(id), 0) + 1 FROM points "
           "WHERE cell_id = ?1 AND session_id = ?2");
-      if (!st.ok()) return st.error();
+      if (!st.ok()) return st.status();
       Status bound = (*st)->BindAll(cell, session);
-      if (!bound.ok()) return bound.error();
-      Result<bool> row = (*st)->Step();
-      if (!row.ok()) return row.error();
+      if (!bound.ok()) return bound;
+      StatusOr<bool> row = (*st)->Step();
+      if (!row.ok()) return row.status();
       first = (*st)->Int64(0);
     }
     const int64_t now = options_.clock_us();
     AddPointsResult result;
-    Result<StatementRef> st = c.Prepare(
+    StatusOr<StatementRef> st = c.Prepare(
         "INSERT INTO points (cell_id, session_id, id, p1_x, p1_y, p1_z, p2_x, "
         "p2_y, p2_z, raw_pose1, raw_pose2, request_id, actor, source, "
         "create_time) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, "
         "?12, ?13, ?14, ?15)");
-    if (!st.ok()) return st.error();
+    if (!st.ok()) return st.status();
     for (size_t i = 0; i < points.size(); ++i) {
       const NewPoint& p = points[i];
       const int64_t id = first + static_cast<int64_t>(i);
@@ -1451,24 +1411,24 @@ class SqliteStore final : public Store {
           cell, session, id, p.p1_mm[0], p.p1_mm[1], p.p1_mm[2], p.p2_mm[0],
           p.p2_mm[1], p.p2_mm[2], TextOrNull{p.raw_pose1_json},
           TextOrNull{p.raw_pose2_json}, request_id, actor, source, now);
-      if (!bound.ok()) return bound.error();
+      if (!bound.ok()) return bound;
       Status run = (*st)->Run();
-      if (!run.ok()) return Annotate(run.error(), PointName(cell, session, id));
+      if (!run.ok()) return run.Annotated(PointName(cell, session, id));
       (*st)->Reset();
       result.point_ids.push_back(id);
     }
     if (!request_id.empty()) {
-      Result<StatementRef> req = c.Prepare(
+      StatusOr<StatementRef> req = c.Prepare(
           "INSERT INTO point_requests (cell_id, session_id, request_id, "
           "first_point_id, point_count, create_time) "
           "VALUES (?1, ?2, ?3, ?4, ?5, ?6)");
-      if (!req.ok()) return req.error();
+      if (!req.ok()) return req.status();
       Status bound = (*req)->BindAll(cell, session, request_id, first,
                                      static_cast<int64_t>(points.size()), now);
-      if (!bound.ok()) return bound.error();
+      if (!bound.ok()) return bound;
       Status run = (*req)->Run();
       if (!run.ok()) {
-        return Annotate(run.error(), "request_id '" + request_id + "'");
+        return run.Annotated("request_id '" + request_id + "'");
       }
     }
     Status audit = AppendAudit(
@@ -1479,7 +1439,7 @@ class SqliteStore final : public Store {
                 .Add("request_id", request_id)
                 .Add("source", source)
                 .str()});
-    if (!audit.ok()) return audit.error();
+    if (!audit.ok()) return audit;
     return result;
   }
 
@@ -1491,19 +1451,19 @@ class SqliteStore final : public Store {
     if (finite.ok()) finite = CheckFinite(r.quaternion_wxyz, "quaternion_wxyz");
     if (finite.ok()) finite = CheckFinite(r.euler_zyz_deg, "euler_zyz_deg");
     if (!finite.ok()) return finite;
-    if (r.model.empty()) return InvalidArgument("model is empty");
-    if (r.estimator.empty()) return InvalidArgument("estimator is empty");
+    if (r.model.empty()) return InvalidArgumentError("model is empty");
+    if (r.estimator.empty()) return InvalidArgumentError("estimator is empty");
     if (!IsLowerHex64(r.point_set_sha256)) {
-      return InvalidArgument(
+      return InvalidArgumentError(
           "point_set_sha256 must be 64 lowercase hexadecimal digits");
     }
     if (!r.session_id.has_value() && !r.point_ids.empty()) {
-      return InvalidArgument("point_ids need a session_id");
+      return InvalidArgumentError("point_ids need a session_id");
     }
     std::unordered_set<int64_t> seen;
     for (int64_t id : r.point_ids) {
       if (!seen.insert(id).second) {
-        return InvalidArgument("point " + std::to_string(id) +
+        return InvalidArgumentError("point " + std::to_string(id) +
                                " appears twice in point_ids");
       }
     }
@@ -1512,43 +1472,43 @@ class SqliteStore final : public Store {
 
   static Status RequirePoints(Connection& c, const std::string& cell,
                               int64_t session, const std::string& ids_json) {
-    Result<StatementRef> st = c.Prepare(
+    StatusOr<StatementRef> st = c.Prepare(
         "SELECT j.value FROM json_each(?3) j WHERE NOT EXISTS (SELECT 1 FROM "
         "points p WHERE p.cell_id = ?1 AND p.session_id = ?2 AND p.id = "
         "j.value) LIMIT 1");
-    if (!st.ok()) return st.error();
+    if (!st.ok()) return st.status();
     Status bound = (*st)->BindAll(cell, session, ids_json);
-    if (!bound.ok()) return bound.error();
-    Result<bool> row = (*st)->Step();
-    if (!row.ok()) return row.error();
+    if (!bound.ok()) return bound;
+    StatusOr<bool> row = (*st)->Step();
+    if (!row.ok()) return row.status();
     if (*row) {
-      return FailedPrecondition(
+      return FailedPreconditionError(
           PointName(cell, session, (*st)->Int64(0)) +
           " does not exist; a calibration must name points of its session");
     }
     return OkStatus();
   }
 
-  static Result<std::optional<int64_t>> FirstVersionAtOrAfter(
+  static StatusOr<std::optional<int64_t>> FirstVersionAtOrAfter(
       Connection& c, const std::string& cell, int64_t time) {
-    Result<StatementRef> st = c.Prepare(internal::kFirstVersionAtOrAfterSql);
+    StatusOr<StatementRef> st = c.Prepare(internal::kFirstVersionAtOrAfterSql);
     return OneOptionalInt(st, cell, time);
   }
 
-  static Result<std::optional<int64_t>> LastVersionBefore(
+  static StatusOr<std::optional<int64_t>> LastVersionBefore(
       Connection& c, const std::string& cell, int64_t time) {
-    Result<StatementRef> st = c.Prepare(internal::kLastVersionBeforeSql);
+    StatusOr<StatementRef> st = c.Prepare(internal::kLastVersionBeforeSql);
     return OneOptionalInt(st, cell, time);
   }
 
-  static Result<std::optional<int64_t>> OneOptionalInt(Result<StatementRef>& st,
+  static StatusOr<std::optional<int64_t>> OneOptionalInt(StatusOr<StatementRef>& st,
                                                        const std::string& cell,
                                                        int64_t value) {
-    if (!st.ok()) return st.error();
+    if (!st.ok()) return st.status();
     Status bound = (*st)->BindAll(cell, value);
-    if (!bound.ok()) return bound.error();
-    Result<bool> row = (*st)->Step();
-    if (!row.ok()) return row.error();
+    if (!bound.ok()) return bound;
+    StatusOr<bool> row = (*st)->Step();
+    if (!row.ok()) return row.status();
     if (!*row) return std::optional<int64_t>();
     return std::optional<int64_t>((*st)->Int64(0));
   }
@@ -1567,22 +1527,22 @@ class SqliteStore final : public Store {
 
 }  // namespace
 
-Result<std::unique_ptr<Store>> Store::OpenSqlite(const std::string& path,
+StatusOr<std::unique_ptr<Store>> Store::OpenSqlite(const std::string& path,
                                                  const SqliteOptions& options) {
   if (path.empty() || path == ":memory:" || path.rfind("file:", 0) == 0) {
-    return InvalidArgument("the store needs a database file path, got '" +
+    return InvalidArgumentError("the store needs a database file path, got '" +
                            path + "'");
   }
   if (options.busy_timeout_ms < 0) {
-    return InvalidArgument("busy_timeout_ms must not be negative");
+    return InvalidArgumentError("busy_timeout_ms must not be negative");
   }
   ConnectionOptions copts;
   copts.busy_timeout_ms = options.busy_timeout_ms;
   copts.create_if_missing = options.create_if_missing;
-  Result<std::unique_ptr<Connection>> writer = Connection::Open(path, copts);
-  if (!writer.ok()) return writer.error();
+  StatusOr<std::unique_ptr<Connection>> writer = Connection::Open(path, copts);
+  if (!writer.ok()) return writer.status();
   Status migrated = internal::Migrate((*writer)->raw());
-  if (!migrated.ok()) return Annotate(migrated.error(), path);
+  if (!migrated.ok()) return migrated.Annotated(path);
   return std::unique_ptr<Store>(
       new SqliteStore(path, options, std::move(*writer)));
 }

@@ -46,7 +46,7 @@
 #include <string>
 #include <vector>
 
-#include "db/status.h"
+#include "core/status.h"
 
 namespace handclasp::db {
 
@@ -259,7 +259,7 @@ class Store {
   // and refuses a file whose schema is newer than this binary
   // (kFailedPrecondition) or that is not a handclasp database.
   // `path` must name a file (":memory:" is not supported).
-  static Result<std::unique_ptr<Store>> OpenSqlite(
+  static StatusOr<std::unique_ptr<Store>> OpenSqlite(
       const std::string& path, const SqliteOptions& options = {});
 
   // "sqlite 3.40.1, schema 3, /var/lib/handclasp/handclasp.db"
@@ -271,25 +271,25 @@ class Store {
   // kInvalidArgument: bad id or empty mount. kAlreadyExists: id taken.
   // `peer` (every write function has one): where the change came from, for
   // the audit log.
-  virtual Result<Cell> CreateCell(const Cell& cell,
+  virtual StatusOr<Cell> CreateCell(const Cell& cell,
                                   const std::string& peer = {}) = 0;
-  virtual Result<Cell> GetCell(const std::string& cell_id) = 0;
+  virtual StatusOr<Cell> GetCell(const std::string& cell_id) = 0;
   // Ordered by id.
-  virtual Result<Page<Cell>> ListCells(int page_size,
+  virtual StatusOr<Page<Cell>> ListCells(int page_size,
                                        const std::string& page_token) = 0;
 
   // --- sessions ----------------------------------------------------------
   // kNotFound: no such cell. Returns the session with its new id.
-  virtual Result<Session> CreateSession(const Session& session,
+  virtual StatusOr<Session> CreateSession(const Session& session,
                                         const std::string& peer = {}) = 0;
-  virtual Result<Session> GetSession(const std::string& cell_id,
+  virtual StatusOr<Session> GetSession(const std::string& cell_id,
                                      int64_t session_id) = 0;
   // Newest first.
-  virtual Result<Page<Session>> ListSessions(const std::string& cell_id,
+  virtual StatusOr<Page<Session>> ListSessions(const std::string& cell_id,
                                              int page_size,
                                              const std::string& page_token) = 0;
   // kFailedPrecondition: already closed.
-  virtual Result<Session> CloseSession(const std::string& cell_id,
+  virtual StatusOr<Session> CloseSession(const std::string& cell_id,
                                        int64_t session_id,
                                        const std::string& actor,
                                        const std::string& peer = {}) = 0;
@@ -305,7 +305,7 @@ class Store {
   // would hold more than kMaxPointsPerSession points. `source` is stored
   // with each point (the client may name its cell PC there); `peer` goes to
   // the audit log. A replay writes nothing, so it is not audited.
-  virtual Result<AddPointsResult> AddPoints(const std::string& cell_id,
+  virtual StatusOr<AddPointsResult> AddPoints(const std::string& cell_id,
                                             int64_t session_id,
                                             const std::string& request_id,
                                             const std::vector<NewPoint>& points,
@@ -313,16 +313,16 @@ class Store {
                                             const std::string& source,
                                             const std::string& peer = {}) = 0;
   // Ordered by id.
-  virtual Result<Page<Point>> ListPoints(const std::string& cell_id,
+  virtual StatusOr<Page<Point>> ListPoints(const std::string& cell_id,
                                          int64_t session_id, int page_size,
                                          const std::string& page_token) = 0;
   // All points of a session (excluded ones included, flagged) from one
   // consistent snapshot: what SolveSession reads.
-  virtual Result<std::vector<Point>> GetAllPoints(const std::string& cell_id,
+  virtual StatusOr<std::vector<Point>> GetAllPoints(const std::string& cell_id,
                                                   int64_t session_id) = 0;
   // One-way. Allowed in open and closed sessions. kAlreadyExists: already
   // excluded. Returns the point with its exclusion.
-  virtual Result<Point> ExcludePoint(const std::string& cell_id,
+  virtual StatusOr<Point> ExcludePoint(const std::string& cell_id,
                                      int64_t session_id, int64_t point_id,
                                      const std::string& reason,
                                      const std::string& actor,
@@ -334,41 +334,41 @@ class Store {
   // kFailedPrecondition: a point id not in the session. kInvalidArgument:
   // non-finite numbers, bad hash, bad JSON, duplicate point ids.
   // There is deliberately no update and no delete.
-  virtual Result<Calibration> InsertCalibration(
+  virtual StatusOr<Calibration> InsertCalibration(
       const Calibration& record, const std::string& peer = {}) = 0;
-  virtual Result<Calibration> GetCalibration(const std::string& cell_id,
+  virtual StatusOr<Calibration> GetCalibration(const std::string& cell_id,
                                              int64_t version) = 0;
   // at_time_us = nullopt: the active one now. kNotFound when no version was
   // active at that time (before the first activation) or no such cell.
-  virtual Result<ActiveCalibration> GetActiveCalibration(
+  virtual StatusOr<ActiveCalibration> GetActiveCalibration(
       const std::string& cell_id, std::optional<int64_t> at_time_us) = 0;
   // Newest (highest version) first.
-  virtual Result<Page<Calibration>> ListCalibrations(
+  virtual StatusOr<Page<Calibration>> ListCalibrations(
       const std::string& cell_id, const CalibrationFilter& filter,
       int page_size, const std::string& page_token) = 0;
 
   // Appends an activation event making `version` active (also an older
   // one: rollback). kNotFound: no such version. kFailedPrecondition: the
   // version is REJECTED. kAlreadyExists: it is already the active one.
-  virtual Result<ActivationEvent> Activate(const std::string& cell_id,
+  virtual StatusOr<ActivationEvent> Activate(const std::string& cell_id,
                                            int64_t version,
                                            const std::string& actor,
                                            const std::string& reason,
                                            const std::string& peer = {}) = 0;
   // Records a rejection. kNotFound: no such version. kFailedPrecondition:
   // it is the active one. kAlreadyExists: already rejected.
-  virtual Result<Rejection> Reject(const std::string& cell_id, int64_t version,
+  virtual StatusOr<Rejection> Reject(const std::string& cell_id, int64_t version,
                                    const std::string& actor,
                                    const std::string& reason,
                                    const std::string& peer = {}) = 0;
   // Events with seq > after_seq, oldest first, at most `limit` (0 = 1000).
   // For WatchCalibrations: poll with the last seq seen.
-  virtual Result<std::vector<ActivationEvent>> ListActivations(
+  virtual StatusOr<std::vector<ActivationEvent>> ListActivations(
       const std::string& cell_id, int64_t after_seq, int limit) = 0;
 
   // --- audit ---------------------------------------------------------------
   // The cell's audit events, newest first. kNotFound: no such cell.
-  virtual Result<Page<AuditEvent>> ListAuditEvents(
+  virtual StatusOr<Page<AuditEvent>> ListAuditEvents(
       const std::string& cell_id, int page_size,
       const std::string& page_token) = 0;
 };

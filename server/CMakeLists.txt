@@ -3,7 +3,6 @@
 find_package(OpenSSL REQUIRED)
 
 add_library(handclasp_server
-  names.cc
   auth.cc
   sha256.cc
   compare.cc

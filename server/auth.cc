@@ -7,7 +7,7 @@
 #include <fstream>
 #include <sstream>
 
-#include "server/names.h"
+#include "core/resource_names.h"
 #include "server/sha256.h"
 
 namespace handclasp::server {

@@ -6,7 +6,7 @@
 #include <nlohmann/json.hpp>
 
 #include "core/model.h"
-#include "server/names.h"
+#include "core/resource_names.h"
 
 namespace handclasp::server {
 

@@ -203,7 +203,7 @@ int main(int argc, char** argv) {
   }
   auto store = handclasp::db::Store::OpenSqlite(db_path);
   if (!store.ok()) {
-    spdlog::critical("cannot open the database {}: {}", db_path, store.error().ToString());
+    spdlog::critical("cannot open the database {}: {}", db_path, store.status().ToString());
     return 1;
   }
   spdlog::info("store: {}", (*store)->Describe());

@@ -19,7 +19,7 @@
 #include "server/auth.h"
 #include "server/compare.h"
 #include "server/convert.h"
-#include "server/names.h"
+#include "core/resource_names.h"
 #include "server/sha256.h"
 #include "server/status_map.h"
 
@@ -358,7 +358,7 @@ grpc::Status HandclaspServiceImpl::CreateCell(ServerContext* context,
     cell.created_by = Actor(context);
     if (context->IsCancelled()) return Cancelled();
     auto created = store_->CreateCell(cell, context->peer());
-    if (!created.ok()) return ToGrpcStatus(created.error());
+    if (!created.ok()) return ToGrpcStatus(created.status());
     *response = ToProto(*created);
     return grpc::Status::OK;
   });
@@ -371,7 +371,7 @@ grpc::Status HandclaspServiceImpl::GetCell(ServerContext* context,
       return InvalidArgumentError("name: " + err);
     }
     auto cell = store_->GetCell(cell_id);
-    if (!cell.ok()) return ToGrpcStatus(cell.error());
+    if (!cell.ok()) return ToGrpcStatus(cell.status());
     *response = ToProto(*cell);
     return grpc::Status::OK;
   });
@@ -383,7 +383,7 @@ grpc::Status HandclaspServiceImpl::ListCells(ServerContext* context,
   return Run("ListCells", context, request, [&](std::string&) {
     if (auto s = CheckPageSize(request->page_size()); !s.ok()) return s;
     auto page = store_->ListCells(request->page_size(), request->page_token());
-    if (!page.ok()) return ToGrpcStatus(page.error());
+    if (!page.ok()) return ToGrpcStatus(page.status());
     for (const auto& cell : page->items) *response->add_cells() = ToProto(cell);
     response->set_next_page_token(page->next_page_token);
     return grpc::Status::OK;
@@ -433,7 +433,7 @@ grpc::Status HandclaspServiceImpl::CreateSession(ServerContext* context,
     session.opened_by = Actor(context);
     if (context->IsCancelled()) return Cancelled();
     auto created = store_->CreateSession(session, context->peer());
-    if (!created.ok()) return ToGrpcStatus(created.error());
+    if (!created.ok()) return ToGrpcStatus(created.status());
     *response = ToProto(*created);
     return grpc::Status::OK;
   });
@@ -448,7 +448,7 @@ grpc::Status HandclaspServiceImpl::GetSession(ServerContext* context,
       return InvalidArgumentError("name: " + err);
     }
     auto session = store_->GetSession(cell_id, session_id);
-    if (!session.ok()) return ToGrpcStatus(session.error());
+    if (!session.ok()) return ToGrpcStatus(session.status());
     *response = ToProto(*session);
     return grpc::Status::OK;
   });
@@ -463,7 +463,7 @@ grpc::Status HandclaspServiceImpl::ListSessions(ServerContext* context,
     }
     if (auto s = CheckPageSize(request->page_size()); !s.ok()) return s;
     auto page = store_->ListSessions(cell_id, request->page_size(), request->page_token());
-    if (!page.ok()) return ToGrpcStatus(page.error());
+    if (!page.ok()) return ToGrpcStatus(page.status());
     for (const auto& s : page->items) *response->add_sessions() = ToProto(s);
     response->set_next_page_token(page->next_page_token);
     return grpc::Status::OK;
@@ -480,7 +480,7 @@ grpc::Status HandclaspServiceImpl::CloseSession(ServerContext* context,
     }
     if (context->IsCancelled()) return Cancelled();
     auto session = store_->CloseSession(cell_id, session_id, Actor(context), context->peer());
-    if (!session.ok()) return ToGrpcStatus(session.error());
+    if (!session.ok()) return ToGrpcStatus(session.status());
     *response = ToProto(*session);
     return grpc::Status::OK;
   });
@@ -544,7 +544,7 @@ grpc::Status HandclaspServiceImpl::AddPoints(ServerContext* context,
     auto added =
         store_->AddPoints(cell_id, session_id, request->request_id(), points, actor, source,
                           context->peer());
-    if (!added.ok()) return ToGrpcStatus(added.error());
+    if (!added.ok()) return ToGrpcStatus(added.status());
     if (static_cast<int>(added->point_ids.size()) != n) {
       return grpc::Status(StatusCode::INTERNAL, "store returned a wrong number of point ids");
     }
@@ -579,7 +579,7 @@ grpc::Status HandclaspServiceImpl::ListPoints(ServerContext* context,
     if (auto s = CheckPageSize(request->page_size()); !s.ok()) return s;
     auto page =
         store_->ListPoints(cell_id, session_id, request->page_size(), request->page_token());
-    if (!page.ok()) return ToGrpcStatus(page.error());
+    if (!page.ok()) return ToGrpcStatus(page.status());
     for (const auto& p : page->items) *response->add_points() = ToProto(p);
     response->set_next_page_token(page->next_page_token);
     return grpc::Status::OK;
@@ -602,7 +602,7 @@ grpc::Status HandclaspServiceImpl::ExcludePoint(ServerContext* context,
     auto point =
         store_->ExcludePoint(cell_id, session_id, point_id, request->reason(), Actor(context),
                              context->peer());
-    if (!point.ok()) return ToGrpcStatus(point.error());
+    if (!point.ok()) return ToGrpcStatus(point.status());
     *response = ToProto(*point);
     return grpc::Status::OK;
   });
@@ -664,7 +664,7 @@ grpc::Status HandclaspServiceImpl::SolveSession(ServerContext* context,
     }
 
     auto session = store_->GetSession(cell_id, session_id);
-    if (!session.ok()) return ToGrpcStatus(session.error());
+    if (!session.ok()) return ToGrpcStatus(session.status());
     auto model = ParseModel(session->mount1 + ":" + session->mount2, tilt_override);
     if (!model.ok()) {
       if (tilt_override) {
@@ -675,7 +675,7 @@ grpc::Status HandclaspServiceImpl::SolveSession(ServerContext* context,
                                      "' do not form a model: " + model.status().message());
     }
     auto all_points = store_->GetAllPoints(cell_id, session_id);
-    if (!all_points.ok()) return ToGrpcStatus(all_points.error());
+    if (!all_points.ok()) return ToGrpcStatus(all_points.status());
     PointPairs pairs;
     std::vector<int64_t> ids;
     std::vector<std::string> names;
@@ -807,7 +807,7 @@ grpc::Status HandclaspServiceImpl::SolveSession(ServerContext* context,
     }
     if (context->IsCancelled()) return Cancelled();
     auto stored = store_->InsertCalibration(record, context->peer());
-    if (!stored.ok()) return ToGrpcStatus(stored.error());
+    if (!stored.ok()) return ToGrpcStatus(stored.status());
     *response = ToProto(*stored);
     return grpc::Status::OK;
   });
@@ -853,7 +853,7 @@ grpc::Status HandclaspServiceImpl::ListCalibrations(ServerContext* context,
     }
     auto page =
         store_->ListCalibrations(cell_id, filter, request->page_size(), request->page_token());
-    if (!page.ok()) return ToGrpcStatus(page.error());
+    if (!page.ok()) return ToGrpcStatus(page.status());
     for (const auto& c : page->items) *response->add_calibrations() = ToProto(c);
     response->set_next_page_token(page->next_page_token);
     return grpc::Status::OK;
@@ -873,7 +873,7 @@ grpc::Status HandclaspServiceImpl::ResolveCalibration(const std::string& name,
           "active_time is only allowed with cells/{cell}/calibrations/active");
     }
     auto c = store_->GetCalibration(ref.cell, *ref.version);
-    if (!c.ok()) return ToGrpcStatus(c.error());
+    if (!c.ok()) return ToGrpcStatus(c.status());
     *out = std::move(c).value();
     return grpc::Status::OK;
   }
@@ -886,7 +886,7 @@ grpc::Status HandclaspServiceImpl::ResolveCalibration(const std::string& name,
     at_us = us;
   }
   auto active = store_->GetActiveCalibration(ref.cell, at_us);
-  if (!active.ok()) return ToGrpcStatus(active.error());
+  if (!active.ok()) return ToGrpcStatus(active.status());
   *out = std::move(active->calibration);
   return grpc::Status::OK;
 }
@@ -933,10 +933,10 @@ grpc::Status HandclaspServiceImpl::ActivateCalibration(
     if (context->IsCancelled()) return Cancelled();
     auto event = store_->Activate(ref.cell, *ref.version, Actor(context), request->reason(),
                                   context->peer());
-    if (!event.ok()) return ToGrpcStatus(event.error());
+    if (!event.ok()) return ToGrpcStatus(event.status());
     NotifyWatchers();
     auto c = store_->GetCalibration(ref.cell, *ref.version);
-    if (!c.ok()) return ToGrpcStatus(c.error());
+    if (!c.ok()) return ToGrpcStatus(c.status());
     *response = ToProto(*c);
     return grpc::Status::OK;
   });
@@ -963,9 +963,9 @@ grpc::Status HandclaspServiceImpl::RejectCalibration(ServerContext* context,
     if (context->IsCancelled()) return Cancelled();
     auto rejection = store_->Reject(ref.cell, *ref.version, Actor(context), request->reason(),
                                     context->peer());
-    if (!rejection.ok()) return ToGrpcStatus(rejection.error());
+    if (!rejection.ok()) return ToGrpcStatus(rejection.status());
     auto c = store_->GetCalibration(ref.cell, *ref.version);
-    if (!c.ok()) return ToGrpcStatus(c.error());
+    if (!c.ok()) return ToGrpcStatus(c.status());
     *response = ToProto(*c);
     return grpc::Status::OK;
   });
@@ -1027,7 +1027,7 @@ grpc::Status HandclaspServiceImpl::WatchCalibrations(
       return InvalidArgumentError("after_sequence must be >= 0");
     }
     auto cell = store_->GetCell(cell_id);
-    if (!cell.ok()) return ToGrpcStatus(cell.error());
+    if (!cell.ok()) return ToGrpcStatus(cell.status());
     const grpc::Status shutting_down(StatusCode::UNAVAILABLE,
                                      "the server is shutting down; reconnect");
     if (shutting_down_.load()) return shutting_down;
@@ -1049,7 +1049,7 @@ grpc::Status HandclaspServiceImpl::WatchCalibrations(
       // Skip to the current end of the log.
       while (true) {
         auto events = store_->ListActivations(cell_id, last_seq, 0);
-        if (!events.ok()) return ToGrpcStatus(events.error());
+        if (!events.ok()) return ToGrpcStatus(events.status());
         if (events->empty()) break;
         last_seq = events->back().seq;
       }
@@ -1066,8 +1066,8 @@ grpc::Status HandclaspServiceImpl::WatchCalibrations(
         generation = activation_generation_;
       }
       auto events = store_->ListActivations(cell_id, last_seq, 0);
-      if (!events.ok() && events.code() != db::ErrorCode::kUnavailable) {
-        return ToGrpcStatus(events.error());
+      if (!events.ok() && events.code() != StatusCode::kUnavailable) {
+        return ToGrpcStatus(events.status());
       }
       if (events.ok()) {
         for (const auto& e : *events) {
@@ -1094,7 +1094,7 @@ grpc::Status HandclaspServiceImpl::ListAuditEvents(ServerContext* context,
     }
     if (auto s = CheckPageSize(request->page_size()); !s.ok()) return s;
     auto page = store_->ListAuditEvents(cell_id, request->page_size(), request->page_token());
-    if (!page.ok()) return ToGrpcStatus(page.error());
+    if (!page.ok()) return ToGrpcStatus(page.status());
     for (const auto& e : page->items) *response->add_events() = ToProto(e);
     response->set_next_page_token(page->next_page_token);
     return grpc::Status::OK;

@@ -1,4 +1,7 @@
-// The one place where domain errors (core, db) become gRPC statuses.
+// The one place where the project's Status (core/status.h), made by the core,
+// the store and the handlers, becomes a grpc::Status. The codes are gRPC's
+// canonical codes with gRPC's numbers, so the conversion keeps code and
+// message as they are.
 #pragma once
 
 #include <grpcpp/support/status.h>
@@ -6,12 +9,10 @@
 #include <string>
 
 #include "core/status.h"
-#include "db/status.h"
 
 namespace handclasp::server {
 
-grpc::Status ToGrpcStatus(const handclasp::Status& core_status);
-grpc::Status ToGrpcStatus(const db::Error& db_error);
+grpc::Status ToGrpcStatus(const handclasp::Status& status);
 
 inline grpc::Status InvalidArgumentError(std::string message) {
   return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, std::move(message));

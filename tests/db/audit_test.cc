@@ -24,7 +24,7 @@ class AuditTest : public ::testing::Test {
     SqliteOptions options;
     options.clock_us = clock_.Fn();
     auto opened = Store::OpenSqlite(dir_.File("h.db"), options);
-    ASSERT_TRUE(opened.ok()) << opened.error().ToString();
+    ASSERT_TRUE(opened.ok()) << opened.status().ToString();
     store_ = std::move(*opened);
   }
 
@@ -33,7 +33,7 @@ class AuditTest : public ::testing::Test {
     std::string token;
     do {
       auto page = store_->ListAuditEvents(cell, 2, token);
-      EXPECT_TRUE(page.ok()) << page.error().ToString();
+      EXPECT_TRUE(page.ok()) << page.status().ToString();
       if (!page.ok()) break;
       events.insert(events.end(), page->items.begin(), page->items.end());
       token = page->next_page_token;
@@ -57,7 +57,7 @@ TEST_F(AuditTest, EveryChangeIsRecordedWithWhoWhatWhenAndWhere) {
   ASSERT_TRUE(store_->CreateSession(s, peer).ok());
   clock_.Set(3000);
   auto added = store_->AddPoints("c1", 1, "req-a", MakePoints(3), "pc-1", "pc-1", peer);
-  ASSERT_TRUE(added.ok()) << added.error().ToString();
+  ASSERT_TRUE(added.ok()) << added.status().ToString();
   clock_.Set(4000);
   ASSERT_TRUE(store_->ExcludePoint("c1", 1, 2, "bumped", "eve", peer).ok());
   clock_.Set(5000);
@@ -123,11 +123,11 @@ TEST_F(AuditTest, FailedChangesAndReplaysAddNothing) {
   auto replay = store_->AddPoints("c1", 1, "r1", MakePoints(2), "a", "b");
   ASSERT_TRUE(replay.ok());
   EXPECT_TRUE(replay->replayed);
-  EXPECT_EQ(store_->CreateCell(MakeCell("c1")).code(), ErrorCode::kAlreadyExists);
-  EXPECT_EQ(store_->Activate("c1", 9, "a", "r").code(), ErrorCode::kNotFound);
-  EXPECT_EQ(store_->ExcludePoint("c1", 1, 99, "r", "a").code(), ErrorCode::kNotFound);
+  EXPECT_EQ(store_->CreateCell(MakeCell("c1")).status().code(), StatusCode::kAlreadyExists);
+  EXPECT_EQ(store_->Activate("c1", 9, "a", "r").status().code(), StatusCode::kNotFound);
+  EXPECT_EQ(store_->ExcludePoint("c1", 1, 99, "r", "a").status().code(), StatusCode::kNotFound);
   ASSERT_TRUE(store_->ExcludePoint("c1", 1, 1, "r", "a").ok());
-  EXPECT_EQ(store_->ExcludePoint("c1", 1, 1, "r", "a").code(), ErrorCode::kAlreadyExists);
+  EXPECT_EQ(store_->ExcludePoint("c1", 1, 1, "r", "a").status().code(), StatusCode::kAlreadyExists);
   EXPECT_EQ(All("c1").size(), before + 1);  // only the one exclusion
 }
 
@@ -144,15 +144,15 @@ TEST_F(AuditTest, TheLogIsAppendOnlyEvenForRawSql) {
 }
 
 TEST_F(AuditTest, UnknownCellAndForeignPageTokensAreRefused) {
-  EXPECT_EQ(store_->ListAuditEvents("nope", 0, "").code(), ErrorCode::kNotFound);
+  EXPECT_EQ(store_->ListAuditEvents("nope", 0, "").status().code(), StatusCode::kNotFound);
   ASSERT_TRUE(store_->CreateCell(MakeCell("c1")).ok());
   ASSERT_TRUE(store_->CreateCell(MakeCell("c2")).ok());
   auto cells = store_->ListCells(1, "");
   ASSERT_TRUE(cells.ok());
   ASSERT_FALSE(cells->next_page_token.empty());
-  EXPECT_EQ(store_->ListAuditEvents("c1", 0, cells->next_page_token).code(),
-            ErrorCode::kInvalidArgument);
-  EXPECT_EQ(store_->ListAuditEvents("c1", -1, "").code(), ErrorCode::kInvalidArgument);
+  EXPECT_EQ(store_->ListAuditEvents("c1", 0, cells->next_page_token).status().code(),
+            StatusCode::kInvalidArgument);
+  EXPECT_EQ(store_->ListAuditEvents("c1", -1, "").status().code(), StatusCode::kInvalidArgument);
   // Each cell sees its own changes only.
   ASSERT_EQ(All("c2").size(), 1u);
   EXPECT_EQ(All("c2")[0].resource, "cells/c2");
@@ -171,15 +171,15 @@ TEST_F(AuditTest, ASessionHoldsAtMostTheLimitOfPoints) {
                     .ok());
   }
   auto over = store_->AddPoints("c1", 1, "over", MakePoints(1), "a", "s");
-  ASSERT_EQ(over.code(), ErrorCode::kResourceExhausted);
-  EXPECT_NE(over.error().message.find("100000 points per session"), std::string::npos)
-      << over.error().message;
+  ASSERT_EQ(over.status().code(), StatusCode::kResourceExhausted);
+  EXPECT_NE(over.status().message().find("100000 points per session"), std::string::npos)
+      << over.status().message();
   auto session = store_->GetSession("c1", 1);
   ASSERT_TRUE(session.ok());
   EXPECT_EQ(session->point_count, kMaxPointsPerSession);
   // A replay of a batch that landed is still answered.
   auto replay = store_->AddPoints("c1", 1, "b0", MakePoints(kMaxPointsPerBatch, 0), "a", "s");
-  ASSERT_TRUE(replay.ok()) << replay.error().ToString();
+  ASSERT_TRUE(replay.ok()) << replay.status().ToString();
   EXPECT_TRUE(replay->replayed);
 }
 

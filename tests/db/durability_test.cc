@@ -30,7 +30,7 @@ TEST(Durability, AcknowledgedWritesSurviveAKilledServer) {
   ASSERT_GE(child, 0);
   if (child == 0) {
     close(fds[0]);
-    Result<std::unique_ptr<Store>> opened = Store::OpenSqlite(path);
+    StatusOr<std::unique_ptr<Store>> opened = Store::OpenSqlite(path);
     if (!opened.ok()) _exit(2);
     Store& store = **opened;
     if (!store.CreateCell(MakeCell("c1")).ok()) _exit(3);
@@ -43,7 +43,7 @@ TEST(Durability, AcknowledgedWritesSurviveAKilledServer) {
                .ok()) {
         _exit(5);
       }
-      Result<Calibration> c =
+      StatusOr<Calibration> c =
           store.InsertCalibration(MakeCalibration("c1", 1, {1}));
       if (!c.ok()) _exit(6);
       if (i % 3 == 0 && !store.Activate("c1", c->version, "job", "").ok()) {
@@ -68,18 +68,18 @@ TEST(Durability, AcknowledgedWritesSurviveAKilledServer) {
   ASSERT_TRUE(WIFSIGNALED(status)) << "child exited with " << status;
   ASSERT_GE(last_ack, 40);
 
-  Result<std::unique_ptr<Store>> reopened = Store::OpenSqlite(path);
-  ASSERT_TRUE(reopened.ok()) << reopened.error().ToString();
+  StatusOr<std::unique_ptr<Store>> reopened = Store::OpenSqlite(path);
+  ASSERT_TRUE(reopened.ok()) << reopened.status().ToString();
   Store& store = **reopened;
   for (int v = 1; v <= last_ack; ++v) {
-    Result<Calibration> c = store.GetCalibration("c1", v);
+    StatusOr<Calibration> c = store.GetCalibration("c1", v);
     ASSERT_TRUE(c.ok()) << "acknowledged version " << v
-                        << " lost: " << c.error().ToString();
+                        << " lost: " << c.status().ToString();
   }
-  Result<Session> session = store.GetSession("c1", 1);
+  StatusOr<Session> session = store.GetSession("c1", 1);
   ASSERT_TRUE(session.ok());
   EXPECT_GE(session->point_count, 2 * last_ack);
-  Result<ActiveCalibration> active = store.GetActiveCalibration("c1", {});
+  StatusOr<ActiveCalibration> active = store.GetActiveCalibration("c1", {});
   ASSERT_TRUE(active.ok());
   EXPECT_GE(active->activation.seq, (last_ack - 1) / 3 + 1);
 }

@@ -50,8 +50,8 @@ TEST(Migrations, FromEmptyCreatesLatestSchemaInWalMode) {
   TempDir dir;
   const std::string path = dir.File("h.db");
   {
-    Result<std::unique_ptr<Store>> store = Store::OpenSqlite(path);
-    ASSERT_TRUE(store.ok()) << store.error().ToString();
+    StatusOr<std::unique_ptr<Store>> store = Store::OpenSqlite(path);
+    ASSERT_TRUE(store.ok()) << store.status().ToString();
     EXPECT_NE((*store)->Describe().find("schema " + std::to_string(kLatestSchemaVersion)), std::string::npos);
   }
   RawDb raw(path);
@@ -82,8 +82,8 @@ TEST(Migrations, FromEachEarlierVersionKeepsData) {
         ASSERT_EQ(raw.Exec(kOldData), SQLITE_OK) << raw.Message();
       }
     }
-    Result<std::unique_ptr<Store>> opened = Store::OpenSqlite(path);
-    ASSERT_TRUE(opened.ok()) << opened.error().ToString();
+    StatusOr<std::unique_ptr<Store>> opened = Store::OpenSqlite(path);
+    ASSERT_TRUE(opened.ok()) << opened.status().ToString();
     Store& store = **opened;
     {
       RawDb raw(path);
@@ -91,23 +91,23 @@ TEST(Migrations, FromEachEarlierVersionKeepsData) {
     }
     if (from == 0) {
       // An empty, unversioned file became a handclasp database.
-      Result<Page<Cell>> cells = store.ListCells(0, "");
+      StatusOr<Page<Cell>> cells = store.ListCells(0, "");
       ASSERT_TRUE(cells.ok());
       EXPECT_TRUE(cells->items.empty());
       continue;
     }
-    Result<Cell> cell = store.GetCell("old");
-    ASSERT_TRUE(cell.ok()) << cell.error().ToString();
+    StatusOr<Cell> cell = store.GetCell("old");
+    ASSERT_TRUE(cell.ok()) << cell.status().ToString();
     EXPECT_EQ(cell->robot2.mount, "ceiling");
     EXPECT_EQ(cell->robot2.tool_offset_mm[2], 2.0);
     EXPECT_EQ(cell->create_time_us, 100);
 
-    Result<Session> session = store.GetSession("old", 1);
-    ASSERT_TRUE(session.ok()) << session.error().ToString();
+    StatusOr<Session> session = store.GetSession("old", 1);
+    ASSERT_TRUE(session.ok()) << session.status().ToString();
     EXPECT_EQ(session->description, "");  // column added by migration 3
     EXPECT_EQ(session->point_count, 2);
 
-    Result<std::vector<Point>> points = store.GetAllPoints("old", 1);
+    StatusOr<std::vector<Point>> points = store.GetAllPoints("old", 1);
     ASSERT_TRUE(points.ok());
     ASSERT_EQ(points->size(), 2u);
     EXPECT_EQ((*points)[1].raw_pose1_json, R"({"convention":"abb"})");
@@ -120,14 +120,14 @@ TEST(Migrations, FromEachEarlierVersionKeepsData) {
     again[1].p1_mm = {7, 8, 9};
     again[1].p2_mm = {10, 11, 12};
     again[1].raw_pose1_json = R"({"convention":"abb"})";
-    Result<AddPointsResult> replay =
+    StatusOr<AddPointsResult> replay =
         store.AddPoints("old", 1, "req-1", again, "carol", "x");
-    ASSERT_TRUE(replay.ok()) << replay.error().ToString();
+    ASSERT_TRUE(replay.ok()) << replay.status().ToString();
     EXPECT_TRUE(replay->replayed);
     EXPECT_EQ(replay->point_ids, (std::vector<int64_t>{1, 2}));
 
-    Result<ActiveCalibration> active = store.GetActiveCalibration("old", {});
-    ASSERT_TRUE(active.ok()) << active.error().ToString();
+    StatusOr<ActiveCalibration> active = store.GetActiveCalibration("old", {});
+    ASSERT_TRUE(active.ok()) << active.status().ToString();
     EXPECT_EQ(active->calibration.version, 1);
     EXPECT_EQ(active->calibration.state, CalibrationState::kActive);
     EXPECT_EQ(active->calibration.label, "");  // added by migration 3
@@ -138,8 +138,8 @@ TEST(Migrations, FromEachEarlierVersionKeepsData) {
 
     // Migration 4 recorded the old changes in the audit log, in time order,
     // with the actors and times the old tables kept.
-    Result<Page<AuditEvent>> audit = store.ListAuditEvents("old", 0, "");
-    ASSERT_TRUE(audit.ok()) << audit.error().ToString();
+    StatusOr<Page<AuditEvent>> audit = store.ListAuditEvents("old", 0, "");
+    ASSERT_TRUE(audit.ok()) << audit.status().ToString();
     std::vector<std::string> actions;
     std::vector<int64_t> times_us;
     for (const AuditEvent& e : audit->items) {
@@ -163,8 +163,8 @@ TEST(Migrations, FromEachEarlierVersionKeepsData) {
     // And the migrated file takes new versions.
     Calibration next = testing::MakeCalibration("old", 1, {2});
     next.label = "after migration";
-    Result<Calibration> stored = store.InsertCalibration(next);
-    ASSERT_TRUE(stored.ok()) << stored.error().ToString();
+    StatusOr<Calibration> stored = store.InsertCalibration(next);
+    ASSERT_TRUE(stored.ok()) << stored.status().ToString();
     EXPECT_EQ(stored->version, 2);
     EXPECT_EQ(stored->label, "after migration");
   }
@@ -187,9 +187,9 @@ TEST(Migrations, ConcurrentOpensOfANewFileMigrateOnce) {
   std::vector<int> ok(4, 0);
   for (int i = 0; i < 4; ++i) {
     threads.emplace_back([&, i] {
-      Result<std::unique_ptr<Store>> store = Store::OpenSqlite(path);
+      StatusOr<std::unique_ptr<Store>> store = Store::OpenSqlite(path);
       ok[i] = store.ok() ? 1 : 0;
-      if (!store.ok()) ADD_FAILURE() << store.error().ToString();
+      if (!store.ok()) ADD_FAILURE() << store.status().ToString();
     });
   }
   for (std::thread& t : threads) t.join();
@@ -206,14 +206,14 @@ TEST(Migrations, RefusesANewerFileAndLeavesItAlone) {
     RawDb raw(path);
     ASSERT_EQ(raw.Exec("PRAGMA user_version = 7"), SQLITE_OK);
   }
-  Result<std::unique_ptr<Store>> store = Store::OpenSqlite(path);
+  StatusOr<std::unique_ptr<Store>> store = Store::OpenSqlite(path);
   ASSERT_FALSE(store.ok());
-  EXPECT_EQ(store.code(), ErrorCode::kFailedPrecondition);
-  EXPECT_NE(store.error().message.find(
+  EXPECT_EQ(store.status().code(), StatusCode::kFailedPrecondition);
+  EXPECT_NE(store.status().message().find(
                 "database schema version 7 is newer than this handclaspd "
                 "(supports up to " + std::to_string(kLatestSchemaVersion) + "); upgrade handclaspd"),
             std::string::npos)
-      << store.error().message;
+      << store.status().message();
   RawDb raw(path);
   EXPECT_EQ(raw.Int("PRAGMA user_version"), 7);
 }
@@ -225,12 +225,12 @@ TEST(Migrations, RefusesAnotherApplicationsDatabase) {
     RawDb raw(path);
     ASSERT_EQ(raw.Exec("CREATE TABLE t (x)"), SQLITE_OK);
   }
-  Result<std::unique_ptr<Store>> store = Store::OpenSqlite(path);
+  StatusOr<std::unique_ptr<Store>> store = Store::OpenSqlite(path);
   ASSERT_FALSE(store.ok());
-  EXPECT_EQ(store.code(), ErrorCode::kFailedPrecondition);
-  EXPECT_NE(store.error().message.find("not a handclasp database"),
+  EXPECT_EQ(store.status().code(), StatusCode::kFailedPrecondition);
+  EXPECT_NE(store.status().message().find("not a handclasp database"),
             std::string::npos)
-      << store.error().message;
+      << store.status().message();
 
   const std::string tagged = dir.File("tagged.db");
   {
@@ -240,7 +240,7 @@ TEST(Migrations, RefusesAnotherApplicationsDatabase) {
   }
   store = Store::OpenSqlite(tagged);
   ASSERT_FALSE(store.ok());
-  EXPECT_EQ(store.code(), ErrorCode::kFailedPrecondition);
+  EXPECT_EQ(store.status().code(), StatusCode::kFailedPrecondition);
 }
 
 TEST(Migrations, GarbageFileIsDataLoss) {
@@ -250,20 +250,20 @@ TEST(Migrations, GarbageFileIsDataLoss) {
     std::ofstream out(path, std::ios::binary);
     for (int i = 0; i < 4096; ++i) out.put(static_cast<char>(i * 7 + 3));
   }
-  Result<std::unique_ptr<Store>> store = Store::OpenSqlite(path);
+  StatusOr<std::unique_ptr<Store>> store = Store::OpenSqlite(path);
   ASSERT_FALSE(store.ok());
-  EXPECT_EQ(store.code(), ErrorCode::kDataLoss) << store.error().ToString();
+  EXPECT_EQ(store.status().code(), StatusCode::kDataLoss) << store.status().ToString();
 }
 
 TEST(Migrations, MissingFileWithoutCreateIsRefused) {
   TempDir dir;
   SqliteOptions options;
   options.create_if_missing = false;
-  Result<std::unique_ptr<Store>> store =
+  StatusOr<std::unique_ptr<Store>> store =
       Store::OpenSqlite(dir.File("missing.db"), options);
   ASSERT_FALSE(store.ok());
-  EXPECT_EQ(store.code(), ErrorCode::kFailedPrecondition);
-  EXPECT_EQ(Store::OpenSqlite(":memory:").code(), ErrorCode::kInvalidArgument);
+  EXPECT_EQ(store.status().code(), StatusCode::kFailedPrecondition);
+  EXPECT_EQ(Store::OpenSqlite(":memory:").status().code(), StatusCode::kInvalidArgument);
 }
 
 TEST(Connection, EveryConnectionGetsTheDurableSettings) {
@@ -275,9 +275,9 @@ TEST(Connection, EveryConnectionGetsTheDurableSettings) {
     internal::ConnectionOptions options;
     options.reader = reader;
     options.busy_timeout_ms = 1234;
-    Result<std::unique_ptr<internal::Connection>> c =
+    StatusOr<std::unique_ptr<internal::Connection>> c =
         internal::Connection::Open(path, options);
-    ASSERT_TRUE(c.ok()) << c.error().ToString();
+    ASSERT_TRUE(c.ok()) << c.status().ToString();
     EXPECT_EQ(*(*c)->QueryInt("PRAGMA synchronous"), 2);  // FULL
     EXPECT_EQ(*(*c)->QueryInt("PRAGMA foreign_keys"), 1);
     EXPECT_EQ(*(*c)->QueryInt("PRAGMA busy_timeout"), 1234);
@@ -288,36 +288,36 @@ TEST(Connection, EveryConnectionGetsTheDurableSettings) {
 TEST(Connection, SqliteCodesMapToClearErrors) {
   struct Case {
     int rc;
-    ErrorCode code;
+    StatusCode code;
     const char* text;
   };
   const Case cases[] = {
-      {SQLITE_BUSY, ErrorCode::kUnavailable, "retry"},
-      {SQLITE_BUSY_SNAPSHOT, ErrorCode::kUnavailable, "retry"},
-      {SQLITE_LOCKED, ErrorCode::kUnavailable, "retry"},
-      {SQLITE_CONSTRAINT_PRIMARYKEY, ErrorCode::kAlreadyExists, "constraint"},
-      {SQLITE_CONSTRAINT_UNIQUE, ErrorCode::kAlreadyExists, "constraint"},
-      {SQLITE_CONSTRAINT_FOREIGNKEY, ErrorCode::kFailedPrecondition,
+      {SQLITE_BUSY, StatusCode::kUnavailable, "retry"},
+      {SQLITE_BUSY_SNAPSHOT, StatusCode::kUnavailable, "retry"},
+      {SQLITE_LOCKED, StatusCode::kUnavailable, "retry"},
+      {SQLITE_CONSTRAINT_PRIMARYKEY, StatusCode::kAlreadyExists, "constraint"},
+      {SQLITE_CONSTRAINT_UNIQUE, StatusCode::kAlreadyExists, "constraint"},
+      {SQLITE_CONSTRAINT_FOREIGNKEY, StatusCode::kFailedPrecondition,
        "constraint"},
-      {SQLITE_CONSTRAINT_TRIGGER, ErrorCode::kFailedPrecondition, "constraint"},
-      {SQLITE_CONSTRAINT_CHECK, ErrorCode::kInvalidArgument, "constraint"},
-      {SQLITE_CONSTRAINT_NOTNULL, ErrorCode::kInvalidArgument, "constraint"},
-      {SQLITE_FULL, ErrorCode::kResourceExhausted, "disk full"},
-      {SQLITE_NOMEM, ErrorCode::kResourceExhausted, "memory"},
-      {SQLITE_CORRUPT, ErrorCode::kDataLoss, "damaged"},
-      {SQLITE_NOTADB, ErrorCode::kDataLoss, "damaged"},
-      {SQLITE_IOERR_FSYNC, ErrorCode::kUnavailable, "I/O"},
-      {SQLITE_READONLY, ErrorCode::kUnavailable, "readonly"},
-      {SQLITE_CANTOPEN, ErrorCode::kFailedPrecondition, "open"},
-      {SQLITE_MISUSE, ErrorCode::kInternal, "misuse"},
-      {SQLITE_ERROR, ErrorCode::kInternal, "error"},
+      {SQLITE_CONSTRAINT_TRIGGER, StatusCode::kFailedPrecondition, "constraint"},
+      {SQLITE_CONSTRAINT_CHECK, StatusCode::kInvalidArgument, "constraint"},
+      {SQLITE_CONSTRAINT_NOTNULL, StatusCode::kInvalidArgument, "constraint"},
+      {SQLITE_FULL, StatusCode::kResourceExhausted, "disk full"},
+      {SQLITE_NOMEM, StatusCode::kResourceExhausted, "memory"},
+      {SQLITE_CORRUPT, StatusCode::kDataLoss, "damaged"},
+      {SQLITE_NOTADB, StatusCode::kDataLoss, "damaged"},
+      {SQLITE_IOERR_FSYNC, StatusCode::kUnavailable, "I/O"},
+      {SQLITE_READONLY, StatusCode::kUnavailable, "readonly"},
+      {SQLITE_CANTOPEN, StatusCode::kFailedPrecondition, "open"},
+      {SQLITE_MISUSE, StatusCode::kInternal, "misuse"},
+      {SQLITE_ERROR, StatusCode::kInternal, "error"},
   };
   for (const Case& c : cases) {
-    Error e = internal::SqliteError(nullptr, c.rc, "write cells/c1");
-    EXPECT_EQ(e.code, c.code) << c.rc << " " << e.ToString();
-    EXPECT_EQ(e.sqlite_code, c.rc);
-    EXPECT_EQ(e.message.rfind("write cells/c1: ", 0), 0u) << e.message;
-    EXPECT_NE(e.message.find(c.text), std::string::npos) << e.message;
+    Status e = internal::SqliteError(nullptr, c.rc, "write cells/c1");
+    EXPECT_EQ(e.code(), c.code) << c.rc << " " << e.ToString();
+    EXPECT_EQ(e.engine_code(), c.rc);
+    EXPECT_EQ(e.message().rfind("write cells/c1: ", 0), 0u) << e.message();
+    EXPECT_NE(e.message().find(c.text), std::string::npos) << e.message();
   }
 }
 

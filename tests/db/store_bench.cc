@@ -29,7 +29,7 @@ using handclasp::db::Calibration;
 using handclasp::db::CalibrationFilter;
 using handclasp::db::CalibrationState;
 using handclasp::db::Cell;
-using handclasp::db::Result;
+using handclasp::StatusOr;
 using handclasp::db::Robot;
 using handclasp::db::Store;
 
@@ -100,8 +100,8 @@ void Populate(const std::string& path, int64_t total) {
   const int small_cells = static_cast<int>(
       std::max<int64_t>(0, total - kBigVersions) / kPerSmallCell);
   {
-    Result<std::unique_ptr<Store>> store = Store::OpenSqlite(path);
-    if (!store.ok()) Die(store.error().ToString());
+    StatusOr<std::unique_ptr<Store>> store = Store::OpenSqlite(path);
+    if (!store.ok()) Die(store.status().ToString());
     for (int i = 0; i < small_cells; ++i) {
       char id[16];
       std::snprintf(id, sizeof id, "c%04d", i);
@@ -215,8 +215,8 @@ int main(int argc, char** argv) {
   std::printf("sqlite %s, %s\n", sqlite3_libversion(), path.c_str());
   Populate(path, total);
 
-  Result<std::unique_ptr<Store>> opened = Store::OpenSqlite(path);
-  if (!opened.ok()) Die(opened.error().ToString());
+  StatusOr<std::unique_ptr<Store>> opened = Store::OpenSqlite(path);
+  if (!opened.ok()) Die(opened.status().ToString());
   Store& store = **opened;
   std::mt19937_64 rng(7);
   std::uniform_int_distribution<int64_t> version(1, kBigVersions);
@@ -246,7 +246,7 @@ int main(int argc, char** argv) {
   });
   Time("ListCalibrations 10 pages of 100 (tokens)", 500, [&](int) {
     std::string token;
-    Result<handclasp::db::Page<Calibration>> r =
+    StatusOr<handclasp::db::Page<Calibration>> r =
         store.ListCalibrations("big", basic, 100, "");
     // Walk to the 10th page of 100; time is per page.
     for (int p = 0; p < 9 && r.ok(); ++p) {
@@ -261,7 +261,7 @@ int main(int argc, char** argv) {
   });
   Time("GetActiveCalibration at random T", 5000, [&](int) {
     auto r = store.GetActiveCalibration("big", when(rng));
-    return r.ok() || r.code() == handclasp::db::ErrorCode::kNotFound;
+    return r.ok() || r.status().code() == handclasp::StatusCode::kNotFound;
   });
   Time("GetActiveCalibration now", 5000, [&](int) {
     return store.GetActiveCalibration("big", std::nullopt).ok();

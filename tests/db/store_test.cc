@@ -38,8 +38,8 @@ class StoreTest : public ::testing::Test {
     store_.reset();
     SqliteOptions options;
     options.clock_us = clock_.Fn();
-    Result<std::unique_ptr<Store>> opened = Store::OpenSqlite(path_, options);
-    ASSERT_TRUE(opened.ok()) << opened.error().ToString();
+    StatusOr<std::unique_ptr<Store>> opened = Store::OpenSqlite(path_, options);
+    ASSERT_TRUE(opened.ok()) << opened.status().ToString();
     store_ = std::move(*opened);
   }
   // A cell with one open session holding `n` points.
@@ -48,21 +48,21 @@ class StoreTest : public ::testing::Test {
     Session s;
     s.cell_id = cell;
     s.opened_by = "alice";
-    Result<Session> session = store_->CreateSession(s);
-    ASSERT_TRUE(session.ok()) << session.error().ToString();
+    StatusOr<Session> session = store_->CreateSession(s);
+    ASSERT_TRUE(session.ok()) << session.status().ToString();
     ASSERT_EQ(session->id, 1);
     ASSERT_TRUE(
         store_->AddPoints(cell, 1, "r0", MakePoints(n), "alice", "peer").ok());
   }
   int64_t Insert(const std::string& cell) {
-    Result<Calibration> c =
+    StatusOr<Calibration> c =
         store_->InsertCalibration(MakeCalibration(cell, 1, {1, 2, 3}));
-    EXPECT_TRUE(c.ok()) << c.error().ToString();
+    EXPECT_TRUE(c.ok()) << c.status().ToString();
     return c.ok() ? c->version : -1;
   }
   CalibrationState StateOf(const std::string& cell, int64_t version) {
-    Result<Calibration> c = store_->GetCalibration(cell, version);
-    EXPECT_TRUE(c.ok()) << c.error().ToString();
+    StatusOr<Calibration> c = store_->GetCalibration(cell, version);
+    EXPECT_TRUE(c.ok()) << c.status().ToString();
     return c.ok() ? c->state : CalibrationState::kCandidate;
   }
 
@@ -76,32 +76,32 @@ class StoreTest : public ::testing::Test {
 
 TEST_F(StoreTest, CellsCreateGetAndRefuseDuplicatesAndBadIds) {
   clock_.Set(42);
-  Result<Cell> made = store_->CreateCell(MakeCell("weld-1"));
-  ASSERT_TRUE(made.ok()) << made.error().ToString();
+  StatusOr<Cell> made = store_->CreateCell(MakeCell("weld-1"));
+  ASSERT_TRUE(made.ok()) << made.status().ToString();
   EXPECT_EQ(made->create_time_us, 42);
-  Result<Cell> got = store_->GetCell("weld-1");
+  StatusOr<Cell> got = store_->GetCell("weld-1");
   ASSERT_TRUE(got.ok());
   EXPECT_EQ(got->robot1.model, "ABB IRB 6700");
   EXPECT_EQ(got->robot2.mount, "wall");
   EXPECT_EQ(got->robot2.tool_offset_mm[2], 200.0);
   EXPECT_EQ(got->created_by, "alice");
 
-  EXPECT_EQ(store_->CreateCell(MakeCell("weld-1")).code(),
-            ErrorCode::kAlreadyExists);
+  EXPECT_EQ(store_->CreateCell(MakeCell("weld-1")).status().code(),
+            StatusCode::kAlreadyExists);
   for (const char* bad : {"", "Weld", "1abc", "a_b", "abc-", "cells/x"}) {
-    EXPECT_EQ(store_->CreateCell(MakeCell(bad)).code(),
-              ErrorCode::kInvalidArgument)
+    EXPECT_EQ(store_->CreateCell(MakeCell(bad)).status().code(),
+              StatusCode::kInvalidArgument)
         << bad;
   }
   Cell no_mount = MakeCell("m");
   no_mount.robot2.mount = "";
-  EXPECT_EQ(store_->CreateCell(no_mount).code(), ErrorCode::kInvalidArgument);
+  EXPECT_EQ(store_->CreateCell(no_mount).status().code(), StatusCode::kInvalidArgument);
   Cell nan = MakeCell("n");
   nan.robot1.tool_offset_mm[1] = std::nan("");
-  EXPECT_EQ(store_->CreateCell(nan).code(), ErrorCode::kInvalidArgument);
-  Result<Cell> missing = store_->GetCell("nope");
-  EXPECT_EQ(missing.code(), ErrorCode::kNotFound);
-  EXPECT_EQ(missing.error().message, "cells/nope does not exist");
+  EXPECT_EQ(store_->CreateCell(nan).status().code(), StatusCode::kInvalidArgument);
+  StatusOr<Cell> missing = store_->GetCell("nope");
+  EXPECT_EQ(missing.status().code(), StatusCode::kNotFound);
+  EXPECT_EQ(missing.status().message(), "cells/nope does not exist");
 }
 
 TEST_F(StoreTest, ListCellsPagesInIdOrder) {
@@ -112,18 +112,18 @@ TEST_F(StoreTest, ListCellsPagesInIdOrder) {
   std::string token;
   int pages = 0;
   do {
-    Result<Page<Cell>> page = store_->ListCells(2, token);
-    ASSERT_TRUE(page.ok()) << page.error().ToString();
+    StatusOr<Page<Cell>> page = store_->ListCells(2, token);
+    ASSERT_TRUE(page.ok()) << page.status().ToString();
     for (const Cell& c : page->items) seen.push_back(c.id);
     token = page->next_page_token;
     ++pages;
   } while (!token.empty());
   EXPECT_EQ(pages, 3);
   EXPECT_EQ(seen, (std::vector<std::string>{"a", "b", "c", "d", "e"}));
-  EXPECT_EQ(store_->ListCells(-1, "").code(), ErrorCode::kInvalidArgument);
-  EXPECT_EQ(store_->ListCells(2, "zz").code(), ErrorCode::kInvalidArgument);
+  EXPECT_EQ(store_->ListCells(-1, "").status().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(store_->ListCells(2, "zz").status().code(), StatusCode::kInvalidArgument);
   // Exactly a full page: no token, since nothing follows.
-  Result<Page<Cell>> all = store_->ListCells(5, "");
+  StatusOr<Page<Cell>> all = store_->ListCells(5, "");
   ASSERT_TRUE(all.ok());
   EXPECT_EQ(all->items.size(), 5u);
   EXPECT_TRUE(all->next_page_token.empty());
@@ -140,8 +140,8 @@ TEST_F(StoreTest, SessionsCopyTheCellSetupAndCloseOnce) {
   s.mount2 = "tilted:30";
   s.tool_offset2_mm = {1, 2, 3};
   clock_.Set(5000);
-  Result<Session> made = store_->CreateSession(s);
-  ASSERT_TRUE(made.ok()) << made.error().ToString();
+  StatusOr<Session> made = store_->CreateSession(s);
+  ASSERT_TRUE(made.ok()) << made.status().ToString();
   EXPECT_EQ(made->id, 1);
   EXPECT_EQ(made->state, SessionState::kOpen);
   EXPECT_EQ(made->mount1, "floor");  // copied from the cell
@@ -154,18 +154,18 @@ TEST_F(StoreTest, SessionsCopyTheCellSetupAndCloseOnce) {
   EXPECT_EQ(store_->CreateSession(s)->id, 2);
 
   clock_.Set(6000);
-  Result<Session> closed = store_->CloseSession("c1", 1, "bob");
-  ASSERT_TRUE(closed.ok()) << closed.error().ToString();
+  StatusOr<Session> closed = store_->CloseSession("c1", 1, "bob");
+  ASSERT_TRUE(closed.ok()) << closed.status().ToString();
   EXPECT_EQ(closed->state, SessionState::kClosed);
   EXPECT_EQ(closed->close_time_us, 6000);
   EXPECT_EQ(closed->closed_by, "bob");
-  EXPECT_EQ(store_->CloseSession("c1", 1, "bob").code(),
-            ErrorCode::kFailedPrecondition);
-  EXPECT_EQ(store_->CloseSession("c1", 9, "bob").code(), ErrorCode::kNotFound);
-  EXPECT_EQ(store_->AddPoints("c1", 1, "r", MakePoints(1), "a", "p").code(),
-            ErrorCode::kFailedPrecondition);
+  EXPECT_EQ(store_->CloseSession("c1", 1, "bob").status().code(),
+            StatusCode::kFailedPrecondition);
+  EXPECT_EQ(store_->CloseSession("c1", 9, "bob").status().code(), StatusCode::kNotFound);
+  EXPECT_EQ(store_->AddPoints("c1", 1, "r", MakePoints(1), "a", "p").status().code(),
+            StatusCode::kFailedPrecondition);
 
-  Result<Page<Session>> list = store_->ListSessions("c1", 1, "");
+  StatusOr<Page<Session>> list = store_->ListSessions("c1", 1, "");
   ASSERT_TRUE(list.ok());
   ASSERT_EQ(list->items.size(), 1u);
   EXPECT_EQ(list->items[0].id, 2);  // newest first
@@ -174,16 +174,16 @@ TEST_F(StoreTest, SessionsCopyTheCellSetupAndCloseOnce) {
   ASSERT_EQ(list->items.size(), 1u);
   EXPECT_EQ(list->items[0].id, 1);
   EXPECT_TRUE(list->next_page_token.empty());
-  EXPECT_EQ(store_->ListSessions("zz", 1, "").code(), ErrorCode::kNotFound);
+  EXPECT_EQ(store_->ListSessions("zz", 1, "").status().code(), StatusCode::kNotFound);
 }
 
 TEST_F(StoreTest, SessionOfAMissingCellFailsCleanly) {
   Session s;
   s.cell_id = "ghost";
-  Result<Session> made = store_->CreateSession(s);
-  EXPECT_EQ(made.code(), ErrorCode::kNotFound);
-  EXPECT_EQ(made.error().message, "cells/ghost does not exist");
-  EXPECT_EQ(store_->GetSession("ghost", 1).code(), ErrorCode::kNotFound);
+  StatusOr<Session> made = store_->CreateSession(s);
+  EXPECT_EQ(made.status().code(), StatusCode::kNotFound);
+  EXPECT_EQ(made.status().message(), "cells/ghost does not exist");
+  EXPECT_EQ(store_->GetSession("ghost", 1).status().code(), StatusCode::kNotFound);
   // And the foreign key holds behind the store's back too.
   RawDb raw(path_);
   EXPECT_EQ(raw.Exec("INSERT INTO sessions (cell_id, id, state, mount1, "
@@ -199,15 +199,15 @@ TEST_F(StoreTest, AddPointsIsExactlyOncePerRequestId) {
   MakeCellWithPoints("c1", 2);  // ids 1, 2 under request "r0"
   std::vector<NewPoint> batch = MakePoints(3, 0.5);
   batch[1].raw_pose1_json = R"({"convention":"kuka","values":[1,2,3,4,5,6]})";
-  Result<AddPointsResult> first =
+  StatusOr<AddPointsResult> first =
       store_->AddPoints("c1", 1, "batch-7", batch, "cellpc", "ipv4:10.1.1.1");
-  ASSERT_TRUE(first.ok()) << first.error().ToString();
+  ASSERT_TRUE(first.ok()) << first.status().ToString();
   EXPECT_FALSE(first->replayed);
   EXPECT_EQ(first->point_ids, (std::vector<int64_t>{3, 4, 5}));
 
-  Result<AddPointsResult> retry =
+  StatusOr<AddPointsResult> retry =
       store_->AddPoints("c1", 1, "batch-7", batch, "cellpc", "ipv4:10.1.1.1");
-  ASSERT_TRUE(retry.ok()) << retry.error().ToString();
+  ASSERT_TRUE(retry.ok()) << retry.status().ToString();
   EXPECT_TRUE(retry->replayed);
   EXPECT_EQ(retry->point_ids, first->point_ids);
   EXPECT_EQ(store_->GetSession("c1", 1)->point_count, 5);
@@ -215,18 +215,18 @@ TEST_F(StoreTest, AddPointsIsExactlyOncePerRequestId) {
   // Same id, different content: a client bug, refused.
   std::vector<NewPoint> other = batch;
   other[2].p2_mm[0] += 1e-9;
-  EXPECT_EQ(store_->AddPoints("c1", 1, "batch-7", other, "cellpc", "p").code(),
-            ErrorCode::kInvalidArgument);
+  EXPECT_EQ(store_->AddPoints("c1", 1, "batch-7", other, "cellpc", "p").status().code(),
+            StatusCode::kInvalidArgument);
   EXPECT_EQ(
       store_->AddPoints("c1", 1, "batch-7", MakePoints(2, 0.5), "cellpc", "p")
-          .code(),
-      ErrorCode::kInvalidArgument);
+          .status().code(),
+      StatusCode::kInvalidArgument);
 
   // The same request_id in another session is another request.
   Session s2;
   s2.cell_id = "c1";
   ASSERT_TRUE(store_->CreateSession(s2).ok());
-  Result<AddPointsResult> elsewhere =
+  StatusOr<AddPointsResult> elsewhere =
       store_->AddPoints("c1", 2, "batch-7", batch, "cellpc", "p");
   ASSERT_TRUE(elsewhere.ok());
   EXPECT_FALSE(elsewhere->replayed);
@@ -235,7 +235,7 @@ TEST_F(StoreTest, AddPointsIsExactlyOncePerRequestId) {
   // A retry that arrives after the session was closed still lands once.
   ASSERT_TRUE(store_->CloseSession("c1", 1, "alice").ok());
   retry = store_->AddPoints("c1", 1, "batch-7", batch, "cellpc", "p");
-  ASSERT_TRUE(retry.ok()) << retry.error().ToString();
+  ASSERT_TRUE(retry.ok()) << retry.status().ToString();
   EXPECT_TRUE(retry->replayed);
 
   // Without a request_id there is no deduplication.
@@ -243,7 +243,7 @@ TEST_F(StoreTest, AddPointsIsExactlyOncePerRequestId) {
   ASSERT_TRUE(store_->AddPoints("c1", 2, "", batch, "a", "p").ok());
   EXPECT_EQ(store_->GetSession("c1", 2)->point_count, 9);
 
-  Result<std::vector<Point>> points = store_->GetAllPoints("c1", 1);
+  StatusOr<std::vector<Point>> points = store_->GetAllPoints("c1", 1);
   ASSERT_TRUE(points.ok());
   ASSERT_EQ(points->size(), 5u);
   const Point& p4 = (*points)[3];
@@ -262,14 +262,14 @@ TEST_F(StoreTest, ConcurrentRetriesLandOnce) {
   // on the same file: BEGIN IMMEDIATE serialises them all.
   SqliteOptions options;
   options.clock_us = clock_.Fn();
-  Result<std::unique_ptr<Store>> second = Store::OpenSqlite(path_, options);
+  StatusOr<std::unique_ptr<Store>> second = Store::OpenSqlite(path_, options);
   ASSERT_TRUE(second.ok());
   Store* stores[] = {store_.get(), second->get(), store_.get(), second->get()};
   for (int round = 0; round < 20; ++round) {
     const std::string request = "retry-" + std::to_string(round);
     const std::vector<NewPoint> batch = MakePoints(4, round);
-    std::vector<Result<AddPointsResult>> results(
-        4, Result<AddPointsResult>(MakeError(ErrorCode::kInternal, "unset")));
+    std::vector<StatusOr<AddPointsResult>> results(
+        4, StatusOr<AddPointsResult>(InternalError("unset")));
     std::vector<std::thread> threads;
     for (int t = 0; t < 4; ++t) {
       threads.emplace_back([&, t] {
@@ -280,7 +280,7 @@ TEST_F(StoreTest, ConcurrentRetriesLandOnce) {
     for (std::thread& t : threads) t.join();
     int fresh = 0;
     for (const auto& r : results) {
-      ASSERT_TRUE(r.ok()) << r.error().ToString();
+      ASSERT_TRUE(r.ok()) << r.status().ToString();
       EXPECT_EQ(r->point_ids, results[0]->point_ids);
       fresh += r->replayed ? 0 : 1;
     }
@@ -293,26 +293,26 @@ TEST_F(StoreTest, AddPointsValidatesBeforeWriting) {
   MakeCellWithPoints("c1", 1);
   std::vector<NewPoint> nan = MakePoints(3);
   nan[2].p2_mm[1] = std::numeric_limits<double>::infinity();
-  Result<AddPointsResult> r = store_->AddPoints("c1", 1, "x", nan, "a", "p");
-  EXPECT_EQ(r.code(), ErrorCode::kInvalidArgument);
-  EXPECT_NE(r.error().message.find("points[2].p2_mm[1]"), std::string::npos);
+  StatusOr<AddPointsResult> r = store_->AddPoints("c1", 1, "x", nan, "a", "p");
+  EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(r.status().message().find("points[2].p2_mm[1]"), std::string::npos);
   std::vector<NewPoint> bad_json = MakePoints(1);
   bad_json[0].raw_pose2_json = "{not json";
-  EXPECT_EQ(store_->AddPoints("c1", 1, "x", bad_json, "a", "p").code(),
-            ErrorCode::kInvalidArgument);
-  EXPECT_EQ(store_->AddPoints("c1", 1, "x", {}, "a", "p").code(),
-            ErrorCode::kInvalidArgument);
+  EXPECT_EQ(store_->AddPoints("c1", 1, "x", bad_json, "a", "p").status().code(),
+            StatusCode::kInvalidArgument);
+  EXPECT_EQ(store_->AddPoints("c1", 1, "x", {}, "a", "p").status().code(),
+            StatusCode::kInvalidArgument);
   EXPECT_EQ(
       store_->AddPoints("c1", 1, std::string(129, 'r'), MakePoints(1), "a", "p")
-          .code(),
-      ErrorCode::kInvalidArgument);
-  EXPECT_EQ(store_->AddPoints("c1", 7, "x", MakePoints(1), "a", "p").code(),
-            ErrorCode::kNotFound);
-  EXPECT_EQ(store_->AddPoints("zz", 1, "x", MakePoints(1), "a", "p").code(),
-            ErrorCode::kNotFound);
+          .status().code(),
+      StatusCode::kInvalidArgument);
+  EXPECT_EQ(store_->AddPoints("c1", 7, "x", MakePoints(1), "a", "p").status().code(),
+            StatusCode::kNotFound);
+  EXPECT_EQ(store_->AddPoints("zz", 1, "x", MakePoints(1), "a", "p").status().code(),
+            StatusCode::kNotFound);
   // Nothing was written by the failures, and "x" is still unused.
   EXPECT_EQ(store_->GetSession("c1", 1)->point_count, 1);
-  Result<AddPointsResult> ok =
+  StatusOr<AddPointsResult> ok =
       store_->AddPoints("c1", 1, "x", MakePoints(1), "a", "p");
   ASSERT_TRUE(ok.ok());
   EXPECT_FALSE(ok->replayed);
@@ -321,24 +321,24 @@ TEST_F(StoreTest, AddPointsValidatesBeforeWriting) {
 TEST_F(StoreTest, ExcludePointIsOneWayAndPointsPage) {
   MakeCellWithPoints("c1", 7);
   clock_.Set(777);
-  Result<Point> excluded = store_->ExcludePoint("c1", 1, 3, "outlier", "bob");
-  ASSERT_TRUE(excluded.ok()) << excluded.error().ToString();
+  StatusOr<Point> excluded = store_->ExcludePoint("c1", 1, 3, "outlier", "bob");
+  ASSERT_TRUE(excluded.ok()) << excluded.status().ToString();
   EXPECT_TRUE(excluded->excluded);
   EXPECT_EQ(excluded->exclusion_reason, "outlier");
   EXPECT_EQ(excluded->excluded_by, "bob");
   EXPECT_EQ(excluded->exclusion_time_us, 777);
-  EXPECT_EQ(store_->ExcludePoint("c1", 1, 3, "again", "bob").code(),
-            ErrorCode::kAlreadyExists);
-  EXPECT_EQ(store_->ExcludePoint("c1", 1, 99, "x", "bob").code(),
-            ErrorCode::kNotFound);
+  EXPECT_EQ(store_->ExcludePoint("c1", 1, 3, "again", "bob").status().code(),
+            StatusCode::kAlreadyExists);
+  EXPECT_EQ(store_->ExcludePoint("c1", 1, 99, "x", "bob").status().code(),
+            StatusCode::kNotFound);
   EXPECT_EQ(store_->GetSession("c1", 1)->excluded_count, 1);
 
   std::vector<int64_t> ids;
   std::vector<bool> flags;
   std::string token;
   do {
-    Result<Page<Point>> page = store_->ListPoints("c1", 1, 3, token);
-    ASSERT_TRUE(page.ok()) << page.error().ToString();
+    StatusOr<Page<Point>> page = store_->ListPoints("c1", 1, 3, token);
+    ASSERT_TRUE(page.ok()) << page.status().ToString();
     EXPECT_LE(page->items.size(), 3u);
     for (const Point& p : page->items) {
       ids.push_back(p.id);
@@ -350,10 +350,10 @@ TEST_F(StoreTest, ExcludePointIsOneWayAndPointsPage) {
   EXPECT_EQ(flags, (std::vector<bool>{false, false, true, false, false, false,
                                       false}));
   // A token of one session's list is not valid for another's.
-  Result<Page<Point>> page = store_->ListPoints("c1", 1, 3, "");
+  StatusOr<Page<Point>> page = store_->ListPoints("c1", 1, 3, "");
   ASSERT_TRUE(page.ok());
-  EXPECT_EQ(store_->ListPoints("c1", 2, 3, page->next_page_token).code(),
-            ErrorCode::kInvalidArgument);
+  EXPECT_EQ(store_->ListPoints("c1", 2, 3, page->next_page_token).status().code(),
+            StatusCode::kInvalidArgument);
 }
 
 // --- calibrations: constraints
@@ -363,9 +363,9 @@ TEST_F(StoreTest, InsertCalibrationAllocatesVersionsPerCellAndValidates) {
   MakeCellWithPoints("c1", 5);
   MakeCellWithPoints("c2", 5);
   clock_.Set(10'000);
-  Result<Calibration> v1 =
+  StatusOr<Calibration> v1 =
       store_->InsertCalibration(MakeCalibration("c1", 1, {1, 2, 3}));
-  ASSERT_TRUE(v1.ok()) << v1.error().ToString();
+  ASSERT_TRUE(v1.ok()) << v1.status().ToString();
   EXPECT_EQ(v1->version, 1);
   EXPECT_EQ(v1->state, CalibrationState::kCandidate);
   EXPECT_EQ(v1->create_time_us, 10'000);
@@ -381,40 +381,40 @@ TEST_F(StoreTest, InsertCalibrationAllocatesVersionsPerCellAndValidates) {
   // An imported result has no session and no points.
   Calibration imported = MakeCalibration("c1", std::nullopt, {});
   imported.residuals_json = "";
-  Result<Calibration> v4 = store_->InsertCalibration(imported);
-  ASSERT_TRUE(v4.ok()) << v4.error().ToString();
+  StatusOr<Calibration> v4 = store_->InsertCalibration(imported);
+  ASSERT_TRUE(v4.ok()) << v4.status().ToString();
   EXPECT_FALSE(v4->session_id.has_value());
   EXPECT_EQ(v4->residuals_json, "");
 
   auto code_of = [&](Calibration c) {
-    return store_->InsertCalibration(c).code();
+    return store_->InsertCalibration(c).status().code();
   };
-  EXPECT_EQ(code_of(MakeCalibration("zz", 1, {1})), ErrorCode::kNotFound);
-  EXPECT_EQ(code_of(MakeCalibration("c1", 9, {1})), ErrorCode::kNotFound);
+  EXPECT_EQ(code_of(MakeCalibration("zz", 1, {1})), StatusCode::kNotFound);
+  EXPECT_EQ(code_of(MakeCalibration("c1", 9, {1})), StatusCode::kNotFound);
   EXPECT_EQ(code_of(MakeCalibration("c1", 1, {1, 6})),
-            ErrorCode::kFailedPrecondition);
+            StatusCode::kFailedPrecondition);
   EXPECT_EQ(code_of(MakeCalibration("c1", 1, {1, 1})),
-            ErrorCode::kInvalidArgument);
+            StatusCode::kInvalidArgument);
   EXPECT_EQ(code_of(MakeCalibration("c1", std::nullopt, {1})),
-            ErrorCode::kInvalidArgument);
+            StatusCode::kInvalidArgument);
   Calibration bad = MakeCalibration("c1", 1, {1});
   bad.point_set_sha256 = "ABC";
-  EXPECT_EQ(code_of(bad), ErrorCode::kInvalidArgument);
+  EXPECT_EQ(code_of(bad), StatusCode::kInvalidArgument);
   bad = MakeCalibration("c1", 1, {1});
   bad.b1_R_b2[4] = std::nan("");
-  EXPECT_EQ(code_of(bad), ErrorCode::kInvalidArgument);
+  EXPECT_EQ(code_of(bad), StatusCode::kInvalidArgument);
   bad = MakeCalibration("c1", 1, {1});
   bad.diagnostics_json = "{";
-  Result<Calibration> r = store_->InsertCalibration(bad);
-  EXPECT_EQ(r.code(), ErrorCode::kInvalidArgument);
-  EXPECT_EQ(r.error().message, "diagnostics_json is not valid JSON");
+  StatusOr<Calibration> r = store_->InsertCalibration(bad);
+  EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(r.status().message(), "diagnostics_json is not valid JSON");
   bad = MakeCalibration("c1", 1, {1});
   bad.estimator = "";
-  EXPECT_EQ(code_of(bad), ErrorCode::kInvalidArgument);
+  EXPECT_EQ(code_of(bad), StatusCode::kInvalidArgument);
   // None of the failures used up a version.
   EXPECT_EQ(Insert("c1"), 5);
-  EXPECT_EQ(store_->GetCalibration("c1", 6).code(), ErrorCode::kNotFound);
-  EXPECT_EQ(store_->GetCalibration("zz", 1).code(), ErrorCode::kNotFound);
+  EXPECT_EQ(store_->GetCalibration("c1", 6).status().code(), StatusCode::kNotFound);
+  EXPECT_EQ(store_->GetCalibration("zz", 1).status().code(), StatusCode::kNotFound);
 }
 
 TEST_F(StoreTest, VersionIsUniquePerCellEvenBehindTheStoresBack) {
@@ -520,28 +520,28 @@ TEST_F(StoreTest, StatesFollowTheActivationAndRejectionLogs) {
   for (int v = 1; v <= 4; ++v) {
     EXPECT_EQ(StateOf("c1", v), CalibrationState::kCandidate);
   }
-  EXPECT_EQ(store_->GetActiveCalibration("c1", {}).code(),
-            ErrorCode::kNotFound);
+  EXPECT_EQ(store_->GetActiveCalibration("c1", {}).status().code(),
+            StatusCode::kNotFound);
 
   clock_.Set(2'000'000);
-  Result<ActivationEvent> e1 = store_->Activate("c1", 1, "bob", "first");
-  ASSERT_TRUE(e1.ok()) << e1.error().ToString();
+  StatusOr<ActivationEvent> e1 = store_->Activate("c1", 1, "bob", "first");
+  ASSERT_TRUE(e1.ok()) << e1.status().ToString();
   EXPECT_EQ(e1->seq, 1);
   EXPECT_FALSE(e1->previous_version.has_value());
   EXPECT_EQ(e1->activated_time_us, 2'000'000);
   EXPECT_EQ(StateOf("c1", 1), CalibrationState::kActive);
 
   clock_.Set(3'000'000);
-  Result<ActivationEvent> e2 = store_->Activate("c1", 2, "bob", "better");
+  StatusOr<ActivationEvent> e2 = store_->Activate("c1", 2, "bob", "better");
   ASSERT_TRUE(e2.ok());
   EXPECT_EQ(e2->seq, 2);
   EXPECT_EQ(e2->previous_version, 1);
   EXPECT_EQ(StateOf("c1", 1), CalibrationState::kSuperseded);
   EXPECT_EQ(StateOf("c1", 2), CalibrationState::kActive);
 
-  Result<Rejection> rej = store_->Reject("c1", 3, "carol", "residuals");
-  ASSERT_TRUE(rej.ok()) << rej.error().ToString();
-  Result<Calibration> v3 = store_->GetCalibration("c1", 3);
+  StatusOr<Rejection> rej = store_->Reject("c1", 3, "carol", "residuals");
+  ASSERT_TRUE(rej.ok()) << rej.status().ToString();
+  StatusOr<Calibration> v3 = store_->GetCalibration("c1", 3);
   ASSERT_TRUE(v3.ok());
   EXPECT_EQ(v3->state, CalibrationState::kRejected);
   ASSERT_TRUE(v3->rejection.has_value());
@@ -549,20 +549,20 @@ TEST_F(StoreTest, StatesFollowTheActivationAndRejectionLogs) {
   EXPECT_EQ(v3->rejection->reason, "residuals");
   EXPECT_EQ(v3->rejection->reject_time_us, 3'000'000);
 
-  EXPECT_EQ(store_->Activate("c1", 3, "bob", "x").code(),
-            ErrorCode::kFailedPrecondition);
-  EXPECT_EQ(store_->Reject("c1", 3, "bob", "x").code(),
-            ErrorCode::kAlreadyExists);
-  EXPECT_EQ(store_->Reject("c1", 2, "bob", "x").code(),
-            ErrorCode::kFailedPrecondition);  // the active one
-  EXPECT_EQ(store_->Activate("c1", 2, "bob", "x").code(),
-            ErrorCode::kAlreadyExists);
-  EXPECT_EQ(store_->Activate("c1", 9, "bob", "x").code(), ErrorCode::kNotFound);
-  EXPECT_EQ(store_->Activate("zz", 1, "bob", "x").code(), ErrorCode::kNotFound);
+  EXPECT_EQ(store_->Activate("c1", 3, "bob", "x").status().code(),
+            StatusCode::kFailedPrecondition);
+  EXPECT_EQ(store_->Reject("c1", 3, "bob", "x").status().code(),
+            StatusCode::kAlreadyExists);
+  EXPECT_EQ(store_->Reject("c1", 2, "bob", "x").status().code(),
+            StatusCode::kFailedPrecondition);  // the active one
+  EXPECT_EQ(store_->Activate("c1", 2, "bob", "x").status().code(),
+            StatusCode::kAlreadyExists);
+  EXPECT_EQ(store_->Activate("c1", 9, "bob", "x").status().code(), StatusCode::kNotFound);
+  EXPECT_EQ(store_->Activate("zz", 1, "bob", "x").status().code(), StatusCode::kNotFound);
 
   // Rollback: activating an older version appends an event.
   clock_.Set(4'000'000);
-  Result<ActivationEvent> e3 = store_->Activate("c1", 1, "bob", "rollback");
+  StatusOr<ActivationEvent> e3 = store_->Activate("c1", 1, "bob", "rollback");
   ASSERT_TRUE(e3.ok());
   EXPECT_EQ(e3->seq, 3);
   EXPECT_EQ(e3->previous_version, 2);
@@ -572,10 +572,10 @@ TEST_F(StoreTest, StatesFollowTheActivationAndRejectionLogs) {
   // A superseded version can be rejected, and then never comes back.
   ASSERT_TRUE(store_->Reject("c1", 2, "carol", "drifted").ok());
   EXPECT_EQ(StateOf("c1", 2), CalibrationState::kRejected);
-  EXPECT_EQ(store_->Activate("c1", 2, "bob", "x").code(),
-            ErrorCode::kFailedPrecondition);
+  EXPECT_EQ(store_->Activate("c1", 2, "bob", "x").status().code(),
+            StatusCode::kFailedPrecondition);
 
-  Result<std::vector<ActivationEvent>> log =
+  StatusOr<std::vector<ActivationEvent>> log =
       store_->ListActivations("c1", 0, 0);
   ASSERT_TRUE(log.ok());
   ASSERT_EQ(log->size(), 3u);
@@ -590,7 +590,7 @@ TEST_F(StoreTest, StatesFollowTheActivationAndRejectionLogs) {
   log = store_->ListActivations("c1", 0, 2);
   ASSERT_TRUE(log.ok());
   EXPECT_EQ(log->size(), 2u);
-  EXPECT_EQ(store_->ListActivations("zz", 0, 0).code(), ErrorCode::kNotFound);
+  EXPECT_EQ(store_->ListActivations("zz", 0, 0).status().code(), StatusCode::kNotFound);
 }
 
 // --- active at T
@@ -607,9 +607,9 @@ TEST_F(StoreTest, ActiveAtTimeAtTheBoundaries) {
   ASSERT_TRUE(store_->Activate("c1", 2, "bob", "b").ok());
 
   auto active_at = [&](int64_t t) -> int64_t {
-    Result<ActiveCalibration> a = store_->GetActiveCalibration("c1", t);
+    StatusOr<ActiveCalibration> a = store_->GetActiveCalibration("c1", t);
     if (!a.ok()) {
-      EXPECT_EQ(a.code(), ErrorCode::kNotFound) << a.error().ToString();
+      EXPECT_EQ(a.status().code(), StatusCode::kNotFound) << a.status().ToString();
       return 0;
     }
     EXPECT_EQ(a->calibration.version, a->activation.version);
@@ -623,13 +623,13 @@ TEST_F(StoreTest, ActiveAtTimeAtTheBoundaries) {
   EXPECT_EQ(active_at(t2), 2);
   EXPECT_EQ(active_at(std::numeric_limits<int64_t>::max()), 2);
 
-  Result<ActiveCalibration> at = store_->GetActiveCalibration("c1", t2 - 1);
+  StatusOr<ActiveCalibration> at = store_->GetActiveCalibration("c1", t2 - 1);
   ASSERT_TRUE(at.ok());
   EXPECT_EQ(at->activation.seq, 1);
   EXPECT_EQ(at->activation.activated_time_us, t1);
   // The record's state is the current one.
   EXPECT_EQ(at->calibration.state, CalibrationState::kSuperseded);
-  Result<ActiveCalibration> now = store_->GetActiveCalibration("c1", {});
+  StatusOr<ActiveCalibration> now = store_->GetActiveCalibration("c1", {});
   ASSERT_TRUE(now.ok());
   EXPECT_EQ(now->calibration.version, 2);
   EXPECT_EQ(now->activation.seq, 2);
@@ -641,12 +641,12 @@ TEST_F(StoreTest, ActiveAtTimeAtTheBoundaries) {
 
   // A clock that steps back never reorders the log.
   clock_.Set(t1 - 5);
-  Result<ActivationEvent> back = store_->Activate("c1", 1, "bob", "d");
+  StatusOr<ActivationEvent> back = store_->Activate("c1", 1, "bob", "d");
   ASSERT_TRUE(back.ok());
   EXPECT_EQ(back->activated_time_us, t2);
   EXPECT_EQ(active_at(t2), 1);
-  EXPECT_EQ(store_->GetActiveCalibration("zz", t1).code(),
-            ErrorCode::kNotFound);
+  EXPECT_EQ(store_->GetActiveCalibration("zz", t1).status().code(),
+            StatusCode::kNotFound);
 }
 
 // --- history paging
@@ -672,9 +672,9 @@ TEST_F(StoreTest, ListCalibrationsNewestFirstWithFiltersAndTokens) {
     std::string token;
     *pages = 0;
     do {
-      Result<Page<Calibration>> page =
+      StatusOr<Page<Calibration>> page =
           store_->ListCalibrations("c1", filter, page_size, token);
-      EXPECT_TRUE(page.ok()) << page.error().ToString();
+      EXPECT_TRUE(page.ok()) << page.status().ToString();
       if (!page.ok()) break;
       for (const Calibration& c : page->items) versions.push_back(c.version);
       token = page->next_page_token;
@@ -722,7 +722,7 @@ TEST_F(StoreTest, ListCalibrationsNewestFirstWithFiltersAndTokens) {
   // Views.
   CalibrationFilter basic;
   basic.view = CalibrationView::kBasic;
-  Result<Page<Calibration>> page = store_->ListCalibrations("c1", basic, 1, "");
+  StatusOr<Page<Calibration>> page = store_->ListCalibrations("c1", basic, 1, "");
   ASSERT_TRUE(page.ok());
   ASSERT_EQ(page->items.size(), 1u);
   EXPECT_TRUE(page->items[0].residuals_json.empty());
@@ -735,15 +735,15 @@ TEST_F(StoreTest, ListCalibrationsNewestFirstWithFiltersAndTokens) {
   EXPECT_EQ(page->items[0].point_ids, (std::vector<int64_t>{1, 2, 3}));
 
   // Tokens belong to one list call.
-  EXPECT_EQ(store_->ListCalibrations("c2", {}, 1, page->next_page_token).code(),
-            ErrorCode::kInvalidArgument);
+  EXPECT_EQ(store_->ListCalibrations("c2", {}, 1, page->next_page_token).status().code(),
+            StatusCode::kInvalidArgument);
   EXPECT_EQ(
-      store_->ListCalibrations("c1", basic, 1, page->next_page_token).code(),
-      ErrorCode::kInvalidArgument);
-  EXPECT_EQ(store_->ListCalibrations("c1", {}, 1, "garbage").code(),
-            ErrorCode::kInvalidArgument);
-  EXPECT_EQ(store_->ListCalibrations("zz", {}, 1, "").code(),
-            ErrorCode::kNotFound);
+      store_->ListCalibrations("c1", basic, 1, page->next_page_token).status().code(),
+      StatusCode::kInvalidArgument);
+  EXPECT_EQ(store_->ListCalibrations("c1", {}, 1, "garbage").status().code(),
+            StatusCode::kInvalidArgument);
+  EXPECT_EQ(store_->ListCalibrations("zz", {}, 1, "").status().code(),
+            StatusCode::kNotFound);
   // Large page sizes are clamped, not refused.
   page = store_->ListCalibrations("c2", {}, 1'000'000, "");
   ASSERT_TRUE(page.ok());
@@ -755,7 +755,7 @@ TEST_F(StoreTest, CreateTimesNeverGoBackwards) {
   clock_.Set(5000);
   ASSERT_EQ(Insert("c1"), 1);
   clock_.Set(4000);  // NTP stepped the clock back
-  Result<Calibration> v2 =
+  StatusOr<Calibration> v2 =
       store_->InsertCalibration(MakeCalibration("c1", 1, {1}));
   ASSERT_TRUE(v2.ok());
   EXPECT_EQ(v2->create_time_us, 5000);
@@ -772,12 +772,12 @@ TEST_F(StoreTest, ReopenKeepsEverything) {
   ASSERT_TRUE(store_->Activate("c1", 2, "bob", "go").ok());
   ASSERT_TRUE(store_->Reject("c1", 1, "bob", "no").ok());
   ASSERT_TRUE(store_->ExcludePoint("c1", 1, 4, "slipped", "bob").ok());
-  const Result<Calibration> before = store_->GetCalibration("c1", 2);
+  const StatusOr<Calibration> before = store_->GetCalibration("c1", 2);
   ASSERT_TRUE(before.ok());
 
   Open();  // closes and reopens the file
-  Result<Calibration> after = store_->GetCalibration("c1", 2);
-  ASSERT_TRUE(after.ok()) << after.error().ToString();
+  StatusOr<Calibration> after = store_->GetCalibration("c1", 2);
+  ASSERT_TRUE(after.ok()) << after.status().ToString();
   EXPECT_EQ(after->b1_R_b2, before->b1_R_b2);
   EXPECT_EQ(after->point_ids, before->point_ids);
   EXPECT_EQ(after->create_time_us, before->create_time_us);
@@ -788,7 +788,7 @@ TEST_F(StoreTest, ReopenKeepsEverything) {
   EXPECT_EQ(store_->GetActiveCalibration("c1", 9'000'000)->calibration.version,
             2);
   // The exactly-once record survives too.
-  Result<AddPointsResult> replay =
+  StatusOr<AddPointsResult> replay =
       store_->AddPoints("c1", 1, "r0", MakePoints(4), "alice", "peer");
   ASSERT_TRUE(replay.ok());
   EXPECT_TRUE(replay->replayed);
@@ -810,7 +810,7 @@ TEST_F(StoreTest, ManyThreadsReadAndWriteConsistently) {
             ++failures;
           }
         } else {
-          Result<Page<Calibration>> page =
+          StatusOr<Page<Calibration>> page =
               store_->ListCalibrations("c1", {}, 5, "");
           if (!page.ok()) ++failures;
           if (page.ok() && !page->items.empty() &&
@@ -824,7 +824,7 @@ TEST_F(StoreTest, ManyThreadsReadAndWriteConsistently) {
   }
   for (std::thread& t : threads) t.join();
   EXPECT_EQ(failures.load(), 0);
-  Result<Page<Calibration>> page = store_->ListCalibrations("c1", {}, 1, "");
+  StatusOr<Page<Calibration>> page = store_->ListCalibrations("c1", {}, 1, "");
   ASSERT_TRUE(page.ok());
   EXPECT_EQ(page->items[0].version, 100);
 }
@@ -834,14 +834,14 @@ TEST_F(StoreTest, AWriterHeldElsewhereIsUnavailableNotAHang) {
   SqliteOptions options;
   options.busy_timeout_ms = 50;
   options.clock_us = clock_.Fn();
-  Result<std::unique_ptr<Store>> impatient = Store::OpenSqlite(path_, options);
+  StatusOr<std::unique_ptr<Store>> impatient = Store::OpenSqlite(path_, options);
   ASSERT_TRUE(impatient.ok());
   RawDb raw(path_);
   ASSERT_EQ(raw.Exec("BEGIN IMMEDIATE"), SQLITE_OK);
-  Result<Calibration> r =
+  StatusOr<Calibration> r =
       (*impatient)->InsertCalibration(MakeCalibration("c1", 1, {1}));
-  EXPECT_EQ(r.code(), ErrorCode::kUnavailable) << r.error().ToString();
-  EXPECT_EQ(r.error().sqlite_code & 0xff, SQLITE_BUSY);
+  EXPECT_EQ(r.status().code(), StatusCode::kUnavailable) << r.status().ToString();
+  EXPECT_EQ(r.status().engine_code() & 0xff, SQLITE_BUSY);
   // Readers are not blocked by a writer (WAL).
   EXPECT_TRUE((*impatient)->GetCell("c1").ok());
   ASSERT_EQ(raw.Exec("ROLLBACK"), SQLITE_OK);

@@ -27,7 +27,7 @@
 #include "core/rotation.h"
 #include "db/store.h"
 #include "handclasp/v1/handclasp.pb.h"
-#include "server/names.h"
+#include "core/resource_names.h"
 #include "server/service.h"
 #include "tests/fuzz/fuzz_util.h"
 #include "tests/fuzz/solve_request_input.h"
@@ -108,7 +108,7 @@ class Fixture {
     store_.reset();
     RemoveFiles();
     auto opened = handclasp::db::Store::OpenSqlite(path_);
-    FUZZ_CHECK(opened.ok(), "OpenSqlite(%s): %s", path_.c_str(), opened.error().message.c_str());
+    FUZZ_CHECK(opened.ok(), "OpenSqlite(%s): %s", path_.c_str(), opened.status().message().c_str());
     store_ = std::move(opened).value();
     service_ = std::make_unique<handclasp::server::HandclaspServiceImpl>(store_.get());
     v1::CreateCellRequest request;

@@ -12,7 +12,7 @@
 #include <string>
 #include <string_view>
 
-namespace handclasp::server {
+namespace handclasp {
 
 bool IsValidCellId(std::string_view id);
 
@@ -34,4 +34,4 @@ std::string SessionName(std::string_view cell, int64_t session);
 std::string PointName(std::string_view cell, int64_t session, int64_t point);
 std::string CalibrationName(std::string_view cell, int64_t version);
 
-}  // namespace handclasp::server
+}  // namespace handclasp

@@ -1,9 +1,9 @@
-#include "server/names.h"
+#include "core/resource_names.h"
 
 #include <charconv>
 #include <vector>
 
-namespace handclasp::server {
+namespace handclasp {
 namespace {
 
 std::vector<std::string_view> SplitSlash(std::string_view s) {
@@ -121,4 +121,4 @@ std::string CalibrationName(std::string_view cell, int64_t version) {
   return CellName(cell) + "/calibrations/" + std::to_string(version);
 }
 
-}  // namespace handclasp::server
+}  // namespace handclasp

@@ -1,8 +1,8 @@
-#include "server/names.h"
+#include "core/resource_names.h"
 
 #include <gtest/gtest.h>
 
-namespace handclasp::server {
+namespace handclasp {
 namespace {
 
 TEST(NamesTest, CellIds) {
@@ -53,4 +53,4 @@ TEST(NamesTest, RejectsMalformedNames) {
 }
 
 }  // namespace
-}  // namespace handclasp::server
+}  // namespace handclasp
