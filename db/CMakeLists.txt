@@ -5,7 +5,12 @@ add_library(handclasp_db
   sqlite_connection.cc
   migrations.cc
   audit.cc
+  store_contract.cc
+  sqlite_rows.cc
   sqlite_store.cc
+  sqlite_cells.cc
+  sqlite_points.cc
+  sqlite_calibrations.cc
 )
 target_include_directories(handclasp_db PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(handclasp_db PUBLIC handclasp_common SQLite::SQLite3 Threads::Threads)

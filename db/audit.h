@@ -7,8 +7,8 @@
 #include <string>
 #include <string_view>
 
-#include "db/sqlite_connection.h"
 #include "core/status.h"
+#include "db/sqlite_connection.h"
 
 namespace handclasp::db::internal {
 

@@ -357,10 +357,8 @@ SELECT cell_id, t, actor, peer, action, resource, details FROM (
 ) ORDER BY t, k;
 )sql";
 
-constexpr const char* kMigrations[] = {kMigration1, kMigration2, kMigration3,
-                                       kMigration4};
-static_assert(sizeof(kMigrations) / sizeof(kMigrations[0]) ==
-              kLatestSchemaVersion);
+constexpr const char* kMigrations[] = {kMigration1, kMigration2, kMigration3, kMigration4};
+static_assert(sizeof(kMigrations) / sizeof(kMigrations[0]) == kLatestSchemaVersion);
 
 StatusOr<int64_t> QueryInt(sqlite3* db, const char* sql) {
   sqlite3_stmt* stmt = nullptr;
@@ -371,9 +369,8 @@ StatusOr<int64_t> QueryInt(sqlite3* db, const char* sql) {
   }
   rc = sqlite3_step(stmt);
   if (rc != SQLITE_ROW) {
-    Status error = rc == SQLITE_DONE
-                      ? InternalError(std::string(sql) + " returned no row")
-                      : SqliteError(db, rc, sql);
+    Status error = rc == SQLITE_DONE ? InternalError(std::string(sql) + " returned no row")
+                                     : SqliteError(db, rc, sql);
     (void)sqlite3_finalize(stmt);
     return error;
   }
@@ -407,18 +404,17 @@ class RollbackGuard {
 Status CheckCompatible(sqlite3* db, int64_t version, int64_t app_id) {
   if (version > kLatestSchemaVersion) {
     return FailedPreconditionError("database schema version " + std::to_string(version) +
-                         " is newer than this handclaspd (supports up to " +
-                         std::to_string(kLatestSchemaVersion) +
-                         "); upgrade handclaspd");
+                                   " is newer than this handclaspd (supports up to " +
+                                   std::to_string(kLatestSchemaVersion) + "); upgrade handclaspd");
   }
   if (version < 0) {
     return FailedPreconditionError("database schema version " + std::to_string(version) +
-                         " is invalid; this is not a handclasp database");
+                                   " is invalid; this is not a handclasp database");
   }
   if (app_id != kApplicationId && (app_id != 0 || version != 0)) {
     return FailedPreconditionError("the file is not a handclasp database (application_id " +
-                         std::to_string(app_id) + ", schema version " +
-                         std::to_string(version) + ")");
+                                   std::to_string(app_id) + ", schema version " +
+                                   std::to_string(version) + ")");
   }
   return OkStatus();
 }
@@ -441,26 +437,23 @@ Status ApplyOne(sqlite3* db, int to) {
 
   if (*version < to) {
     if (*version != to - 1) {
-      return InternalError(step + ": file is at version " +
-                                                 std::to_string(*version));
+      return InternalError(step + ": file is at version " + std::to_string(*version));
     }
     if (to == 1) {
-      StatusOr<int64_t> objects =
-          QueryInt(db, "SELECT count(*) FROM sqlite_schema");
+      StatusOr<int64_t> objects = QueryInt(db, "SELECT count(*) FROM sqlite_schema");
       if (!objects.ok()) return objects.status();
       if (*objects != 0) {
-        return FailedPreconditionError("the file is not a handclasp database (it has "
-                         "tables but no handclasp schema version)");
+        return FailedPreconditionError(
+            "the file is not a handclasp database (it has "
+            "tables but no handclasp schema version)");
       }
-      Status id =
-          Exec(db, "PRAGMA application_id=" + std::to_string(kApplicationId),
-               step + ": set application_id");
+      Status id = Exec(db, "PRAGMA application_id=" + std::to_string(kApplicationId),
+                       step + ": set application_id");
       if (!id.ok()) return id;
     }
     Status apply = Exec(db, kMigrations[to - 1], step);
     if (!apply.ok()) return apply;
-    Status set = Exec(db, "PRAGMA user_version=" + std::to_string(to),
-                      step + ": set user_version");
+    Status set = Exec(db, "PRAGMA user_version=" + std::to_string(to), step + ": set user_version");
     if (!set.ok()) return set;
   }
   Status commit = Exec(db, "COMMIT", step + ": commit");

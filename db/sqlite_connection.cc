@@ -164,28 +164,25 @@ namespace {
 Status BindResult(sqlite3* db, int rc, const char* sql, int index) {
   if (rc == SQLITE_OK) return OkStatus();
   return SqliteError(db, rc,
-                     "bind parameter " + std::to_string(index) + " of [" +
-                         std::string(sql) + "]");
+                     "bind parameter " + std::to_string(index) + " of [" + std::string(sql) + "]");
 }
 }  // namespace
 
 Status Statement::BindOne(int index, int64_t value) {
-  return BindResult(connection_->raw(), sqlite3_bind_int64(stmt_, index, value),
-                    sql_, index);
+  return BindResult(connection_->raw(), sqlite3_bind_int64(stmt_, index, value), sql_, index);
 }
 
 Status Statement::BindOne(int index, double value) {
-  return BindResult(connection_->raw(),
-                    sqlite3_bind_double(stmt_, index, value), sql_, index);
+  return BindResult(connection_->raw(), sqlite3_bind_double(stmt_, index, value), sql_, index);
 }
 
 Status Statement::BindOne(int index, std::string_view value) {
   // An empty view may have a null data(); bind a real empty string.
   const char* data = value.empty() ? "" : value.data();
-  return BindResult(connection_->raw(),
-                    sqlite3_bind_text64(stmt_, index, data, value.size(),
-                                        SQLITE_TRANSIENT, SQLITE_UTF8),
-                    sql_, index);
+  return BindResult(
+      connection_->raw(),
+      sqlite3_bind_text64(stmt_, index, data, value.size(), SQLITE_TRANSIENT, SQLITE_UTF8), sql_,
+      index);
 }
 
 Status Statement::BindOne(int index, TextOrNull value) {
@@ -194,8 +191,7 @@ Status Statement::BindOne(int index, TextOrNull value) {
 }
 
 Status Statement::BindOne(int index, std::nullopt_t) {
-  return BindResult(connection_->raw(), sqlite3_bind_null(stmt_, index), sql_,
-                    index);
+  return BindResult(connection_->raw(), sqlite3_bind_null(stmt_, index), sql_, index);
 }
 
 Status Statement::BindOne(int index, const std::optional<int64_t>& value) {
@@ -211,8 +207,7 @@ StatusOr<bool> Statement::Step() {
   const int rc = sqlite3_step(stmt_);
   if (rc == SQLITE_ROW) return true;
   if (rc == SQLITE_DONE) return false;
-  return SqliteError(connection_->raw(), rc,
-                     "execute [" + std::string(sql_) + "]");
+  return SqliteError(connection_->raw(), rc, "execute [" + std::string(sql_) + "]");
 }
 
 Status Statement::Run() {
@@ -227,13 +222,9 @@ bool Statement::IsNull(int column) const {
   return sqlite3_column_type(stmt_, column) == SQLITE_NULL;
 }
 
-int64_t Statement::Int64(int column) const {
-  return sqlite3_column_int64(stmt_, column);
-}
+int64_t Statement::Int64(int column) const { return sqlite3_column_int64(stmt_, column); }
 
-double Statement::Double(int column) const {
-  return sqlite3_column_double(stmt_, column);
-}
+double Statement::Double(int column) const { return sqlite3_column_double(stmt_, column); }
 
 std::optional<int64_t> Statement::OptionalInt64(int column) const {
   if (IsNull(column)) return std::nullopt;
@@ -247,8 +238,7 @@ std::string Statement::Text(int column) {
     return std::string();
   }
   const int bytes = sqlite3_column_bytes(stmt_, column);
-  return std::string(reinterpret_cast<const char*>(text),
-                     static_cast<size_t>(bytes));
+  return std::string(reinterpret_cast<const char*>(text), static_cast<size_t>(bytes));
 }
 
 Status Statement::CheckColumns() {
@@ -267,8 +257,8 @@ void Statement::Reset() {
 
 // --- Connection ------------------------------------------------------------
 
-StatusOr<std::unique_ptr<Connection>> Connection::Open(
-    const std::string& path, const ConnectionOptions& options) {
+StatusOr<std::unique_ptr<Connection>> Connection::Open(const std::string& path,
+                                                       const ConnectionOptions& options) {
   int flags = SQLITE_OPEN_READWRITE | SQLITE_OPEN_NOMUTEX;
   if (options.create_if_missing && !options.reader) flags |= SQLITE_OPEN_CREATE;
   sqlite3* db = nullptr;
@@ -319,8 +309,8 @@ Status Connection::Configure(const ConnectionOptions& options) {
     // Changing the mode of a new file while another connection opens it can
     // fail with SQLITE_BUSY without consulting the busy handler, so retry
     // within the busy timeout.
-    const auto deadline = std::chrono::steady_clock::now() +
-                          std::chrono::milliseconds(options.busy_timeout_ms);
+    const auto deadline =
+        std::chrono::steady_clock::now() + std::chrono::milliseconds(options.busy_timeout_ms);
     std::string mode;
     while (true) {
       Status error;
@@ -346,7 +336,7 @@ Status Connection::Configure(const ConnectionOptions& options) {
     }
     if (mode != "wal") {
       return FailedPreconditionError("cannot enable WAL journal mode (got '" + mode +
-                           "'); put the database on a local file system");
+                                     "'); put the database on a local file system");
     }
   }
   struct Setting {
@@ -358,8 +348,8 @@ Status Connection::Configure(const ConnectionOptions& options) {
   const Setting settings[] = {
       {"PRAGMA foreign_keys=ON", "PRAGMA foreign_keys", 1, "foreign_keys"},
       {"PRAGMA synchronous=FULL", "PRAGMA synchronous", 2, "synchronous"},
-      {options.reader ? "PRAGMA query_only=ON" : "PRAGMA query_only=OFF",
-       "PRAGMA query_only", options.reader ? 1 : 0, "query_only"},
+      {options.reader ? "PRAGMA query_only=ON" : "PRAGMA query_only=OFF", "PRAGMA query_only",
+       options.reader ? 1 : 0, "query_only"},
   };
   for (const Setting& s : settings) {
     Status set = Exec(s.set, s.set);
@@ -367,8 +357,8 @@ Status Connection::Configure(const ConnectionOptions& options) {
     StatusOr<int64_t> got = QueryInt(s.get);
     if (!got.ok()) return got.status();
     if (*got != s.want) {
-      return InternalError(std::string("SQLite did not accept ") + s.set +
-                           " (reads back " + std::to_string(*got) + ")");
+      return InternalError(std::string("SQLite did not accept ") + s.set + " (reads back " +
+                           std::to_string(*got) + ")");
     }
   }
   return OkStatus();
@@ -380,8 +370,7 @@ Connection::~Connection() {
   if (rc != SQLITE_OK) {
     // Unfinalized statements would be a bug in this file; never leak the
     // handle silently.
-    std::fprintf(stderr, "handclasp db: sqlite3_close failed: %s\n",
-                 sqlite3_errstr(rc));
+    std::fprintf(stderr, "handclasp db: sqlite3_close failed: %s\n", sqlite3_errstr(rc));
     (void)sqlite3_close_v2(db_);
   }
 }
@@ -390,8 +379,7 @@ StatusOr<StatementRef> Connection::Prepare(const char* sql) {
   auto it = cache_.find(sql);
   if (it == cache_.end()) {
     sqlite3_stmt* stmt = nullptr;
-    const int rc = sqlite3_prepare_v3(db_, sql, -1, SQLITE_PREPARE_PERSISTENT,
-                                      &stmt, nullptr);
+    const int rc = sqlite3_prepare_v3(db_, sql, -1, SQLITE_PREPARE_PERSISTENT, &stmt, nullptr);
     if (rc != SQLITE_OK) {
       (void)sqlite3_finalize(stmt);
       return SqliteError(db_, rc, "prepare [" + std::string(sql) + "]");
@@ -399,8 +387,7 @@ StatusOr<StatementRef> Connection::Prepare(const char* sql) {
     if (stmt == nullptr) {
       return InternalError("prepare [" + std::string(sql) + "]: empty statement");
     }
-    it =
-        cache_.emplace(sql, std::make_unique<Statement>(this, stmt, sql)).first;
+    it = cache_.emplace(sql, std::make_unique<Statement>(this, stmt, sql)).first;
   }
   return StatementRef(it->second.get());
 }

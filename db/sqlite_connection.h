@@ -49,17 +49,13 @@ class Statement {
     return status;
   }
   Status BindOne(int index, int64_t value);
-  Status BindOne(int index, int value) {
-    return BindOne(index, static_cast<int64_t>(value));
-  }
+  Status BindOne(int index, int value) { return BindOne(index, static_cast<int64_t>(value)); }
   Status BindOne(int index, double value);
   Status BindOne(int index, std::string_view value);
   Status BindOne(int index, const std::string& value) {
     return BindOne(index, std::string_view(value));
   }
-  Status BindOne(int index, const char* value) {
-    return BindOne(index, std::string_view(value));
-  }
+  Status BindOne(int index, const char* value) { return BindOne(index, std::string_view(value)); }
   Status BindOne(int index, TextOrNull value);
   Status BindOne(int index, std::nullopt_t);
   Status BindOne(int index, const std::optional<int64_t>& value);
@@ -118,8 +114,8 @@ class Connection {
   // Opens the file and applies the per-connection settings: extended result
   // codes, busy timeout, foreign_keys=ON, synchronous=FULL, and (writer)
   // journal_mode=WAL, each checked by reading the setting back.
-  static StatusOr<std::unique_ptr<Connection>> Open(
-      const std::string& path, const ConnectionOptions& options);
+  static StatusOr<std::unique_ptr<Connection>> Open(const std::string& path,
+                                                    const ConnectionOptions& options);
   ~Connection();
   Connection(const Connection&) = delete;
   Connection& operator=(const Connection&) = delete;

@@ -126,8 +126,8 @@ struct Point {
 
 struct AddPointsResult {
   std::vector<int64_t> point_ids;  // in batch order
-  bool replayed = false;  // true: this request_id had landed before; nothing
-                          // was written and the original ids are returned
+  bool replayed = false;           // true: this request_id had landed before; nothing
+                                   // was written and the original ids are returned
 };
 
 enum class CalibrationState {
@@ -259,8 +259,8 @@ class Store {
   // and refuses a file whose schema is newer than this binary
   // (kFailedPrecondition) or that is not a handclasp database.
   // `path` must name a file (":memory:" is not supported).
-  static StatusOr<std::unique_ptr<Store>> OpenSqlite(
-      const std::string& path, const SqliteOptions& options = {});
+  static StatusOr<std::unique_ptr<Store>> OpenSqlite(const std::string& path,
+                                                     const SqliteOptions& options = {});
 
   // "sqlite 3.40.1, schema 3, /var/lib/handclasp/handclasp.db"
   virtual std::string Describe() const = 0;
@@ -271,28 +271,22 @@ class Store {
   // kInvalidArgument: bad id or empty mount. kAlreadyExists: id taken.
   // `peer` (every write function has one): where the change came from, for
   // the audit log.
-  virtual StatusOr<Cell> CreateCell(const Cell& cell,
-                                  const std::string& peer = {}) = 0;
+  virtual StatusOr<Cell> CreateCell(const Cell& cell, const std::string& peer = {}) = 0;
   virtual StatusOr<Cell> GetCell(const std::string& cell_id) = 0;
   // Ordered by id.
-  virtual StatusOr<Page<Cell>> ListCells(int page_size,
-                                       const std::string& page_token) = 0;
+  virtual StatusOr<Page<Cell>> ListCells(int page_size, const std::string& page_token) = 0;
 
   // --- sessions ----------------------------------------------------------
   // kNotFound: no such cell. Returns the session with its new id.
-  virtual StatusOr<Session> CreateSession(const Session& session,
-                                        const std::string& peer = {}) = 0;
-  virtual StatusOr<Session> GetSession(const std::string& cell_id,
-                                     int64_t session_id) = 0;
+  virtual StatusOr<Session> CreateSession(const Session& session, const std::string& peer = {}) = 0;
+  virtual StatusOr<Session> GetSession(const std::string& cell_id, int64_t session_id) = 0;
   // Newest first.
-  virtual StatusOr<Page<Session>> ListSessions(const std::string& cell_id,
-                                             int page_size,
-                                             const std::string& page_token) = 0;
+  virtual StatusOr<Page<Session>> ListSessions(const std::string& cell_id, int page_size,
+                                               const std::string& page_token) = 0;
   // kFailedPrecondition: already closed.
-  virtual StatusOr<Session> CloseSession(const std::string& cell_id,
-                                       int64_t session_id,
-                                       const std::string& actor,
-                                       const std::string& peer = {}) = 0;
+  virtual StatusOr<Session> CloseSession(const std::string& cell_id, int64_t session_id,
+                                         const std::string& actor,
+                                         const std::string& peer = {}) = 0;
 
   // --- points ------------------------------------------------------------
   // Exactly once per (cell, session, request_id): a repeat with the same
@@ -305,28 +299,23 @@ class Store {
   // would hold more than kMaxPointsPerSession points. `source` is stored
   // with each point (the client may name its cell PC there); `peer` goes to
   // the audit log. A replay writes nothing, so it is not audited.
-  virtual StatusOr<AddPointsResult> AddPoints(const std::string& cell_id,
-                                            int64_t session_id,
-                                            const std::string& request_id,
-                                            const std::vector<NewPoint>& points,
-                                            const std::string& actor,
-                                            const std::string& source,
-                                            const std::string& peer = {}) = 0;
+  virtual StatusOr<AddPointsResult> AddPoints(const std::string& cell_id, int64_t session_id,
+                                              const std::string& request_id,
+                                              const std::vector<NewPoint>& points,
+                                              const std::string& actor, const std::string& source,
+                                              const std::string& peer = {}) = 0;
   // Ordered by id.
-  virtual StatusOr<Page<Point>> ListPoints(const std::string& cell_id,
-                                         int64_t session_id, int page_size,
-                                         const std::string& page_token) = 0;
+  virtual StatusOr<Page<Point>> ListPoints(const std::string& cell_id, int64_t session_id,
+                                           int page_size, const std::string& page_token) = 0;
   // All points of a session (excluded ones included, flagged) from one
   // consistent snapshot: what SolveSession reads.
   virtual StatusOr<std::vector<Point>> GetAllPoints(const std::string& cell_id,
-                                                  int64_t session_id) = 0;
+                                                    int64_t session_id) = 0;
   // One-way. Allowed in open and closed sessions. kAlreadyExists: already
   // excluded. Returns the point with its exclusion.
-  virtual StatusOr<Point> ExcludePoint(const std::string& cell_id,
-                                     int64_t session_id, int64_t point_id,
-                                     const std::string& reason,
-                                     const std::string& actor,
-                                     const std::string& peer = {}) = 0;
+  virtual StatusOr<Point> ExcludePoint(const std::string& cell_id, int64_t session_id,
+                                       int64_t point_id, const std::string& reason,
+                                       const std::string& actor, const std::string& peer = {}) = 0;
 
   // --- calibrations (immutable) ------------------------------------------
   // Stores a new CANDIDATE version (the next number for the cell) and
@@ -334,43 +323,39 @@ class Store {
   // kFailedPrecondition: a point id not in the session. kInvalidArgument:
   // non-finite numbers, bad hash, bad JSON, duplicate point ids.
   // There is deliberately no update and no delete.
-  virtual StatusOr<Calibration> InsertCalibration(
-      const Calibration& record, const std::string& peer = {}) = 0;
-  virtual StatusOr<Calibration> GetCalibration(const std::string& cell_id,
-                                             int64_t version) = 0;
+  virtual StatusOr<Calibration> InsertCalibration(const Calibration& record,
+                                                  const std::string& peer = {}) = 0;
+  virtual StatusOr<Calibration> GetCalibration(const std::string& cell_id, int64_t version) = 0;
   // at_time_us = nullopt: the active one now. kNotFound when no version was
   // active at that time (before the first activation) or no such cell.
-  virtual StatusOr<ActiveCalibration> GetActiveCalibration(
-      const std::string& cell_id, std::optional<int64_t> at_time_us) = 0;
+  virtual StatusOr<ActiveCalibration> GetActiveCalibration(const std::string& cell_id,
+                                                           std::optional<int64_t> at_time_us) = 0;
   // Newest (highest version) first.
-  virtual StatusOr<Page<Calibration>> ListCalibrations(
-      const std::string& cell_id, const CalibrationFilter& filter,
-      int page_size, const std::string& page_token) = 0;
+  virtual StatusOr<Page<Calibration>> ListCalibrations(const std::string& cell_id,
+                                                       const CalibrationFilter& filter,
+                                                       int page_size,
+                                                       const std::string& page_token) = 0;
 
   // Appends an activation event making `version` active (also an older
   // one: rollback). kNotFound: no such version. kFailedPrecondition: the
   // version is REJECTED. kAlreadyExists: it is already the active one.
-  virtual StatusOr<ActivationEvent> Activate(const std::string& cell_id,
-                                           int64_t version,
-                                           const std::string& actor,
-                                           const std::string& reason,
-                                           const std::string& peer = {}) = 0;
+  virtual StatusOr<ActivationEvent> Activate(const std::string& cell_id, int64_t version,
+                                             const std::string& actor, const std::string& reason,
+                                             const std::string& peer = {}) = 0;
   // Records a rejection. kNotFound: no such version. kFailedPrecondition:
   // it is the active one. kAlreadyExists: already rejected.
   virtual StatusOr<Rejection> Reject(const std::string& cell_id, int64_t version,
-                                   const std::string& actor,
-                                   const std::string& reason,
-                                   const std::string& peer = {}) = 0;
+                                     const std::string& actor, const std::string& reason,
+                                     const std::string& peer = {}) = 0;
   // Events with seq > after_seq, oldest first, at most `limit` (0 = 1000).
   // For WatchCalibrations: poll with the last seq seen.
-  virtual StatusOr<std::vector<ActivationEvent>> ListActivations(
-      const std::string& cell_id, int64_t after_seq, int limit) = 0;
+  virtual StatusOr<std::vector<ActivationEvent>> ListActivations(const std::string& cell_id,
+                                                                 int64_t after_seq, int limit) = 0;
 
   // --- audit ---------------------------------------------------------------
   // The cell's audit events, newest first. kNotFound: no such cell.
-  virtual StatusOr<Page<AuditEvent>> ListAuditEvents(
-      const std::string& cell_id, int page_size,
-      const std::string& page_token) = 0;
+  virtual StatusOr<Page<AuditEvent>> ListAuditEvents(const std::string& cell_id, int page_size,
+                                                     const std::string& page_token) = 0;
 };
 
 }  // namespace handclasp::db

@@ -1,0 +1,141 @@
+// SqliteStore: points (exactly-once AddPoints on request_id, exclusion).
+#include "core/resource_names.h"
+#include "db/audit.h"
+#include "db/sqlite_queries.h"
+#include "db/sqlite_rows.h"
+#include "db/sqlite_store.h"
+#include "db/store_contract.h"
+
+namespace handclasp::db::internal {
+
+StatusOr<AddPointsResult> SqliteStore::AddPoints(const std::string& cell_id, int64_t session_id,
+                                                 const std::string& request_id,
+                                                 const std::vector<NewPoint>& points,
+                                                 const std::string& actor,
+                                                 const std::string& source,
+                                                 const std::string& peer) {
+  if (request_id.size() > kMaxRequestIdLength) {
+    return InvalidArgumentError("request_id is longer than 128 characters");
+  }
+  if (points.empty()) return InvalidArgumentError("no points to add");
+  if (points.size() > static_cast<size_t>(kMaxPointsPerBatch)) {
+    return InvalidArgumentError("a batch has at most " + std::to_string(kMaxPointsPerBatch) +
+                                " points; split it");
+  }
+  for (size_t i = 0; i < points.size(); ++i) {
+    const std::string at = "points[" + std::to_string(i) + "].";
+    Status finite = CheckFinite(points[i].p1_mm, at + "p1_mm");
+    if (finite.ok()) finite = CheckFinite(points[i].p2_mm, at + "p2_mm");
+    if (!finite.ok()) return finite;
+  }
+  return Write<AddPointsResult>([&](Connection& c) -> StatusOr<AddPointsResult> {
+    for (size_t i = 0; i < points.size(); ++i) {
+      const std::string at = "points[" + std::to_string(i) + "].";
+      Status json = CheckJson(c, points[i].raw_pose1_json, at + "raw_pose1_json");
+      if (json.ok()) {
+        json = CheckJson(c, points[i].raw_pose2_json, at + "raw_pose2_json");
+      }
+      if (!json.ok()) return json;
+    }
+    StatusOr<Session> s = SelectSession(c, cell_id, session_id);
+    if (!s.ok()) return s.status();
+    if (!request_id.empty()) {
+      StatusOr<std::optional<AddPointsResult>> replay =
+          Replay(c, cell_id, session_id, request_id, points);
+      if (!replay.ok()) return replay.status();
+      if (replay->has_value()) return std::move(**replay);
+    }
+    if (s->state != SessionState::kOpen) {
+      return FailedPreconditionError(SessionName(cell_id, session_id) +
+                                     " is closed; open a new session");
+    }
+    if (s->point_count + static_cast<int64_t>(points.size()) > kMaxPointsPerSession) {
+      return Status(StatusCode::kResourceExhausted,
+                    SessionName(cell_id, session_id) + " holds " + std::to_string(s->point_count) +
+                        " points; adding " + std::to_string(points.size()) +
+                        " would pass the limit of " + std::to_string(kMaxPointsPerSession) +
+                        " points per session; open a new session");
+    }
+    return InsertPoints(c, cell_id, session_id, request_id, points, actor, source, peer);
+  });
+}
+
+StatusOr<Page<Point>> SqliteStore::ListPoints(const std::string& cell_id, int64_t session_id,
+                                              int page_size, const std::string& page_token) {
+  StatusOr<int> size = EffectivePageSize(page_size);
+  if (!size.ok()) return size.status();
+  const std::string fingerprint = "points|" + cell_id + "|" + std::to_string(session_id);
+  int64_t after = 0;
+  if (!page_token.empty()) {
+    StatusOr<int64_t> cursor = ParseIntCursor(page_token, fingerprint);
+    if (!cursor.ok()) return cursor.status();
+    after = *cursor;
+  }
+  return Read<Page<Point>>([&](Connection& c) -> StatusOr<Page<Point>> {
+    StatusOr<Session> s = SelectSession(c, cell_id, session_id);
+    if (!s.ok()) return s.status();
+    StatusOr<StatementRef> st = PreparePointList(c);
+    if (!st.ok()) return st.status();
+    Status bound = (*st)->BindAll(cell_id, session_id, after, *size + 1);
+    if (!bound.ok()) return bound;
+    Page<Point> page;
+    return CollectPage<Point>(
+        **st, *size, &page, [](internal::Statement& r) -> StatusOr<Point> { return ReadPoint(r); },
+        [&](const Point& last) { return MakePageToken(fingerprint, std::to_string(last.id)); });
+  });
+}
+
+StatusOr<std::vector<Point>> SqliteStore::GetAllPoints(const std::string& cell_id,
+                                                       int64_t session_id) {
+  return Read<std::vector<Point>>([&](Connection& c) -> StatusOr<std::vector<Point>> {
+    StatusOr<Session> s = SelectSession(c, cell_id, session_id);
+    if (!s.ok()) return s.status();
+    StatusOr<StatementRef> st = PreparePointList(c);
+    if (!st.ok()) return st.status();
+    Status bound = (*st)->BindAll(cell_id, session_id, 0, -1);
+    if (!bound.ok()) return bound;
+    std::vector<Point> points;
+    while (true) {
+      StatusOr<bool> row = (*st)->Step();
+      if (!row.ok()) return row.status();
+      if (!*row) break;
+      points.push_back(ReadPoint(**st));
+    }
+    Status columns = (*st)->CheckColumns();
+    if (!columns.ok()) return columns;
+    return points;
+  });
+}
+
+StatusOr<Point> SqliteStore::ExcludePoint(const std::string& cell_id, int64_t session_id,
+                                          int64_t point_id, const std::string& reason,
+                                          const std::string& actor, const std::string& peer) {
+  return Write<Point>([&](Connection& c) -> StatusOr<Point> {
+    StatusOr<Point> p = SelectPoint(c, cell_id, session_id, point_id);
+    if (!p.ok()) return p.status();
+    if (p->excluded) {
+      return Status(StatusCode::kAlreadyExists,
+                    PointName(cell_id, session_id, point_id) + " is already excluded");
+    }
+    StatusOr<StatementRef> st = c.Prepare(
+        "INSERT INTO point_exclusions (cell_id, session_id, point_id, "
+        "reason, actor, exclusion_time) VALUES (?1, ?2, ?3, ?4, ?5, ?6)");
+    if (!st.ok()) return st.status();
+    Status bound =
+        (*st)->BindAll(cell_id, session_id, point_id, reason, actor, options_.clock_us());
+    if (!bound.ok()) return bound;
+    Status run = (*st)->Run();
+    if (!run.ok()) {
+      return run.Annotated(PointName(cell_id, session_id, point_id));
+    }
+    StatusOr<Point> excluded = SelectPoint(c, cell_id, session_id, point_id);
+    if (!excluded.ok()) return excluded;
+    Status audit = AppendAudit(
+        c, {cell_id, excluded->exclusion_time_us, actor, peer, "ExcludePoint",
+            PointName(cell_id, session_id, point_id), JsonObject().Add("reason", reason).str()});
+    if (!audit.ok()) return audit;
+    return excluded;
+  });
+}
+
+}  // namespace handclasp::db::internal

@@ -1,0 +1,235 @@
+// The SQLite engine behind db::Store (the class; its methods are defined in
+// sqlite_store.cc and in one sqlite_<resource>.cc per resource group).
+//
+// Connections: one writer connection, guarded by a mutex (SQLite has one
+// writer at a time anyway; the mutex keeps this process's writers from
+// spinning on the busy handler), and a pool of reader connections (WAL lets
+// them read beside the writer). A connection is leased to one thread for a
+// whole transaction, so statements are never shared across threads; each
+// connection caches its prepared statements.
+#pragma once
+
+#include <condition_variable>
+#include <cstdint>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "core/status.h"
+#include "db/sqlite_connection.h"
+#include "db/sqlite_queries.h"
+#include "db/store.h"
+
+namespace handclasp::db::internal {
+
+class SqliteStore final : public Store {
+ public:
+  SqliteStore(std::string path, SqliteOptions options, std::unique_ptr<Connection> writer);
+
+  std::string Describe() const override;
+
+  Status Ping() override;
+  // --- cells ---------------------------------------------------------------
+
+  StatusOr<Cell> CreateCell(const Cell& cell, const std::string& peer) override;
+
+  StatusOr<Cell> GetCell(const std::string& cell_id) override;
+
+  StatusOr<Page<Cell>> ListCells(int page_size, const std::string& page_token) override;
+  // --- sessions ------------------------------------------------------------
+
+  StatusOr<Session> CreateSession(const Session& session, const std::string& peer) override;
+
+  StatusOr<Session> GetSession(const std::string& cell_id, int64_t session_id) override;
+
+  StatusOr<Page<Session>> ListSessions(const std::string& cell_id, int page_size,
+                                       const std::string& page_token) override;
+
+  StatusOr<Session> CloseSession(const std::string& cell_id, int64_t session_id,
+                                 const std::string& actor, const std::string& peer) override;
+  // --- points --------------------------------------------------------------
+
+  StatusOr<AddPointsResult> AddPoints(const std::string& cell_id, int64_t session_id,
+                                      const std::string& request_id,
+                                      const std::vector<NewPoint>& points, const std::string& actor,
+                                      const std::string& source, const std::string& peer) override;
+
+  StatusOr<Page<Point>> ListPoints(const std::string& cell_id, int64_t session_id, int page_size,
+                                   const std::string& page_token) override;
+
+  StatusOr<std::vector<Point>> GetAllPoints(const std::string& cell_id,
+                                            int64_t session_id) override;
+
+  StatusOr<Point> ExcludePoint(const std::string& cell_id, int64_t session_id, int64_t point_id,
+                               const std::string& reason, const std::string& actor,
+                               const std::string& peer) override;
+  // --- calibrations --------------------------------------------------------
+
+  StatusOr<Calibration> InsertCalibration(const Calibration& record,
+                                          const std::string& peer) override;
+
+  StatusOr<Calibration> GetCalibration(const std::string& cell_id, int64_t version) override;
+
+  StatusOr<ActiveCalibration> GetActiveCalibration(const std::string& cell_id,
+                                                   std::optional<int64_t> at_time_us) override;
+
+  StatusOr<Page<Calibration>> ListCalibrations(const std::string& cell_id,
+                                               const CalibrationFilter& filter, int page_size,
+                                               const std::string& page_token) override;
+
+  StatusOr<ActivationEvent> Activate(const std::string& cell_id, int64_t version,
+                                     const std::string& actor, const std::string& reason,
+                                     const std::string& peer) override;
+
+  StatusOr<Rejection> Reject(const std::string& cell_id, int64_t version, const std::string& actor,
+                             const std::string& reason, const std::string& peer) override;
+
+  StatusOr<std::vector<ActivationEvent>> ListActivations(const std::string& cell_id,
+                                                         int64_t after_seq, int limit) override;
+  // --- audit ---------------------------------------------------------------
+
+  StatusOr<Page<AuditEvent>> ListAuditEvents(const std::string& cell_id, int page_size,
+                                             const std::string& page_token) override;
+
+ private:
+  // --- transactions on leased connections ----------------------------------
+
+  // Runs body(connection) in a read transaction on a pooled reader.
+  template <typename T, typename Body>
+  StatusOr<T> Read(Body&& body) {
+    std::unique_ptr<Connection> connection;
+    {
+      std::unique_lock<std::mutex> lock(readers_mu_);
+      readers_cv_.wait(
+          lock, [&] { return !idle_readers_.empty() || open_readers_ < options_.max_readers; });
+      if (!idle_readers_.empty()) {
+        connection = std::move(idle_readers_.back());
+        idle_readers_.pop_back();
+      } else {
+        ++open_readers_;
+      }
+    }
+    if (connection == nullptr) {
+      ConnectionOptions copts;
+      copts.busy_timeout_ms = options_.busy_timeout_ms;
+      copts.reader = true;
+      StatusOr<std::unique_ptr<Connection>> opened = Connection::Open(path_, copts);
+      if (!opened.ok()) {
+        ReturnReader(nullptr);
+        return opened.status();
+      }
+      connection = std::move(*opened);
+    }
+    StatusOr<T> result = RunInTransaction<T>(*connection, Transaction::Mode::kRead, body);
+    ReturnReader(std::move(connection));
+    return result;
+  }
+
+  void ReturnReader(std::unique_ptr<Connection> connection);
+
+  // Runs body(connection) in a BEGIN IMMEDIATE transaction on the writer.
+  template <typename T, typename Body>
+  StatusOr<T> Write(Body&& body) {
+    std::lock_guard<std::mutex> lock(writer_mu_);
+    if (writer_ == nullptr || writer_->broken()) {
+      writer_.reset();
+      ConnectionOptions copts;
+      copts.busy_timeout_ms = options_.busy_timeout_ms;
+      copts.create_if_missing = false;
+      StatusOr<std::unique_ptr<Connection>> opened = Connection::Open(path_, copts);
+      if (!opened.ok()) return opened.status();
+      writer_ = std::move(*opened);
+    }
+    return RunInTransaction<T>(*writer_, Transaction::Mode::kWrite, body);
+  }
+
+  template <typename T, typename Body>
+  static StatusOr<T> RunInTransaction(Connection& connection, Transaction::Mode mode, Body& body) {
+    StatusOr<Transaction> tx = Transaction::Begin(connection, mode);
+    if (!tx.ok()) return tx.status();
+    StatusOr<T> result = body(connection);
+    if (!result.ok()) return result;  // ~Transaction rolls back
+    Status commit = tx->Commit();
+    if (!commit.ok()) return commit;
+    return result;
+  }
+
+  // Reads up to `size` rows into page (the statement was bound with
+  // LIMIT size + 1); a row beyond them means there is a next page.
+  template <typename T, typename ReadRow, typename TokenOf>
+  static StatusOr<Page<T>> CollectPage(internal::Statement& st, int size, Page<T>* page,
+                                       ReadRow&& read_row, TokenOf&& token_of) {
+    while (true) {
+      StatusOr<bool> row = st.Step();
+      if (!row.ok()) return row.status();
+      if (!*row) break;
+      if (static_cast<int>(page->items.size()) == size) {
+        page->next_page_token = token_of(page->items.back());
+        break;
+      }
+      StatusOr<T> item = read_row(st);
+      if (!item.ok()) return item.status();
+      page->items.push_back(std::move(*item));
+    }
+    Status columns = st.CheckColumns();
+    if (!columns.ok()) return columns;
+    return std::move(*page);
+  }
+  // --- helpers -------------------------------------------------------------
+
+  static StatusOr<StatementRef> PreparePointList(Connection& c);
+
+  // The earlier result of this request_id, or nullopt if it is new.
+  static StatusOr<std::optional<AddPointsResult>> Replay(Connection& c, const std::string& cell,
+                                                         int64_t session,
+                                                         const std::string& request_id,
+                                                         const std::vector<NewPoint>& points);
+
+  StatusOr<AddPointsResult> InsertPoints(Connection& c, const std::string& cell, int64_t session,
+                                         const std::string& request_id,
+                                         const std::vector<NewPoint>& points,
+                                         const std::string& actor, const std::string& source,
+                                         const std::string& peer);
+
+  static Status RequirePoints(Connection& c, const std::string& cell, int64_t session,
+                              const std::string& ids_json);
+
+  static StatusOr<std::optional<int64_t>> FirstVersionAtOrAfter(Connection& c,
+                                                                const std::string& cell,
+                                                                int64_t time) {
+    StatusOr<StatementRef> st = c.Prepare(internal::kFirstVersionAtOrAfterSql);
+    return OneOptionalInt(st, cell, time);
+  }
+
+  static StatusOr<std::optional<int64_t>> LastVersionBefore(Connection& c, const std::string& cell,
+                                                            int64_t time) {
+    StatusOr<StatementRef> st = c.Prepare(internal::kLastVersionBeforeSql);
+    return OneOptionalInt(st, cell, time);
+  }
+
+  static StatusOr<std::optional<int64_t>> OneOptionalInt(StatusOr<StatementRef>& st,
+                                                         const std::string& cell, int64_t value) {
+    if (!st.ok()) return st.status();
+    Status bound = (*st)->BindAll(cell, value);
+    if (!bound.ok()) return bound;
+    StatusOr<bool> row = (*st)->Step();
+    if (!row.ok()) return row.status();
+    if (!*row) return std::optional<int64_t>();
+    return std::optional<int64_t>((*st)->Int64(0));
+  }
+
+  const std::string path_;
+  SqliteOptions options_;
+
+  std::mutex writer_mu_;
+  std::unique_ptr<Connection> writer_;  // guarded by writer_mu_
+
+  std::mutex readers_mu_;
+  std::condition_variable readers_cv_;
+  std::vector<std::unique_ptr<Connection>> idle_readers_;  // readers_mu_
+  int open_readers_ = 0;                                   // leased + idle; guarded by readers_mu_
+};
+
+}  // namespace handclasp::db::internal
