@@ -2,7 +2,9 @@
 // versions and the append-only activation history, behind a small interface
 // so another engine can be added later without touching the service.
 //
-// Ids and names (resource names are built by the server):
+// Ids and names (resource names are built and parsed in one place,
+// core/resource_names.h, by the store for its messages and audit events and
+// by the server for the API):
 //   cells/{cell}                         cell id chosen by the client:
 //                                        [a-z]([a-z0-9-]{0,61}[a-z0-9])?
 //   cells/{cell}/sessions/{session}      int64, 1, 2, 3 ... per cell
@@ -27,14 +29,17 @@
 // activated_time_us <= T. Rollback is activating an older version, which
 // appends a new event; nothing is ever overwritten or deleted.
 //
-// Every change (the eight write functions) appends an audit event in its own
-// transaction: who (the actor), what (action, resource, details), when, and
+// Every change (the eight write functions) appends an audit event in the
+// change's own transaction: who (the actor), what (action, resource, details), when, and
 // from where (`peer`, the network address the server saw; empty for
 // in-process callers). A change and its audit event land or fail together.
 //
 // Every function runs in exactly one SQLite transaction (writes use
 // BEGIN IMMEDIATE and are durable — synchronous=FULL — once the function
 // returns ok). Nothing is written when a function returns an error.
+// Errors are the project's Status (core/status.h) with a canonical code and
+// a message that names the resource; Status::engine_code() keeps SQLite's
+// extended result code for logs and tests.
 // A Store is thread-safe: call it from any number of threads.
 #pragma once
 
@@ -236,6 +241,8 @@ inline constexpr int kMaxPointsPerBatch = 10000;
 // A session holds at most this many points (excluded ones included): it
 // bounds the work of one solve. Beyond: kResourceExhausted.
 inline constexpr int64_t kMaxPointsPerSession = 100000;
+// A request_id (AddPoints' exactly-once key) is at most this long.
+inline constexpr size_t kMaxRequestIdLength = 128;
 
 struct SqliteOptions {
   // Wait this long for another writer's lock before kUnavailable.
@@ -262,7 +269,7 @@ class Store {
   static StatusOr<std::unique_ptr<Store>> OpenSqlite(const std::string& path,
                                                      const SqliteOptions& options = {});
 
-  // "sqlite 3.40.1, schema 3, /var/lib/handclasp/handclasp.db"
+  // "sqlite 3.40.1, schema 4, /var/lib/handclasp/handclasp.db"
   virtual std::string Describe() const = 0;
   // A trivial read; for the health service.
   virtual Status Ping() = 0;
@@ -295,7 +302,7 @@ class Store {
   // points it is kInvalidArgument. An empty request_id disables that.
   // kFailedPrecondition: session closed. kInvalidArgument: empty batch,
   // more than kMaxPointsPerBatch, non-finite coordinate, bad JSON,
-  // request_id longer than 128 chars. kResourceExhausted: the session
+  // request_id longer than kMaxRequestIdLength. kResourceExhausted: the session
   // would hold more than kMaxPointsPerSession points. `source` is stored
   // with each point (the client may name its cell PC there); `peer` goes to
   // the audit log. A replay writes nothing, so it is not audited.

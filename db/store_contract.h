@@ -16,7 +16,6 @@
 namespace handclasp::db::internal {
 
 constexpr int64_t kMaxInt64 = std::numeric_limits<int64_t>::max();
-constexpr size_t kMaxRequestIdLength = 128;
 constexpr int kDefaultActivationLimit = 1000;
 
 int64_t SystemClockUs();
