@@ -1,4 +1,4 @@
-// Robot controller pose conventions (DESIGN.md, "Poses from controllers").
+// Robot controller pose conventions (core/README.md, "Controller pose conventions").
 //
 // Every controller shows a pose as a position in mm plus an orientation; what
 // differs is how the orientation is written:

@@ -1,5 +1,5 @@
 // Installation models: robot mounts, the relative rotation family they imply
-// (DESIGN.md's table), and a model = the pair of mounts plus that family.
+// (core/README.md, "Mounts and families"), and a model = the pair of mounts plus that family.
 //
 //   robot 1 / robot 2                 tilt tau  family                     free angles
 //   floor/floor, ceiling/ceiling          0     Rz(theta)                       1

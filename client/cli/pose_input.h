@@ -1,5 +1,5 @@
-// Handclasp points from controller poses (DESIGN.md, "Poses from
-// controllers"): a flange/TCP pose read off a robot controller in its own
+// Handclasp points from controller poses (client/README.md, "Pose input"):
+// a flange/TCP pose read off a robot controller in its own
 // convention (core/conventions.h) plus a tool-tip offset d in the flange frame
 // give the handclasp point position + R * d (TipPoint).
 //

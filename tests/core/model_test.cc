@@ -14,7 +14,7 @@ struct Row {
   double tilt_deg;  // ignored for kFree
 };
 
-// DESIGN.md's table, every pair the CLI accepts.
+// The table of core/README.md, "Mounts and families": every pair the CLI accepts.
 TEST(Model, EveryMountPairMapsToItsFamily) {
   const Row rows[] = {
       {"floor:floor", FamilyKind::kAboutZ, 0},
