@@ -13,7 +13,7 @@
 //   robust   `optimal` under a hard-redescending (skipped) loss: a
 //            least-median start from every minimal subset (or 2000 seeded
 //            random ones), a scale from the median residual, points beyond
-//            the chi(3) 99% quantile of that scale treated as outliers, and
+//            the chi(3) 99.5% quantile of that scale treated as outliers, and
 //            the maximum-likelihood fit on the rest, iterated to a fixed point.
 //   auto     robust when the points leave enough redundancy to tell an outlier
 //            from the rest (n >= MinimumPoints + 4), optimal otherwise.

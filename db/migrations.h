@@ -12,6 +12,7 @@ namespace handclasp::db::internal {
 // 1: core schema (tables, keys, immutability triggers)
 // 2: indexes for history and "active at T" queries
 // 3: calibrations.label and sessions.description
+// 4: the append-only audit_events table, back-filled from the history
 inline constexpr int kLatestSchemaVersion = 4;
 
 // PRAGMA application_id of a handclasp file ("HCLP").

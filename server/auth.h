@@ -8,7 +8,7 @@
 //
 // Roles: cell-pc (needs cells=: open sessions, add points, close sessions and
 // read, on its own cells only), engineer (read everything, solve, activate,
-// reject, exclude points, close sessions), job (solve and activate), admin
+// reject, exclude points, close sessions), job (solve, activate, reject and read), admin
 // (everything, including creating cells). NAME (default "token-" + the first
 // 8 hex digits of the hash) is recorded as the actor of every change.
 // `handclaspd hash-token` prints the hash of a token read from stdin.

@@ -26,7 +26,7 @@ inline CLI::App* NewCommand(CLI::App& app, const std::string& name,
 // Prints "handclasp: error: <message>" to stderr.
 void PrintError(const std::string& message);
 
-// Offline (--points) and, later, server (--cell/--session) solve.
+// Offline (--points) and server (--cell/--session) solve.
 void AddSolveCommand(CLI::App& app, GlobalOptions& global, int& exit_code);
 
 // Offline next-point advice (--points): advise_command.h.

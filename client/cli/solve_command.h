@@ -3,7 +3,7 @@
 //   offline  handclasp solve --points FILE.csv --mount MODEL
 //                            [--method auto|optimal|robust|paper]
 //                            [--tilt-deg X] [--sigma-mm S] [--tilt-sigma-deg S]
-//   server   handclasp solve --cell ID --session SID ...   (not yet built)
+//   server   handclasp solve --cell ID --session SID ...
 //
 // The table and JSON renderings of an offline result are exposed for tests
 // and for the server form, which prints the same shapes.

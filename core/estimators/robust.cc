@@ -10,6 +10,8 @@
 // efficiency on clean data.
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <string>
 #include <memory>
 #include <numeric>
 #include <random>
@@ -171,10 +173,11 @@ class RobustEstimator final : public Estimator {
 
     Solution solution = std::move(fit_in).value();
     solution.estimator = kind();
-    solution.summary.method = "least-median start over minimal subsets + chi(3) " +
-                              std::to_string(static_cast<int>(100 * tol::kOutlierQuantile)) +
-                              "% threshold on a median scale + " + solution.summary.method +
-                              " on the inliers";
+    char quantile_pct[16];
+    std::snprintf(quantile_pct, sizeof quantile_pct, "%g", 100 * tol::kOutlierQuantile);
+    solution.summary.method = std::string("least-median start over minimal subsets + chi(3) ") +
+                              quantile_pct + "% threshold on a median scale + " +
+                              solution.summary.method + " on the inliers";
     ComputeResiduals(points, solution);  // for every input point, input order
     solution.rss_mm2 = 0;
     solution.max_residual_mm = 0;
