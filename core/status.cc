@@ -39,7 +39,7 @@ const char* StatusCodeName(StatusCode code) {
     case StatusCode::kUnauthenticated:
       return "UNAUTHENTICATED";
   }
-  return "UNKNOWN_CODE";
+  return "CODE_OUT_OF_RANGE";
 }
 
 std::ostream& operator<<(std::ostream& os, StatusCode code) { return os << StatusCodeName(code); }

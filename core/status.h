@@ -41,7 +41,7 @@ enum class StatusCode : int {
   kUnauthenticated = 16,
 };
 
-// "OK", "INVALID_ARGUMENT", ... (gRPC's spelling); "CODE_<n>" for a number
+// "OK", "INVALID_ARGUMENT", ... (gRPC's spelling); "CODE_OUT_OF_RANGE" for a number
 // outside the table. The only table of code names in the project.
 const char* StatusCodeName(StatusCode code);
 std::ostream& operator<<(std::ostream& os, StatusCode code);

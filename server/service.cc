@@ -1066,7 +1066,7 @@ grpc::Status HandclaspServiceImpl::WatchCalibrations(
         generation = activation_generation_;
       }
       auto events = store_->ListActivations(cell_id, last_seq, 0);
-      if (!events.ok() && events.code() != StatusCode::kUnavailable) {
+      if (!events.ok() && events.status().code() != handclasp::StatusCode::kUnavailable) {
         return ToGrpcStatus(events.status());
       }
       if (events.ok()) {

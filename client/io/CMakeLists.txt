@@ -3,7 +3,7 @@ add_library(handclasp_io
   points_csv.cc
 )
 target_include_directories(handclasp_io PUBLIC ${PROJECT_SOURCE_DIR})
-# Only the header-only parts of core (status.h, point_pair.h) are used, so the
-# library depends on Eigen, not on handclasp_core's compiled code.
-target_link_libraries(handclasp_io PUBLIC Eigen3::Eigen)
+# Only the error type (handclasp_common) and the header-only point_pair.h of
+# core are used, so the library does not depend on Ceres.
+target_link_libraries(handclasp_io PUBLIC handclasp_common Eigen3::Eigen)
 handclasp_warnings(handclasp_io)

@@ -87,7 +87,7 @@ class Fixture {
     FUZZ_CHECK(status.ok(), "CreateSession: %s", status.error_message().c_str());
     std::string cell;
     int64_t id = 0;
-    const std::string err = handclasp::server::ParseSessionName(session.name(), &cell, &id);
+    const std::string err = handclasp::ParseSessionName(session.name(), &cell, &id);
     FUZZ_CHECK(err.empty(), "CreateSession returned '%s'", session.name().c_str());
     ++sessions_created_;
     session_[mount] = id;
@@ -151,7 +151,7 @@ Fixture& TheFixture() {
 void NameSession(bool keep, const std::string& session, std::string* name) {
   std::string cell;
   int64_t id = 0;
-  if (!keep || (handclasp::server::ParseSessionName(*name, &cell, &id).empty() && cell == kCell)) {
+  if (!keep || (handclasp::ParseSessionName(*name, &cell, &id).empty() && cell == kCell)) {
     *name = session;
   }
 }
@@ -213,7 +213,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
                                          add.points_size() - kMaxPointsPerInput);
   }
   const int64_t session_id = fixture.EmptySession(mount);
-  const std::string session = handclasp::server::SessionName(kCell, session_id);
+  const std::string session = handclasp::SessionName(kCell, session_id);
   NameSession(keep_names, session, add.mutable_parent());
   NameSession(keep_names, session, solve.mutable_name());
 
