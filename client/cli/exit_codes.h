@@ -24,10 +24,9 @@ inline int ExitCodeFor(StatusCode code) {
       return kExitInvalidArgument;
     case StatusCode::kFailedPrecondition:
       return kExitFailedPrecondition;
-    case StatusCode::kInternal:
+    default:  // kInternal and the codes only the service produces
       return kExitOther;
   }
-  return kExitOther;
 }
 
 }  // namespace handclasp::cli
