@@ -9,7 +9,16 @@ add_library(handclasp_server
   compare.cc
   status_map.cc
   convert.cc
+  validate.cc
+  solve.cc
+  handler.cc
   service.cc
+  cells_service.cc
+  sessions_service.cc
+  points_service.cc
+  calibrations_service.cc
+  watch_service.cc
+  audit_service.cc
   parse_error_interceptor.cc
 )
 target_include_directories(handclasp_server PUBLIC ${PROJECT_SOURCE_DIR})

@@ -4,7 +4,27 @@
 #include <algorithm>
 #include <cmath>
 
+#include "core/metrics.h"
+#include "core/rotation.h"
+#include "server/names.h"
+#include "server/status_map.h"
+
 namespace handclasp::server {
+namespace {
+
+Eigen::Matrix3d RotationOf(const db::Calibration& c) {
+  Eigen::Matrix3d r;
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 3; ++j) r(i, j) = c.b1_R_b2[3 * i + j];
+  }
+  return r;
+}
+
+Eigen::Vector3d TranslationOf(const db::Calibration& c) {
+  return Eigen::Vector3d(c.b1_t_b2_mm[0], c.b1_t_b2_mm[1], c.b1_t_b2_mm[2]);
+}
+
+}  // namespace
 
 MaxDisplacement MaxDisplacementOverBall(const Eigen::Matrix3d& a_R, const Eigen::Vector3d& a_t_mm,
                                         const Eigen::Matrix3d& b_R, const Eigen::Vector3d& b_t_mm,
@@ -81,6 +101,32 @@ MaxDisplacement MaxDisplacementOverBall(const Eigen::Matrix3d& a_R, const Eigen:
   const double qn = q.norm();
   if (qn > 0.0) q *= r / qn;
   return result_at(V * q);
+}
+
+grpc::Status CompareStored(const db::Calibration& a, const db::Calibration& b, double radius,
+                           v1::CompareCalibrationsResponse* response) {
+  const Eigen::Matrix3d a_R = RotationOf(a), b_R = RotationOf(b);
+  const Eigen::Vector3d a_t = TranslationOf(a), b_t = TranslationOf(b);
+  if (!IsRotation(a_R) || !IsRotation(b_R)) {
+    return FailedPreconditionError("a stored rotation is not orthonormal; cannot compare");
+  }
+  response->set_name_a(CalibrationName(a.cell_id, a.version));
+  response->set_name_b(CalibrationName(b.cell_id, b.version));
+  const Eigen::Vector3d delta = b_t - a_t;
+  response->mutable_delta_translation_mm()->set_x(delta.x());
+  response->mutable_delta_translation_mm()->set_y(delta.y());
+  response->mutable_delta_translation_mm()->set_z(delta.z());
+  response->set_translation_distance_mm(delta.norm());
+  response->set_e_tran_mm(ETran_mm(a_t, b_t));
+  response->set_delta_rotation_deg(RadToDeg(GeodesicAngle(a_R, b_R)));
+  response->set_e_rot_deg(ERot_deg(a_R, b_R));
+  response->set_workspace_radius_mm(radius);
+  const MaxDisplacement md = MaxDisplacementOverBall(a_R, a_t, b_R, b_t, radius);
+  response->set_max_displacement_mm(md.max_mm);
+  response->mutable_max_displacement_point_mm()->set_x(md.b2_p_mm.x());
+  response->mutable_max_displacement_point_mm()->set_y(md.b2_p_mm.y());
+  response->mutable_max_displacement_point_mm()->set_z(md.b2_p_mm.z());
+  return grpc::Status::OK;
 }
 
 }  // namespace handclasp::server

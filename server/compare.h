@@ -2,9 +2,16 @@
 // same point.
 #pragma once
 
+#include <grpcpp/grpcpp.h>
+
 #include <Eigen/Core>
 
+#include "db/store.h"
+#include "handclasp/v1/handclasp.pb.h"
+
 namespace handclasp::server {
+
+namespace v1 = ::handclasp::v1;
 
 struct MaxDisplacement {
   double max_mm = 0.0;                                // the maximum value
@@ -28,5 +35,12 @@ struct MaxDisplacement {
 MaxDisplacement MaxDisplacementOverBall(const Eigen::Matrix3d& a_R, const Eigen::Vector3d& a_t_mm,
                                         const Eigen::Matrix3d& b_R, const Eigen::Vector3d& b_t_mm,
                                         double radius_mm);
+
+// CompareCalibrations' answer for two stored calibrations: translation and
+// rotation change, e_tran / e_rot and the largest displacement over the ball
+// of `radius` mm (MaxDisplacementOverBall); FAILED_PRECONDITION when a
+// stored rotation is not orthonormal.
+grpc::Status CompareStored(const db::Calibration& a, const db::Calibration& b, double radius,
+                           v1::CompareCalibrationsResponse* response);
 
 }  // namespace handclasp::server

@@ -281,4 +281,78 @@ v1::AuditEvent ToProto(const db::AuditEvent& event) {
   return out;
 }
 
+v1::AddPointsResponse AddPointsResponseOf(const v1::AddPointsRequest& request,
+                                          const std::string& cell_id, int64_t session_id,
+                                          const db::AddPointsResult& added,
+                                          const std::string& source, const std::string& actor) {
+  v1::AddPointsResponse response;
+  for (int i = 0; i < request.points_size(); ++i) {
+    v1::Point* out = response.add_points();
+    out->set_name(PointName(cell_id, session_id, added.point_ids[i]));
+    *out->mutable_b1_p_mm() = request.points(i).b1_p_mm();
+    *out->mutable_b2_p_mm() = request.points(i).b2_p_mm();
+    if (request.points(i).has_robot1_pose()) {
+      *out->mutable_robot1_pose() = request.points(i).robot1_pose();
+    }
+    if (request.points(i).has_robot2_pose()) {
+      *out->mutable_robot2_pose() = request.points(i).robot2_pose();
+    }
+    out->set_source(source);
+    out->set_request_id(request.request_id());
+    out->set_actor(actor);
+  }
+  response.set_replayed(added.replayed);
+  return response;
+}
+
+v1::Uncertainty ToProto(const Uncertainty& u) {
+  v1::Uncertainty uncertainty;
+  for (int i = 0; i < 3; ++i) {
+    uncertainty.add_translation_ci95_mm(u.translation_ci95_mm(i));
+  }
+  uncertainty.set_rotation_ci95_deg(u.rotation_ci95_deg);
+  uncertainty.set_sigma_mm(u.residual_sigma_mm);
+  uncertainty.set_degrees_of_freedom(u.dof);
+  uncertainty.set_source(u.source);
+  return uncertainty;
+}
+
+v1::Diagnostics DiagnosticsToProto(const Solution& sol, const std::vector<std::string>& names) {
+  v1::Diagnostics diagnostics;
+  for (int index : sol.outliers) {
+    if (index >= 0 && index < static_cast<int>(names.size())) {
+      diagnostics.add_outliers(names[index]);
+    }
+  }
+  for (const auto& w : sol.warnings) diagnostics.add_warnings(w);
+  diagnostics.set_redundancy(sol.diagnostics.redundancy);
+  diagnostics.set_condition_number(sol.diagnostics.condition_number);
+  if (sol.diagnostics.weakest_direction) {
+    diagnostics.set_weakest_direction(*sol.diagnostics.weakest_direction);
+  }
+  if (const auto& check = sol.diagnostics.installation_check) {
+    v1::InstallationCheck* out = diagnostics.mutable_installation_check();
+    out->set_declared_tilt_deg(check->declared_tilt_deg);
+    out->set_estimated_tilt_deg(check->estimated_tilt_deg);
+    out->set_ci95_deg(check->ci95_deg);
+    out->set_consistent(check->consistent);
+  }
+  if (sol.robust) {
+    diagnostics.set_robust_scale_mm(sol.robust->scale_mm);
+    diagnostics.set_robust_threshold_mm(sol.robust->threshold_mm);
+  }
+  return diagnostics;
+}
+
+v1::SolverSummary ToProto(const SolverSummary& s) {
+  v1::SolverSummary summary;
+  summary.set_method(s.method);
+  summary.set_iterations(s.iterations);
+  summary.set_converged(s.converged);
+  summary.set_initial_cost_mm2(s.initial_cost);
+  summary.set_final_cost_mm2(s.final_cost);
+  summary.set_report(s.report);
+  return summary;
+}
+
 }  // namespace handclasp::server

@@ -1,5 +1,7 @@
 // Conversions between the store's records (db/store.h) and the v1 API
-// messages. Pure functions; no validation beyond what a conversion needs.
+// messages, and from the calibration core's solution (core/estimator.h) to
+// the messages a calibration record keeps. Pure functions; no validation
+// beyond what a conversion needs.
 #pragma once
 
 #include <google/protobuf/timestamp.pb.h>
@@ -8,7 +10,9 @@
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <vector>
 
+#include "core/estimator.h"
 #include "db/store.h"
 #include "handclasp/v1/handclasp.pb.h"
 
@@ -41,5 +45,20 @@ bool JsonToMessage(const std::string& json, google::protobuf::Message* message);
 // Residuals as stored in db::Calibration::residuals_json:
 // [{"point": NAME, "residual_mm": [x, y, z], "norm_mm": n}, ...].
 std::string ResidualsToJson(const google::protobuf::RepeatedPtrField<v1::PointResidual>& residuals);
+
+// AddPoints' answer: the request's points under the ids the store gave them
+// (added.point_ids, one per point), with their source, request id and actor.
+v1::AddPointsResponse AddPointsResponseOf(const v1::AddPointsRequest& request,
+                                          const std::string& cell_id, int64_t session_id,
+                                          const db::AddPointsResult& added,
+                                          const std::string& source, const std::string& actor);
+
+// The core's solution as the messages of a calibration record (SolveSession;
+// server/solve.h). `point_names` are parallel to the solved points: outliers
+// are reported by name.
+v1::Uncertainty ToProto(const Uncertainty& uncertainty);
+v1::Diagnostics DiagnosticsToProto(const Solution& solution,
+                                   const std::vector<std::string>& point_names);
+v1::SolverSummary ToProto(const SolverSummary& summary);
 
 }  // namespace handclasp::server

@@ -90,12 +90,13 @@ class HandclaspServiceImpl final : public v1::HandclaspService::Service {
                                v1::ListAuditEventsResponse* response) override;
 
  private:
-  // Runs one handler (service.cc): authentication and authorization when
+  // Runs one handler (handler.h): authentication and authorization when
   // options.tokens is set, exceptions to INTERNAL, one log line.
   template <typename Request, typename Body>
   grpc::Status Run(const char* method, grpc::ServerContext* context, const Request* request,
                    Body&& body);
-  // Resolves ".../{version}" or ".../active" (optionally at a time).
+  // Resolves ".../{version}" or ".../active" (optionally at a time)
+  // (calibrations_service.cc).
   grpc::Status ResolveCalibration(const std::string& name,
                                   const google::protobuf::Timestamp* at_time, db::Calibration* out);
   void NotifyWatchers();

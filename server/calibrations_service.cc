@@ -1,0 +1,213 @@
+// HandclaspServiceImpl: the calibrations of a cell (SolveSession,
+// ListCalibrations, GetCalibration, ActivateCalibration, RejectCalibration,
+// CompareCalibrations).
+#include <optional>
+#include <string>
+#include <utility>
+
+#include "server/compare.h"
+#include "server/convert.h"
+#include "server/handler.h"
+#include "server/names.h"
+#include "server/service.h"
+#include "server/solve.h"
+#include "server/status_map.h"
+#include "server/validate.h"
+
+namespace handclasp::server {
+
+using grpc::ServerContext;
+
+grpc::Status HandclaspServiceImpl::SolveSession(ServerContext* context,
+                                                const v1::SolveSessionRequest* request,
+                                                v1::Calibration* response) {
+  return Run("SolveSession", context, request, [&](std::string& cell_id) {
+    int64_t session_id = 0;
+    if (auto err = ParseSessionName(request->name(), &cell_id, &session_id); !err.empty()) {
+      return InvalidArgumentError("name: " + err);
+    }
+    EstimatorKind kind = EstimatorKind::kOptimal;
+    if (auto s = CheckSolveSession(*request, &kind); !s.ok()) return s;
+    auto session = store_->GetSession(cell_id, session_id);
+    if (!session.ok()) return ToGrpcStatus(session.error());
+    Model model;
+    if (auto s = SessionModel(*session, request->options(), &model); !s.ok()) return s;
+    auto all_points = store_->GetAllPoints(cell_id, session_id);
+    if (!all_points.ok()) return ToGrpcStatus(all_points.error());
+    const SolveInput input =
+        MakeSolveInput(cell_id, session_id, *all_points, model, request->options(), kind);
+    if (context->IsCancelled()) return Cancelled();
+
+    auto solution = Solve(input.problem, input.kind);
+    if (!solution.ok()) return SolveFailure(solution, input);
+    db::Calibration record =
+        CalibrationRecord(cell_id, session_id, request->options(), input, *solution);
+    record.label = request->label();
+    record.author = Actor(context);
+
+    if (request->validate_only()) {
+      *response = ToProto(record);
+      response->clear_name();
+      response->clear_version();
+      response->clear_state();
+      response->clear_create_time();
+      return grpc::Status::OK;
+    }
+    if (context->IsCancelled()) return Cancelled();
+    auto stored = store_->InsertCalibration(record, context->peer());
+    if (!stored.ok()) return ToGrpcStatus(stored.error());
+    *response = ToProto(*stored);
+    return grpc::Status::OK;
+  });
+}
+
+grpc::Status HandclaspServiceImpl::ListCalibrations(ServerContext* context,
+                                                    const v1::ListCalibrationsRequest* request,
+                                                    v1::ListCalibrationsResponse* response) {
+  return Run("ListCalibrations", context, request, [&](std::string& cell_id) {
+    if (auto err = ParseCellName(request->parent(), &cell_id); !err.empty()) {
+      return InvalidArgumentError("parent: " + err);
+    }
+    if (auto s = CheckPageSize(request->page_size()); !s.ok()) return s;
+    db::CalibrationFilter filter;
+    if (auto s = CheckCalibrationFilter(*request, &filter); !s.ok()) return s;
+    auto page =
+        store_->ListCalibrations(cell_id, filter, request->page_size(), request->page_token());
+    if (!page.ok()) return ToGrpcStatus(page.error());
+    for (const auto& c : page->items) *response->add_calibrations() = ToProto(c);
+    response->set_next_page_token(page->next_page_token);
+    return grpc::Status::OK;
+  });
+}
+
+grpc::Status HandclaspServiceImpl::ResolveCalibration(const std::string& name,
+                                                      const google::protobuf::Timestamp* at_time,
+                                                      db::Calibration* out) {
+  CalibrationRef ref;
+  if (auto err = ParseCalibrationName(name, &ref); !err.empty()) {
+    return InvalidArgumentError("name: " + err);
+  }
+  if (ref.version) {
+    if (at_time != nullptr) {
+      return InvalidArgumentError(
+          "active_time is only allowed with cells/{cell}/calibrations/active");
+    }
+    auto c = store_->GetCalibration(ref.cell, *ref.version);
+    if (!c.ok()) return ToGrpcStatus(c.error());
+    *out = std::move(c).value();
+    return grpc::Status::OK;
+  }
+  std::optional<int64_t> at_us;
+  if (at_time != nullptr) {
+    int64_t us = 0;
+    if (auto err = FromTimestamp(*at_time, &us); !err.empty()) {
+      return InvalidArgumentError("active_time: " + err);
+    }
+    at_us = us;
+  }
+  auto active = store_->GetActiveCalibration(ref.cell, at_us);
+  if (!active.ok()) return ToGrpcStatus(active.error());
+  *out = std::move(active->calibration);
+  return grpc::Status::OK;
+}
+
+grpc::Status HandclaspServiceImpl::GetCalibration(ServerContext* context,
+                                                  const v1::GetCalibrationRequest* request,
+                                                  v1::Calibration* response) {
+  return Run("GetCalibration", context, request, [&](std::string& cell_id) {
+    CalibrationRef ref;
+    if (ParseCalibrationName(request->name(), &ref).empty()) cell_id = ref.cell;
+    db::Calibration c;
+    if (auto s = ResolveCalibration(
+            request->name(), request->has_active_time() ? &request->active_time() : nullptr, &c);
+        !s.ok()) {
+      return s;
+    }
+    *response = ToProto(c);
+    return grpc::Status::OK;
+  });
+}
+
+grpc::Status HandclaspServiceImpl::ActivateCalibration(
+    ServerContext* context, const v1::ActivateCalibrationRequest* request,
+    v1::Calibration* response) {
+  return Run("ActivateCalibration", context, request, [&](std::string& cell_id) {
+    CalibrationRef ref;
+    if (auto err = ParseCalibrationName(request->name(), &ref); !err.empty()) {
+      return InvalidArgumentError("name: " + err);
+    }
+    cell_id = ref.cell;
+    if (!ref.version) {
+      return InvalidArgumentError(
+          "name a version to activate (cells/{cell}/calibrations/{version}), "
+          "not 'active'");
+    }
+    if (request->reason().empty()) {
+      return InvalidArgumentError(
+          "reason is required: say why this version "
+          "is activated");
+    }
+    if (auto s = CheckText(request->reason(), "reason", kMaxReason); !s.ok()) {
+      return s;
+    }
+    if (context->IsCancelled()) return Cancelled();
+    auto event = store_->Activate(ref.cell, *ref.version, Actor(context), request->reason(),
+                                  context->peer());
+    if (!event.ok()) return ToGrpcStatus(event.error());
+    NotifyWatchers();
+    auto c = store_->GetCalibration(ref.cell, *ref.version);
+    if (!c.ok()) return ToGrpcStatus(c.error());
+    *response = ToProto(*c);
+    return grpc::Status::OK;
+  });
+}
+
+grpc::Status HandclaspServiceImpl::RejectCalibration(ServerContext* context,
+                                                     const v1::RejectCalibrationRequest* request,
+                                                     v1::Calibration* response) {
+  return Run("RejectCalibration", context, request, [&](std::string& cell_id) {
+    CalibrationRef ref;
+    if (auto err = ParseCalibrationName(request->name(), &ref); !err.empty()) {
+      return InvalidArgumentError("name: " + err);
+    }
+    cell_id = ref.cell;
+    if (!ref.version) {
+      return InvalidArgumentError("name a version to reject (cells/{cell}/calibrations/{version})");
+    }
+    if (request->reason().empty()) {
+      return InvalidArgumentError("reason is required: say why it is rejected");
+    }
+    if (auto s = CheckText(request->reason(), "reason", kMaxReason); !s.ok()) {
+      return s;
+    }
+    if (context->IsCancelled()) return Cancelled();
+    auto rejection =
+        store_->Reject(ref.cell, *ref.version, Actor(context), request->reason(), context->peer());
+    if (!rejection.ok()) return ToGrpcStatus(rejection.error());
+    auto c = store_->GetCalibration(ref.cell, *ref.version);
+    if (!c.ok()) return ToGrpcStatus(c.error());
+    *response = ToProto(*c);
+    return grpc::Status::OK;
+  });
+}
+
+grpc::Status HandclaspServiceImpl::CompareCalibrations(
+    ServerContext* context, const v1::CompareCalibrationsRequest* request,
+    v1::CompareCalibrationsResponse* response) {
+  return Run("CompareCalibrations", context, request, [&](std::string& cell_id) {
+    CalibrationRef ref;
+    if (ParseCalibrationName(request->name_a(), &ref).empty()) cell_id = ref.cell;
+    double radius = 0;
+    if (auto s = CheckWorkspaceRadius(request->workspace_radius_mm(), &radius); !s.ok()) return s;
+    db::Calibration a, b;
+    if (auto s = ResolveCalibration(request->name_a(), nullptr, &a); !s.ok()) {
+      return grpc::Status(s.error_code(), "name_a: " + s.error_message());
+    }
+    if (auto s = ResolveCalibration(request->name_b(), nullptr, &b); !s.ok()) {
+      return grpc::Status(s.error_code(), "name_b: " + s.error_message());
+    }
+    return CompareStored(a, b, radius, response);
+  });
+}
+
+}  // namespace handclasp::server

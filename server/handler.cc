@@ -1,0 +1,148 @@
+#include "server/handler.h"
+
+#include <spdlog/spdlog.h>
+
+#include <chrono>
+#include <exception>
+#include <string>
+#include <vector>
+
+#include "server/auth.h"
+#include "server/validate.h"
+
+namespace handclasp::server {
+namespace {
+
+using grpc::ServerContext;
+using grpc::StatusCode;
+
+constexpr const char* kActorKey = "x-handclasp-actor";
+
+const char* CodeName(StatusCode code) {
+  switch (code) {
+    case StatusCode::OK:
+      return "OK";
+    case StatusCode::CANCELLED:
+      return "CANCELLED";
+    case StatusCode::UNKNOWN:
+      return "UNKNOWN";
+    case StatusCode::INVALID_ARGUMENT:
+      return "INVALID_ARGUMENT";
+    case StatusCode::DEADLINE_EXCEEDED:
+      return "DEADLINE_EXCEEDED";
+    case StatusCode::NOT_FOUND:
+      return "NOT_FOUND";
+    case StatusCode::ALREADY_EXISTS:
+      return "ALREADY_EXISTS";
+    case StatusCode::PERMISSION_DENIED:
+      return "PERMISSION_DENIED";
+    case StatusCode::UNAUTHENTICATED:
+      return "UNAUTHENTICATED";
+    case StatusCode::RESOURCE_EXHAUSTED:
+      return "RESOURCE_EXHAUSTED";
+    case StatusCode::FAILED_PRECONDITION:
+      return "FAILED_PRECONDITION";
+    case StatusCode::ABORTED:
+      return "ABORTED";
+    case StatusCode::OUT_OF_RANGE:
+      return "OUT_OF_RANGE";
+    case StatusCode::UNIMPLEMENTED:
+      return "UNIMPLEMENTED";
+    case StatusCode::INTERNAL:
+      return "INTERNAL";
+    case StatusCode::UNAVAILABLE:
+      return "UNAVAILABLE";
+    case StatusCode::DATA_LOSS:
+      return "DATA_LOSS";
+    default:
+      return "?";
+  }
+}
+
+// The authenticated caller of the request this thread is running (set by
+// RunHandler for the duration of the handler; handlers are synchronous), or null
+// when the server runs without tokens.
+thread_local const Principal* t_principal = nullptr;
+
+struct PrincipalScope {
+  explicit PrincipalScope(const Principal* p) { t_principal = p; }
+  ~PrincipalScope() { t_principal = nullptr; }
+  PrincipalScope(const PrincipalScope&) = delete;
+  PrincipalScope& operator=(const PrincipalScope&) = delete;
+};
+
+// With tokens: authenticates the call and checks that its role may call
+// `method` on the cells its request names, before the handler runs.
+grpc::Status Admit(const char* method, const ServerContext& context, const TokenStore* tokens,
+                   const Resources& resources, const Principal** principal) {
+  *principal = nullptr;
+  if (tokens == nullptr) return grpc::Status::OK;
+  if (auto s = Authenticate(*tokens, context, principal); !s.ok()) return s;
+  std::vector<std::string> cells;
+  for (std::string_view r : resources) cells.push_back(CellOfResource(r));
+  return Authorize(**principal, method, cells);
+}
+
+}  // namespace
+
+grpc::Status RunHandler(const char* method, ServerContext* context, const TokenStore* tokens,
+                        const std::function<Resources()>& resources_of,
+                        const std::function<grpc::Status(std::string& cell)>& body) {
+  const auto start = std::chrono::steady_clock::now();
+  std::string cell;
+  grpc::Status status;
+  const Principal* principal = nullptr;
+  try {
+    const Resources resources = resources_of();
+    status = Admit(method, *context, tokens, resources, &principal);
+    if (status.ok()) {
+      PrincipalScope scope(principal);
+      status = body(cell);
+    } else if (!resources.empty()) {
+      cell = CellOfResource(resources.front());
+    }
+  } catch (const std::exception& e) {
+    status = grpc::Status(StatusCode::INTERNAL, std::string("internal error: ") + e.what());
+  } catch (...) {
+    status = grpc::Status(StatusCode::INTERNAL, "internal error");
+  }
+  const double ms =
+      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+  const StatusCode code = status.error_code();
+  // The token's name only (never the token): "-" without tokens or before
+  // authentication.
+  const std::string who = principal != nullptr ? principal->name : "-";
+  const bool server_fault =
+      code == StatusCode::INTERNAL || code == StatusCode::DATA_LOSS || code == StatusCode::UNKNOWN;
+  const auto level = server_fault                      ? spdlog::level::err
+                     : status.ok()                     ? spdlog::level::info
+                     : code == StatusCode::UNAVAILABLE ? spdlog::level::warn
+                                                       : spdlog::level::info;
+  if (status.ok()) {
+    spdlog::log(level, "{} cell={} code=OK duration_ms={:.2f} peer={} token={}", method,
+                cell.empty() ? "-" : cell, ms, context->peer(), who);
+  } else {
+    spdlog::log(level, "{} cell={} code={} duration_ms={:.2f} peer={} token={} msg=\"{}\"", method,
+                cell.empty() ? "-" : cell, CodeName(code), ms, context->peer(), who,
+                status.error_message());
+  }
+  return status;
+}
+
+std::string Actor(const ServerContext* context) {
+  if (t_principal != nullptr) return t_principal->name;
+  const auto& md = context->client_metadata();
+  const auto it = md.find(kActorKey);
+  if (it == md.end()) return {};
+  std::string actor(it->second.data(), it->second.size());
+  if (actor.size() > kMaxShortText) actor.resize(kMaxShortText);
+  return actor;
+}
+
+grpc::Status Cancelled() {
+  return grpc::Status(StatusCode::CANCELLED,
+                      "the call was cancelled or its deadline passed; nothing "
+                      "was written");
+}
+
+}  // namespace handclasp::server
