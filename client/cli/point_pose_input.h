@@ -1,6 +1,6 @@
 // The controller-pose input of `point add` (--pose1/--convention1/--tool1,
 // --pose2/...) and `point import` (pose columns; the format is described in
-// pose_input.h), called from service_commands.cc and defined in
+// pose_input.h), called from point_commands.cc and defined in
 // field_commands.cc.
 #pragma once
 

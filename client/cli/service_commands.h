@@ -1,22 +1,23 @@
 // The `handclasp` commands that talk to handclaspd:
 //
 //   cell create --cell ID --mount1 M --mount2 M [--model1 NAME] [--model2 NAME]
-//   cell get --cell ID | cell list
+//   cell get --cell ID | cell list                              (cell_commands.cc)
 //   session open --cell ID | session list --cell ID
-//   session get|close --cell ID --session SID
+//   session get|close --cell ID --session SID                   (session_commands.cc)
 //   point add --cell ID --session SID --p1 X,Y,Z --p2 X,Y,Z [--request-id R]
 //   point import --cell ID --session SID FILE.csv     (idempotent per file content)
 //   point list --cell ID --session SID
 //   point exclude --point cells/C/sessions/S/points/P --reason TEXT
-//                 (or --cell C --session S --point P)
-//   solve --cell ID --session SID [--method M] [--validate-only]  (solve_command.cc)
+//                 (or --cell C --session S --point P)         (point_commands.cc)
+//   solve --cell ID --session SID [--method M] [--validate-only]
+//                 (solve_command.cc; RunServiceSolve in service_commands.cc)
 //   history --cell ID [--since T] [--until T] [--state S]
 //   show --cell ID (--version N | --active [--at T])
 //   activate|reject --cell ID --version N --reason TEXT
-//   compare --cell ID --from N --to M [--radius-mm R]
-//   watch --cell ID [--count N] [--after-sequence S]
-//   audit --cell ID [--limit N] [--action A]                 (audit_command.cc)
-//   spool list | spool flush                                 (spool_commands.cc)
+//   compare --cell ID --from N --to M [--radius-mm R]          (calibration_commands.cc)
+//   watch --cell ID [--count N] [--after-sequence S]           (watch_command.cc)
+//   audit --cell ID [--limit N] [--action A]                   (audit_command.cc)
+//   spool list | spool flush                                   (spool_commands.cc)
 //
 // With --spool DIR (or $HANDCLASP_SPOOL), a point add / point import the
 // server cannot take now (UNAVAILABLE, DEADLINE_EXCEEDED) is spooled and
@@ -50,9 +51,14 @@ struct ServiceSolveArgs {
 };
 int RunServiceSolve(const ServiceSolveArgs& args, const GlobalOptions& global);
 
-// Registers cell, session, point, history, show, activate, reject, compare
-// and watch.
+// Registers cell, session, point, history, show, activate, reject, compare,
+// watch, audit and spool (each of the others below).
 void AddServiceCommands(CLI::App& app, GlobalOptions& global, int& exit_code);
+void AddCellCommands(CLI::App& app, GlobalOptions& global, int& exit_code);
+void AddSessionCommands(CLI::App& app, GlobalOptions& global, int& exit_code);
+void AddPointCommands(CLI::App& app, GlobalOptions& global, int& exit_code);
+void AddCalibrationCommands(CLI::App& app, GlobalOptions& global, int& exit_code);
+void AddWatchCommand(CLI::App& app, GlobalOptions& global, int& exit_code);
 void AddAuditCommand(CLI::App& app, GlobalOptions& global, int& exit_code);
 
 }  // namespace handclasp::cli

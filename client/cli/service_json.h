@@ -1,5 +1,5 @@
 // JSON and table renderings of the service's resources for `handclasp` (the
-// service commands in service_commands.cc).
+// service commands: cell_commands.cc, session_commands.cc, ...).
 //
 // Calibrations print every key of the offline `solve --format json`
 // (solution_json.h; the proto Calibration is turned back into a

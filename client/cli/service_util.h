@@ -1,5 +1,7 @@
-// Helpers shared by the commands that talk to handclaspd (service_commands.cc
-// and the field workflows: export, recalibrate, pose input).
+// Helpers shared by the commands that talk to handclaspd (the service
+// commands: cell_, session_, point_, calibration_commands.cc, watch_command.cc,
+// audit_command.cc, service_commands.cc; and the field workflows: export,
+// recalibrate, pose input).
 #pragma once
 
 #include <algorithm>
@@ -15,6 +17,7 @@
 #include "client/cli/global_options.h"
 #include "client/cli/service_json.h"
 #include "client/cli/spool.h"
+#include "client/cli/text_format.h"
 #include "client/lib/client.h"
 
 namespace handclasp::cli {
@@ -58,6 +61,11 @@ inline std::string SessionName(const std::string& cell, const std::string& sessi
 
 inline std::string CalibrationName(const std::string& cell, const std::string& version) {
   return CellName(cell) + "/calibrations/" + version;
+}
+
+// "x, y, z" with `decimals` decimals (Fixed, text_format.h).
+inline std::string Xyz(const v1::Vector3& v, int decimals = 3) {
+  return Fixed(v.x(), decimals) + ", " + Fixed(v.y(), decimals) + ", " + Fixed(v.z(), decimals);
 }
 
 // Prints JSON or the table; kExitOther when stdout cannot be written.
