@@ -1,9 +1,18 @@
 # Hostile input through the real server (NaN, huge and garbage messages,
 # path-like and non-UTF-8 ids, 1 MB strings, a million points, concurrent
 # activations): the real handclaspd, the client library and grpc::GenericStub
-# for raw bytes. Included from CMakeLists.txt here.
+# for raw bytes. One program of several files (hostile_fixture.h lists them).
+# Included from CMakeLists.txt here.
 if(TARGET handclaspd AND TARGET handclasp_client)
-  add_executable(hostile_e2e_test hostile_e2e_test.cc server_process.cc)
+  add_executable(hostile_e2e_test
+    hostile_fixture.cc
+    hostile_values_e2e_test.cc
+    hostile_wire_e2e_test.cc
+    hostile_strings_e2e_test.cc
+    hostile_names_e2e_test.cc
+    hostile_limits_e2e_test.cc
+    hostile_concurrency_e2e_test.cc
+    server_process.cc)
   target_include_directories(hostile_e2e_test PRIVATE ${PROJECT_SOURCE_DIR})
   target_link_libraries(hostile_e2e_test PRIVATE handclasp_client handclasp_core handclasp_proto
                         GTest::gtest_main Threads::Threads)
