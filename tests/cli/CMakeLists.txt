@@ -6,8 +6,11 @@ target_link_libraries(cli_points_csv_test PRIVATE handclasp_io GTest::gtest_main
 handclasp_warnings(cli_points_csv_test)
 gtest_discover_tests(cli_points_csv_test TEST_PREFIX "cli.")
 
-# The real `handclasp` binary, run as a child process.
-add_executable(cli_handclasp_test handclasp_cli_test.cc)
+# The real `handclasp` binary, run as a child process (the fixture:
+# handclasp_cli_fixture.h).
+add_executable(cli_handclasp_test handclasp_cli_solve_test.cc handclasp_cli_errors_test.cc
+  handclasp_cli_estimators_test.cc handclasp_cli_advise_test.cc)
+target_include_directories(cli_handclasp_test PRIVATE ${PROJECT_SOURCE_DIR})
 target_link_libraries(cli_handclasp_test PRIVATE
   Eigen3::Eigen nlohmann_json::nlohmann_json GTest::gtest_main)
 target_compile_definitions(cli_handclasp_test PRIVATE
