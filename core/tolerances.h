@@ -54,5 +54,10 @@ inline constexpr int kRobustExtraPoints = 4;
 // (fuzz_solve_request: 1e-20 deg). A tilt known that well is the hard
 // constraint: leave the prior out.
 inline constexpr double kMinTiltSigma_deg = 1e-6;
+// The widest tilt prior that still says something: a standard deviation of
+// 90 deg spans every tilt.
+inline constexpr double kMaxTiltSigma_deg = 90.0;
+// An a-priori tool-tip error above a metre is a unit mistake, not a robot.
+inline constexpr double kMaxSigma_mm = 1000.0;
 
 }  // namespace handclasp::tol

@@ -157,7 +157,7 @@ grpc::Status CheckAddPoints(const v1::AddPointsRequest& request, std::vector<db:
     return InvalidArgumentError("too many points in one batch: " + std::to_string(n) + " > " +
                                 std::to_string(db::kMaxPointsPerBatch) + "; split the batch");
   }
-  if (auto s = CheckText(request.request_id(), "request_id", kMaxRequestId); !s.ok()) {
+  if (auto s = CheckText(request.request_id(), "request_id", db::kMaxRequestIdLength); !s.ok()) {
     return s;
   }
   if (auto s = CheckText(request.source(), "source", kMaxShortText); !s.ok()) {
@@ -216,14 +216,14 @@ grpc::Status CheckSolveSession(const v1::SolveSessionRequest& request, Estimator
       return InvalidArgumentError("unknown estimator " + std::to_string(options.estimator()));
   }
   if (!std::isfinite(options.prior_sigma_mm()) || options.prior_sigma_mm() < 0 ||
-      options.prior_sigma_mm() > kMaxPriorSigma_mm) {
+      options.prior_sigma_mm() > tol::kMaxSigma_mm) {
     return InvalidArgumentError(
         "options.prior_sigma_mm must be 0 (estimate the scale from the residuals) or a "
         "positive number of millimetres up to 1000");
   }
   if (options.has_tilt_sigma_deg()) {
     const double s_deg = options.tilt_sigma_deg();
-    if (!(std::isfinite(s_deg) && s_deg > 0 && s_deg <= kMaxTiltSigma_deg)) {
+    if (!(std::isfinite(s_deg) && s_deg > 0 && s_deg <= tol::kMaxTiltSigma_deg)) {
       return InvalidArgumentError(
           "options.tilt_sigma_deg must be a positive number of degrees up to 90");
     }

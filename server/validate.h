@@ -23,12 +23,9 @@ namespace v1 = ::handclasp::v1;
 inline constexpr size_t kMaxShortText = 256;
 inline constexpr size_t kMaxReason = 1024;
 inline constexpr size_t kMaxDescription = 4096;
-inline constexpr size_t kMaxRequestId = 128;
 inline constexpr double kMaxToolOffset_mm = 10'000.0;
 inline constexpr double kDefaultWorkspaceRadius_mm = 2000.0;
 inline constexpr double kMaxWorkspaceRadius_mm = 1e6;
-inline constexpr double kMaxPriorSigma_mm = 1000.0;  // as core::ValidateOptions
-inline constexpr double kMaxTiltSigma_deg = 90.0;    // as core::ValidateOptions
 inline constexpr size_t kMaxMount = 64;              // "tilted:<deg>" is far shorter
 
 // --- fields -------------------------------------------------------------------

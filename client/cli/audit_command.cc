@@ -51,7 +51,7 @@ int RunAudit(const AuditFlags& f, const GlobalOptions& global) {
   const std::string wanted = Lower(f.action);
   do {
     auto page = client.ListAuditEvents(request);
-    if (!page.ok()) return ReportGrpcError("audit " + request.parent(), page.status(), global);
+    if (!page.ok()) return ReportServiceError("audit " + request.parent(), page.status(), global);
     for (const auto& e : page->events()) {
       if (!wanted.empty() && Lower(e.action()) != wanted) continue;
       if (f.limit > 0 && static_cast<int>(events.size()) >= f.limit) break;

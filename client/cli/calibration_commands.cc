@@ -76,7 +76,7 @@ int RunHistory(const CalibrationFlags& f, const GlobalOptions& global) {
   std::vector<v1::Calibration> calibrations;
   do {
     auto page = client.ListCalibrations(request);
-    if (!page.ok()) return ReportGrpcError("history " + f.cell, page.status(), global);
+    if (!page.ok()) return ReportServiceError("history " + f.cell, page.status(), global);
     calibrations.insert(calibrations.end(), page->calibrations().begin(),
                         page->calibrations().end());
     request.set_page_token(page->next_page_token());
@@ -106,7 +106,7 @@ int RunShow(const CalibrationFlags& f, const GlobalOptions& global) {
   client::Client client(Connection(global));
   auto calibration = client.GetCalibration(request);
   if (!calibration.ok()) {
-    return ReportGrpcError("show " + request.name() + (f.at.empty() ? "" : " at " + f.at),
+    return ReportServiceError("show " + request.name() + (f.at.empty() ? "" : " at " + f.at),
                            calibration.status(), global);
   }
   return Emit(global, CalibrationToJson(*calibration), FormatCalibrationTable(*calibration));
@@ -118,7 +118,7 @@ int RunActivateOrReject(const CalibrationFlags& f, const GlobalOptions& global, 
   auto calibration = activate ? client.ActivateCalibration(name, f.reason)
                               : client.RejectCalibration(name, f.reason);
   if (!calibration.ok()) {
-    return ReportGrpcError(std::string(activate ? "activate " : "reject ") + name,
+    return ReportServiceError(std::string(activate ? "activate " : "reject ") + name,
                            calibration.status(), global);
   }
   return Emit(global, CalibrationToJson(*calibration),
@@ -137,7 +137,7 @@ int RunCompare(const CalibrationFlags& f, const GlobalOptions& global) {
   client::Client client(Connection(global));
   auto response = client.CompareCalibrations(request);
   if (!response.ok()) {
-    return ReportGrpcError("compare " + request.name_a() + " with " + request.name_b(),
+    return ReportServiceError("compare " + request.name_a() + " with " + request.name_b(),
                            response.status(), global);
   }
   const auto& r = *response;

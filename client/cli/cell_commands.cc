@@ -80,7 +80,7 @@ int RunCellCreate(const CellFlags& f, const GlobalOptions& global) {
   client::Client client(Connection(global));
   const std::string id = StartsWith(f.cell, "cells/") ? f.cell.substr(6) : f.cell;
   auto created = client.CreateCell(id, cell);
-  if (!created.ok()) return ReportGrpcError("cell create " + id, created.status(), global);
+  if (!created.ok()) return ReportServiceError("cell create " + id, created.status(), global);
   return Emit(global, CellToJson(*created),
               "created " + created->name() + "\n\n" + CellTable({*created}));
 }
@@ -88,7 +88,7 @@ int RunCellCreate(const CellFlags& f, const GlobalOptions& global) {
 int RunCellGet(const CellFlags& f, const GlobalOptions& global) {
   client::Client client(Connection(global));
   auto cell = client.GetCell(CellName(f.cell));
-  if (!cell.ok()) return ReportGrpcError("cell get " + f.cell, cell.status(), global);
+  if (!cell.ok()) return ReportServiceError("cell get " + f.cell, cell.status(), global);
   return Emit(global, CellToJson(*cell), CellTable({*cell}));
 }
 
@@ -99,7 +99,7 @@ int RunCellList(const GlobalOptions& global) {
   request.set_page_size(1000);
   do {
     auto page = client.ListCells(request);
-    if (!page.ok()) return ReportGrpcError("cell list", page.status(), global);
+    if (!page.ok()) return ReportServiceError("cell list", page.status(), global);
     cells.insert(cells.end(), page->cells().begin(), page->cells().end());
     request.set_page_token(page->next_page_token());
   } while (!request.page_token().empty());

@@ -54,7 +54,7 @@ int RunExport(const ExportFlags& f, const GlobalOptions& global) {
       CalibrationName(f.cell, by_version ? std::to_string(f.version) : "active");
   client::Client client(Connection(global));
   auto calibration = client.GetCalibration(name);
-  if (!calibration.ok()) return ReportGrpcError("export " + name, calibration.status(), global);
+  if (!calibration.ok()) return ReportServiceError("export " + name, calibration.status(), global);
   const auto& m = calibration->b1_r_b2().matrix_row_major();
   if (m.size() != 9) {
     PrintError(calibration->name() + " has no rotation matrix (" + std::to_string(m.size()) +

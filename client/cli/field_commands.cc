@@ -19,7 +19,7 @@ int SessionTools(const std::string& session_name, const GlobalOptions& global,
   client::Client client(Connection(global));
   auto session = client.GetSession(session_name);
   if (!session.ok()) {
-    return ReportGrpcError("session get " + session_name + " (for its tool offsets)",
+    return ReportServiceError("session get " + session_name + " (for its tool offsets)",
                            session.status(), global);
   }
   tools[0] = FromVector3(session->robot1_tool_offset_mm());

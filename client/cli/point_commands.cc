@@ -73,21 +73,21 @@ int RunPointAdd(const PointFlags& f, const GlobalOptions& global) {
     std::string path, error;
     if (!SpoolAppend(global.spool, request, &path, &error)) {
       PrintError("cannot spool the point: " + error);
-      return ReportGrpcError("point add to " + request.parent(), added.status(), global);
+      return ReportServiceError("point add to " + request.parent(), added.status(), global);
     }
-    std::cerr << "handclasp: server unreachable (" << added.status().error_message()
+    std::cerr << "handclasp: server unreachable (" << added.status().message()
               << "); the point is spooled in " << path << " and will be sent later" << std::endl;
     return Emit(global,
                 {{"spooled", true},
                  {"spool_file", path},
                  {"request_id", request.request_id()},
                  {"session", request.parent()},
-                 {"error", added.status().error_message()}},
+                 {"error", added.status().message()}},
                 "spooled (server unreachable): request id " + request.request_id() + " in " + path +
                     "; sent by the next command or `handclasp spool flush`\n");
   }
   if (!added.ok())
-    return ReportGrpcError("point add to " + request.parent(), added.status(), global);
+    return ReportServiceError("point add to " + request.parent(), added.status(), global);
   nlohmann::json j = added->points_size() > 0 ? PointToJson(added->points(0)) : nlohmann::json{};
   j["replayed"] = added->replayed();
   std::vector<v1::Point> points(added->points().begin(), added->points().end());
@@ -101,7 +101,7 @@ int RunPointAdd(const PointFlags& f, const GlobalOptions& global) {
 // The rest of an import the server could not take: spooled, batch by batch.
 int SpoolImport(const PointFlags& f, const GlobalOptions& global, const PosePointsFile& file,
                 const std::string& base_id, size_t batches, size_t stored,
-                const std::vector<v1::AddPointsRequest>& spool, const grpc::Status& reason) {
+                const std::vector<v1::AddPointsRequest>& spool, const Status& reason) {
   const std::string parent = SessionName(f.cell, f.session);
   size_t spooled_points = 0;
   for (size_t i = 0; i < spool.size(); ++i) {
@@ -109,11 +109,11 @@ int SpoolImport(const PointFlags& f, const GlobalOptions& global, const PosePoin
     if (!SpoolAppend(global.spool, spool[i], &path, &error)) {
       PrintError("cannot spool the import: " + error + "; " + std::to_string(i) + " of " +
                  std::to_string(spool.size()) + " batches spooled");
-      return ReportGrpcError("point import " + file.source + " into " + parent, reason, global);
+      return ReportServiceError("point import " + file.source + " into " + parent, reason, global);
     }
     spooled_points += static_cast<size_t>(spool[i].points_size());
   }
-  std::cerr << "handclasp: server unreachable (" << reason.error_message() << "); " << spool.size()
+  std::cerr << "handclasp: server unreachable (" << reason.message() << "); " << spool.size()
             << " of " << batches << " batch(es) (" << spooled_points << " points) spooled in "
             << global.spool << " and will be sent later" << std::endl;
   nlohmann::json j = {{"file", file.source},
@@ -124,7 +124,7 @@ int SpoolImport(const PointFlags& f, const GlobalOptions& global, const PosePoin
                       {"spooled_batches", spool.size()},
                       {"spooled_points", spooled_points},
                       {"sent_points", stored},
-                      {"error", reason.error_message()}};
+                      {"error", reason.message()}};
   return Emit(global, j,
               "spooled (server unreachable): " + std::to_string(spooled_points) + " points of " +
                   file.source + " for " + parent + " in " + std::to_string(spool.size()) +
@@ -194,7 +194,7 @@ int RunPointImport(const PointFlags& f, const GlobalOptions& global) {
   size_t replayed_batches = 0;
   ProgressBar progress(batches, "batches", ProgressBar::ShouldShow(batches));
   std::vector<v1::AddPointsRequest> spool;  // batches b.. when the server is unreachable
-  grpc::Status spool_reason;
+  Status spool_reason;
   for (size_t b = 0; b < batches; ++b) {
     progress.Update(b);
     v1::AddPointsRequest request = ImportBatch(f, *file, parent, base_id, b, batches);
@@ -215,7 +215,7 @@ int RunPointImport(const PointFlags& f, const GlobalOptions& global) {
         what += " (batch " + std::to_string(b + 1) + " of " + std::to_string(batches) + "; " +
                 std::to_string(b) + " stored; run the import again to finish)";
       }
-      return ReportGrpcError(what, added.status(), global);
+      return ReportServiceError(what, added.status(), global);
     }
     if (added->replayed()) {
       ++replayed_batches;
@@ -251,7 +251,8 @@ int RunPointList(const PointFlags& f, const GlobalOptions& global) {
   request.set_page_size(1000);
   do {
     auto page = client.ListPoints(request);
-    if (!page.ok()) return ReportGrpcError("point list " + request.parent(), page.status(), global);
+    if (!page.ok())
+      return ReportServiceError("point list " + request.parent(), page.status(), global);
     points.insert(points.end(), page->points().begin(), page->points().end());
     request.set_page_token(page->next_page_token());
   } while (!request.page_token().empty());
@@ -272,7 +273,7 @@ int RunPointExclude(const PointFlags& f, const GlobalOptions& global) {
   }
   client::Client client(Connection(global));
   auto point = client.ExcludePoint(name, f.reason);
-  if (!point.ok()) return ReportGrpcError("point exclude " + name, point.status(), global);
+  if (!point.ok()) return ReportServiceError("point exclude " + name, point.status(), global);
   return Emit(global, PointToJson(*point),
               "excluded " + point->name() + "\n\n" + PointTable({*point}));
 }

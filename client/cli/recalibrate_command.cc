@@ -111,8 +111,8 @@ int RunRecalibrate(const RecalibrateFlags& f, const GlobalOptions& global) {
     auto got = client.GetCalibration(cell + "/calibrations/active");
     if (got.ok()) {
       active = *got;
-    } else if (got.code() != grpc::StatusCode::NOT_FOUND) {
-      return ReportGrpcError("recalibrate: get the active calibration of " + cell, got.status(),
+    } else if (got.status().code() != handclasp::StatusCode::kNotFound) {
+      return ReportServiceError("recalibrate: get the active calibration of " + cell, got.status(),
                              global);
     }
   }
@@ -124,7 +124,7 @@ int RunRecalibrate(const RecalibrateFlags& f, const GlobalOptions& global) {
   solve.set_label(f.label.empty() ? "recalibrate" : f.label);
   auto solved = client.SolveSession(solve);
   if (!solved.ok())
-    return ReportGrpcError("recalibrate: solve " + session, solved.status(), global);
+    return ReportServiceError("recalibrate: solve " + session, solved.status(), global);
   const v1::Calibration& calibration = *solved;
 
   // 3. Drift against the active calibration.
@@ -135,7 +135,7 @@ int RunRecalibrate(const RecalibrateFlags& f, const GlobalOptions& global) {
     compare.set_name_b(calibration.name());
     auto compared = client.CompareCalibrations(compare);
     if (!compared.ok()) {
-      return ReportGrpcError("recalibrate: compare " + calibration.name() + " with " +
+      return ReportServiceError("recalibrate: compare " + calibration.name() + " with " +
                                  active->name() + " (" + calibration.name() + " stays CANDIDATE)",
                              compared.status(), global);
     }
@@ -196,7 +196,7 @@ int RunRecalibrate(const RecalibrateFlags& f, const GlobalOptions& global) {
       for (const auto& l : limits) reason += "; " + Describe(l);
       auto activated = client.ActivateCalibration(calibration.name(), reason);
       if (!activated.ok()) {
-        return ReportGrpcError("recalibrate: activate " + calibration.name(), activated.status(),
+        return ReportServiceError("recalibrate: activate " + calibration.name(), activated.status(),
                                global);
       }
       state = activated->state();
@@ -212,7 +212,7 @@ int RunRecalibrate(const RecalibrateFlags& f, const GlobalOptions& global) {
     if (reject) {
       auto rejected = client.RejectCalibration(calibration.name(), reason);
       if (!rejected.ok()) {
-        return ReportGrpcError("recalibrate: reject " + calibration.name(), rejected.status(),
+        return ReportServiceError("recalibrate: reject " + calibration.name(), rejected.status(),
                                global);
       }
       state = rejected->state();

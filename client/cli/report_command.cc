@@ -64,7 +64,7 @@ std::string LocalNow() {
 // server sends the logged events in one burst and then waits for new ones, so
 // the stream is cancelled once it has been quiet for `idle` after the first
 // event (or after `first_wait` when `expect_events` is false).
-grpc::Status ReadActivationLog(client::Client& client, const std::string& cell, bool expect_events,
+Status ReadActivationLog(client::Client& client, const std::string& cell, bool expect_events,
                                std::chrono::milliseconds first_wait, std::chrono::milliseconds idle,
                                std::vector<v1::ActivationEvent>* out) {
   v1::WatchCalibrationsRequest request;
@@ -95,11 +95,11 @@ grpc::Status ReadActivationLog(client::Client& client, const std::string& cell, 
   }
   done = true;
   watchdog.join();
-  const grpc::Status status = watch->Finish();
+  const Status status = watch->Finish();
   // Our own cancel ends a complete replay; a deadline after events is fine too.
-  if (status.error_code() == grpc::StatusCode::CANCELLED ||
-      (status.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED && !out->empty())) {
-    return grpc::Status::OK;
+  if (status.code() == StatusCode::kCancelled ||
+      (status.code() == StatusCode::kDeadlineExceeded && !out->empty())) {
+    return OkStatus();
   }
   return status;
 }
@@ -112,7 +112,7 @@ int RunReport(const ReportFlags& f, const GlobalOptions& global) {
   const std::string cell_name = CellName(f.cell);
   client::Client client(Connection(global));
   auto cell = client.GetCell(cell_name);
-  if (!cell.ok()) return ReportGrpcError("report " + cell_name, cell.status(), global);
+  if (!cell.ok()) return ReportServiceError("report " + cell_name, cell.status(), global);
 
   v1::ListCalibrationsRequest list;
   list.set_parent(cell_name);
@@ -121,7 +121,7 @@ int RunReport(const ReportFlags& f, const GlobalOptions& global) {
   std::vector<v1::Calibration> calibrations;
   do {
     auto page = client.ListCalibrations(list);
-    if (!page.ok()) return ReportGrpcError("history " + cell_name, page.status(), global);
+    if (!page.ok()) return ReportServiceError("history " + cell_name, page.status(), global);
     calibrations.insert(calibrations.end(), page->calibrations().begin(),
                         page->calibrations().end());
     list.set_page_token(page->next_page_token());
@@ -199,12 +199,12 @@ int RunReport(const ReportFlags& f, const GlobalOptions& global) {
     std::vector<v1::ActivationEvent> events;
     const auto idle =
         std::chrono::milliseconds(std::max<long long>(50, std::llround(f.events_idle_s * 1000.0)));
-    const grpc::Status status = ReadActivationLog(client, cell_name, true, idle, idle, &events);
+    const Status status = ReadActivationLog(client, cell_name, true, idle, idle, &events);
     if (!status.ok()) {
       std::cerr << "handclasp: warning: the activation log of " << cell_name
-                << " could not be read (" << status.error_message()
+                << " could not be read (" << status.message()
                 << "); the report has no activation events\n";
-      d.events_note = "The activation log could not be read: " + status.error_message();
+      d.events_note = "The activation log could not be read: " + status.message();
     }
     for (const auto& e : events) {
       d.events.push_back({e.sequence(), e.version(), e.previous_version(), Seconds(e.event_time()),
@@ -223,7 +223,7 @@ int RunReport(const ReportFlags& f, const GlobalOptions& global) {
   // The latest version in full, with its session's points.
   if (latest != nullptr) {
     auto full = client.GetCalibration(latest->name());
-    if (!full.ok()) return ReportGrpcError("show " + latest->name(), full.status(), global);
+    if (!full.ok()) return ReportServiceError("show " + latest->name(), full.status(), global);
     const v1::Calibration& c = *full;
     ReportLatest& l = d.latest;
     d.has_latest = true;
@@ -260,7 +260,7 @@ int RunReport(const ReportFlags& f, const GlobalOptions& global) {
     points.set_page_size(1000);
     do {
       auto page = client.ListPoints(points);
-      if (!page.ok()) return ReportGrpcError("point list " + c.session(), page.status(), global);
+      if (!page.ok()) return ReportServiceError("point list " + c.session(), page.status(), global);
       for (const auto& p : page->points()) {
         ReportPoint rp;
         rp.id = LastSegment(p.name());

@@ -1,7 +1,6 @@
-// The gRPC status -> exit status mapping and error report shared by the
-// service commands (service_status.h), the server form of `solve`, and the
-// registration of every service command (service_commands.h lists their
-// files).
+// The server form of `solve` and the registration of every service command
+// (service_commands.h lists their files). The error report they share is
+// service_status.cc.
 #include "client/cli/service_commands.h"
 
 #include <cctype>
@@ -16,43 +15,6 @@
 #include "client/lib/client.h"
 
 namespace handclasp::cli {
-
-int ExitCodeForGrpc(grpc::StatusCode code) {
-  switch (code) {
-    case grpc::StatusCode::OK:
-      return kExitOk;
-    case grpc::StatusCode::INVALID_ARGUMENT:
-    case grpc::StatusCode::OUT_OF_RANGE:
-      return kExitInvalidArgument;
-    case grpc::StatusCode::FAILED_PRECONDITION:
-      return kExitFailedPrecondition;
-    case grpc::StatusCode::NOT_FOUND:
-      return kExitNotFound;
-    case grpc::StatusCode::UNAVAILABLE:
-    case grpc::StatusCode::DEADLINE_EXCEEDED:
-      return kExitUnavailable;
-    case grpc::StatusCode::UNAUTHENTICATED:
-    case grpc::StatusCode::PERMISSION_DENIED:
-      return kExitPermissionDenied;
-    default:
-      return kExitOther;
-  }
-}
-
-int ReportGrpcError(const std::string& what, const grpc::Status& status,
-                    const GlobalOptions& global) {
-  std::string message = what + ": " + status.error_message() + " (" +
-                        client::StatusCodeName(status.error_code()) + ")";
-  if (status.error_code() == grpc::StatusCode::UNAVAILABLE) {
-    message += "; is handclaspd running at " + global.server +
-               "? (--server HOST:PORT or $HANDCLASP_SERVER)";
-  } else if (status.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED) {
-    message += "; no answer from " + global.server + " within --timeout " +
-               std::to_string(global.timeout_s) + " s";
-  }
-  PrintError(message);
-  return ExitCodeForGrpc(status.error_code());
-}
 
 // ---------------------------------------------------------------------------
 // solve --cell --session
@@ -81,7 +43,7 @@ int RunServiceSolve(const ServiceSolveArgs& args, const GlobalOptions& global) {
   client::Client client(Connection(global));
   auto calibration = client.SolveSession(request);
   if (!calibration.ok()) {
-    return ReportGrpcError("solve " + request.name(), calibration.status(), global);
+    return ReportServiceError("solve " + request.name(), calibration.status(), global);
   }
   return Emit(global, CalibrationToJson(*calibration),
               "handclasp solve: " + request.name() + "\n\n" + FormatCalibrationTable(*calibration));

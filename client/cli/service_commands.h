@@ -25,7 +25,7 @@
 // (spool.h).
 // IDs may also be given as full resource names (cells/c1, cells/c1/sessions/3).
 // Times T are RFC 3339 (2024-05-01T12:00:00Z, 2024-05-01T14:00:00+02:00).
-// Exit statuses: ExitCodeForGrpc (service_status.h; exit_codes.h's table).
+// Exit statuses: ExitCodeFor (exit_codes.h), reported by ReportServiceError (service_status.h).
 // Built without the service (HANDCLASP_BUILD_SERVICE=OFF), these commands
 // are absent and a server solve says so (service_commands_stub.cc).
 #pragma once

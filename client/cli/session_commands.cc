@@ -48,7 +48,7 @@ int RunSessionOpen(const SessionFlags& f, const GlobalOptions& global) {
   session.set_robot2_mount(f.mount2);
   session.set_description(f.description);
   auto opened = client.CreateSession(CellName(f.cell), session);
-  if (!opened.ok()) return ReportGrpcError("session open in " + f.cell, opened.status(), global);
+  if (!opened.ok()) return ReportServiceError("session open in " + f.cell, opened.status(), global);
   return Emit(global, SessionToJson(*opened),
               "opened " + opened->name() + " (session " + LastSegment(opened->name()) + ")\n\n" +
                   SessionTable({*opened}));
@@ -62,7 +62,7 @@ int RunSessionList(const SessionFlags& f, const GlobalOptions& global) {
   request.set_page_size(1000);
   do {
     auto page = client.ListSessions(request);
-    if (!page.ok()) return ReportGrpcError("session list " + f.cell, page.status(), global);
+    if (!page.ok()) return ReportServiceError("session list " + f.cell, page.status(), global);
     sessions.insert(sessions.end(), page->sessions().begin(), page->sessions().end());
     request.set_page_token(page->next_page_token());
   } while (!request.page_token().empty());
@@ -80,7 +80,7 @@ int RunSessionGetOrClose(const SessionFlags& f, const GlobalOptions& global, boo
   const std::string name = SessionName(f.cell, f.session);
   auto session = close ? client.CloseSession(name) : client.GetSession(name);
   if (!session.ok()) {
-    return ReportGrpcError(std::string("session ") + (close ? "close " : "get ") + name,
+    return ReportServiceError(std::string("session ") + (close ? "close " : "get ") + name,
                            session.status(), global);
   }
   return Emit(

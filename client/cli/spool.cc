@@ -112,17 +112,17 @@ std::string SafeId(const std::string& id) {
   return out.substr(0, 128);
 }
 
-bool Transient(grpc::StatusCode code) {
+bool Transient(StatusCode code) {
   switch (code) {
-    case grpc::StatusCode::UNAVAILABLE:
-    case grpc::StatusCode::DEADLINE_EXCEEDED:
-    case grpc::StatusCode::CANCELLED:
-    case grpc::StatusCode::RESOURCE_EXHAUSTED:
-    case grpc::StatusCode::ABORTED:
-    case grpc::StatusCode::INTERNAL:
-    case grpc::StatusCode::UNKNOWN:
-    case grpc::StatusCode::UNAUTHENTICATED:
-    case grpc::StatusCode::PERMISSION_DENIED:
+    case StatusCode::kUnavailable:
+    case StatusCode::kDeadlineExceeded:
+    case StatusCode::kCancelled:
+    case StatusCode::kResourceExhausted:
+    case StatusCode::kAborted:
+    case StatusCode::kInternal:
+    case StatusCode::kUnknown:
+    case StatusCode::kUnauthenticated:
+    case StatusCode::kPermissionDenied:
       return true;  // not the entry's fault: keep it, try again later
     default:
       return false;  // INVALID_ARGUMENT, NOT_FOUND, FAILED_PRECONDITION, ...
@@ -221,9 +221,9 @@ bool ReadSpoolEntry(const std::string& path, SpoolEntry* entry, std::string* err
   return true;
 }
 
-bool ShouldSpool(const GlobalOptions& global, const grpc::Status& status) {
-  return !global.spool.empty() && (status.error_code() == grpc::StatusCode::UNAVAILABLE ||
-                                   status.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED);
+bool ShouldSpool(const GlobalOptions& global, const Status& status) {
+  return !global.spool.empty() && (status.code() == StatusCode::kUnavailable ||
+                                   status.code() == StatusCode::kDeadlineExceeded);
 }
 
 bool SpoolAppend(const std::string& dir, const client::v1::AddPointsRequest& request,
@@ -308,13 +308,13 @@ SpoolFlushReport FlushSpool(const std::string& dir, client::Client& client,
       report.points += static_cast<size_t>(entry.request.points_size());
       continue;
     }
-    if (Transient(added.code())) {
+    if (Transient(added.status().code())) {
       report.stop_status = added.status();
       break;
     }
     const std::string why = entry.request.parent() + " request id " + entry.request.request_id() +
-                            ": " + added.status().error_message() + " (gRPC code " +
-                            std::to_string(added.code()) + ")";
+                            ": " + added.status().message() + " (gRPC code " +
+                            std::to_string(static_cast<int>(added.status().code())) + ")";
     std::string move_error;
     if (!Reject(dir, name, why, &move_error)) {
       report.local_error = move_error;

@@ -30,7 +30,7 @@ namespace handclasp::cli {
 
 // True when a push that failed with `status` should be spooled (a spool is
 // configured and the error is UNAVAILABLE or DEADLINE_EXCEEDED).
-bool ShouldSpool(const GlobalOptions& global, const grpc::Status& status);
+bool ShouldSpool(const GlobalOptions& global, const Status& status);
 
 // Appends `request` durably to the spool `dir` (created if missing). The
 // entry's path in `path`; false with `error` on failure.
@@ -43,7 +43,7 @@ struct SpoolFlushReport {
   size_t replayed = 0;                // of those, batches the server had already stored
   size_t points = 0;                  // points in the acknowledged batches
   size_t remaining = 0;               // entries still waiting
-  grpc::Status stop_status;           // the transient error that stopped the flush, if any
+  Status stop_status;           // the transient error that stopped the flush, if any
   std::vector<std::string> rejected;  // "<file>: <error>" for entries moved to rejected/
   std::string local_error;            // a local failure (cannot read the folder, ...)
 };

@@ -97,7 +97,7 @@ int RunSpoolFlush(const GlobalOptions& global) {
   for (const auto& x : r.rejected) rejected.push_back(x);
   nlohmann::json j = {{"spool", global.spool}, {"sent", r.sent},       {"replayed", r.replayed},
                       {"points", r.points},    {"rejected", rejected}, {"remaining", r.remaining}};
-  if (!r.stop_status.ok()) j["error"] = r.stop_status.error_message();
+  if (!r.stop_status.ok()) j["error"] = r.stop_status.message();
   std::string text = "sent " + std::to_string(r.sent) + " spooled batch(es), " +
                      std::to_string(r.points) + " points (" + std::to_string(r.replayed) +
                      " already stored); " + std::to_string(r.rejected.size()) + " rejected; " +
@@ -107,7 +107,7 @@ int RunSpoolFlush(const GlobalOptions& global) {
     PrintError("rejected by the server, moved to " + global.spool + "/rejected/: " + x);
   }
   if (!r.stop_status.ok()) {
-    return ReportGrpcError(
+    return ReportServiceError(
         "spool flush " + global.spool + " (" + std::to_string(r.remaining) + " entries kept)",
         r.stop_status, global);
   }

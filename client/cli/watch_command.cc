@@ -111,7 +111,7 @@ int RunWatch(const WatchFlags& f, const GlobalOptions& global) {
       break;
     }
   }
-  const grpc::Status status = reader->Finish();
+  const Status status = client::FromGrpcStatus(reader->Finish());
   done = true;
   signal_thread.join();
   if (write_failed) {
@@ -119,7 +119,7 @@ int RunWatch(const WatchFlags& f, const GlobalOptions& global) {
     return kExitOther;
   }
   if (interrupted.load() || (f.count > 0 && seen >= f.count) || status.ok()) return kExitOk;
-  return ReportGrpcError("watch " + request.parent(), status, global);
+  return ReportServiceError("watch " + request.parent(), status, global);
 }
 
 }  // namespace

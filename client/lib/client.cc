@@ -31,12 +31,12 @@ void CalibrationWatch::Cancel() {
   if (context_ != nullptr) context_->TryCancel();
 }
 
-grpc::Status CalibrationWatch::Finish() {
+Status CalibrationWatch::Finish() {
   if (!finished_ && reader_ != nullptr) {
     v1::ActivationEvent ignored;
     while (reader_->Read(&ignored)) {
     }
-    final_status_ = reader_->Finish();
+    final_status_ = FromGrpcStatus(reader_->Finish());
     finished_ = true;
   }
   return final_status_;
@@ -50,7 +50,7 @@ Client::Client(ConnectionOptions options) : options_(std::move(options)) {
     std::string error;
     credentials = MakeChannelCredentials(options_.tls, &error);
     if (credentials == nullptr) {
-      init_status_ = grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, error);
+      init_status_ = InvalidArgumentError(error);
       credentials = grpc::InsecureChannelCredentials();  // never used for a call
     }
   }
@@ -127,7 +127,7 @@ StatusOr<Response> Client::Call(const Request& request, bool idempotent, Method 
         std::min(options_.retry.max_backoff, std::chrono::duration_cast<std::chrono::milliseconds>(
                                                  backoff * options_.retry.backoff_multiplier));
   }
-  return status;
+  return FromGrpcStatus(status);
 }
 
 #define HANDCLASP_CALL(Method, Req, Resp, idempotent)                                            \
@@ -264,26 +264,11 @@ std::unique_ptr<CalibrationWatch> Client::WatchCalibrations(
   return watch;
 }
 
-const char* StatusCodeName(grpc::StatusCode code) {
-  static const char* const kNames[] = {"OK",
-                                       "CANCELLED",
-                                       "UNKNOWN",
-                                       "INVALID_ARGUMENT",
-                                       "DEADLINE_EXCEEDED",
-                                       "NOT_FOUND",
-                                       "ALREADY_EXISTS",
-                                       "PERMISSION_DENIED",
-                                       "RESOURCE_EXHAUSTED",
-                                       "FAILED_PRECONDITION",
-                                       "ABORTED",
-                                       "OUT_OF_RANGE",
-                                       "UNIMPLEMENTED",
-                                       "INTERNAL",
-                                       "UNAVAILABLE",
-                                       "DATA_LOSS",
-                                       "UNAUTHENTICATED"};
-  const int i = static_cast<int>(code);
-  return i >= 0 && i < static_cast<int>(sizeof(kNames) / sizeof(kNames[0])) ? kNames[i] : "?";
+Status FromGrpcStatus(const grpc::Status& status) {
+  if (status.ok()) return OkStatus();
+  // Same numbers by contract (core/status.h); a code outside the table
+  // (a newer server or a broken peer) keeps its number.
+  return Status(static_cast<StatusCode>(status.error_code()), status.error_message());
 }
 
 }  // namespace handclasp::client

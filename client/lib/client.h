@@ -10,7 +10,7 @@
 //   options.target = "127.0.0.1:50051";
 //   handclasp::client::Client client(options);
 //   auto cell = client.GetCell("cells/c1");
-//   if (!cell.ok()) std::cerr << cell.status().error_message();
+//   if (!cell.ok()) std::cerr << cell.status().ToString();
 #pragma once
 
 #include <grpcpp/grpcpp.h>
@@ -22,40 +22,17 @@
 #include <utility>
 
 #include "client/lib/credentials.h"
+#include "core/status.h"
 #include "handclasp/v1/handclasp.grpc.pb.h"
 
 namespace handclasp::client {
 
 namespace v1 = ::handclasp::v1;
 
-// A value or the gRPC status explaining why there is none. (Distinct from
-// the core's handclasp::StatusOr, which carries a core Status.)
-template <typename T>
-class StatusOr {
- public:
-  StatusOr(T value) : value_(std::move(value)) {}               // NOLINT: implicit by design
-  StatusOr(grpc::Status status) : status_(std::move(status)) {  // NOLINT
-    if (status_.ok()) {
-      status_ = grpc::Status(grpc::StatusCode::INTERNAL, "StatusOr constructed from an OK status");
-    }
-  }
-
-  bool ok() const { return value_.has_value(); }
-  const grpc::Status& status() const { return status_; }
-  grpc::StatusCode code() const { return status_.error_code(); }
-  // Precondition: ok().
-  const T& value() const& { return *value_; }
-  T& value() & { return *value_; }
-  T&& value() && { return std::move(*value_); }
-  const T& operator*() const& { return *value_; }
-  T& operator*() & { return *value_; }
-  const T* operator->() const { return &*value_; }
-  T* operator->() { return &*value_; }
-
- private:
-  grpc::Status status_;
-  std::optional<T> value_;
-};
+// Calls return the project's StatusOr<T> (core/status.h): the grpc::Status
+// of the call becomes a handclasp::Status with the same code and message in
+// one place, FromGrpcStatus() below.
+Status FromGrpcStatus(const grpc::Status& status);
 
 struct RetryPolicy {
   int max_attempts = 3;  // 1 = no retry
@@ -93,7 +70,7 @@ class CalibrationWatch {
   void Cancel();
   // After Next() returned false: why the stream ended (CANCELLED after
   // Cancel(), UNAVAILABLE when the server shuts down, ...).
-  grpc::Status Finish();
+  Status Finish();
 
  private:
   friend class Client;
@@ -101,7 +78,7 @@ class CalibrationWatch {
   std::unique_ptr<grpc::ClientContext> context_;
   std::unique_ptr<grpc::ClientReaderInterface<v1::ActivationEvent>> reader_;
   bool finished_ = false;
-  grpc::Status final_status_;
+  Status final_status_;
 };
 
 class Client {
@@ -160,13 +137,9 @@ class Client {
 
   ConnectionOptions options_;
   // Not OK when the TLS files could not be read: every call returns it.
-  grpc::Status init_status_;
+  Status init_status_;
   std::shared_ptr<grpc::Channel> channel_;  // null when built from a stub
   std::shared_ptr<v1::HandclaspService::StubInterface> stub_;
 };
-
-// "OK", "NOT_FOUND", ... (the spelling of grpc's status codes); "?" for a
-// number that is not one.
-const char* StatusCodeName(grpc::StatusCode code);
 
 }  // namespace handclasp::client

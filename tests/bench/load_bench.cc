@@ -109,7 +109,7 @@ struct Recorder {
     latency_ms[method].push_back(
         std::chrono::duration<double, std::milli>(Clock::now() - start).count());
     if (!status.ok())
-      Fail(method, std::string(handclasp::client::StatusCodeName(status.error_code())) + ": " +
+      Fail(method, std::string(handclasp::handclasp::StatusCodeName(status.error_code())) + ": " +
                        status.error_message());
   }
   void Fail(const std::string& method, const std::string& what) {
@@ -389,20 +389,20 @@ std::string SetUpCell(Client& client, const CellSpec& spec, std::mt19937_64& rng
   cell.mutable_robot1()->set_mount(spec.mount1);
   cell.mutable_robot2()->set_mount(spec.mount2);
   auto created = client.CreateCell(spec.name.substr(std::string("cells/").size()), cell);
-  if (!created.ok()) return "CreateCell: " + created.status().error_message();
+  if (!created.ok()) return "CreateCell: " + created.status().message();
   auto session = client.CreateSession(spec.name, v1::Session());
-  if (!session.ok()) return "CreateSession: " + session.status().error_message();
+  if (!session.ok()) return "CreateSession: " + session.status().message();
   v1::AddPointsRequest points;
   points.set_parent(session->name());
   AddTruePoints(spec, kSetupPoints, rng, &points);
   auto added = client.AddPoints(points);
-  if (!added.ok()) return "AddPoints: " + added.status().error_message();
+  if (!added.ok()) return "AddPoints: " + added.status().message();
   v1::SolveSessionRequest solve;
   solve.set_name(session->name());
   auto solved = client.SolveSession(solve);
-  if (!solved.ok()) return "SolveSession: " + solved.status().error_message();
+  if (!solved.ok()) return "SolveSession: " + solved.status().message();
   auto active = client.ActivateCalibration(solved->name(), "load_bench: initial");
-  if (!active.ok()) return "ActivateCalibration: " + active.status().error_message();
+  if (!active.ok()) return "ActivateCalibration: " + active.status().message();
   return {};
 }
 
@@ -456,7 +456,7 @@ int64_t StoredPoints(Client& client, const std::vector<CellSpec>& cells, std::st
     while (true) {
       auto page = client.ListSessions(list);
       if (!page.ok()) {
-        *error = "ListSessions " + cell.name + ": " + page.status().error_message();
+        *error = "ListSessions " + cell.name + ": " + page.status().message();
         return -1;
       }
       for (const auto& s : page->sessions()) total += s.point_count();

@@ -151,7 +151,7 @@ int main(int argc, char** argv) {
   cell.mutable_robot2()->set_mount("wall");
   auto created = client.CreateCell(cell_id, cell);
   if (!created.ok()) {
-    std::fprintf(stderr, "CreateCell: %s\n", created.status().error_message().c_str());
+    std::fprintf(stderr, "CreateCell: %s\n", created.status().message().c_str());
     return 1;
   }
   auto session = client.CreateSession(created->name(), v1::Session());

@@ -291,7 +291,7 @@ void Activator(uint64_t seed, const std::string& target, Shared* shared,
                            grpc::Status::OK);
       }
       shared->Served(kActivatorThread, epoch);
-    } else if (activated.code() == grpc::StatusCode::ALREADY_EXISTS) {
+    } else if (activated.code() == handclasp::StatusCode::kAlreadyExists) {
       attempt.outcome = Outcome::kRefused;  // already the active one: nothing written
       shared->Served(kActivatorThread, epoch);
     } else if (Transient(activated.code())) {
@@ -356,14 +356,14 @@ TEST_F(CrashE2e, KilledServerKeepsExactlyWhatItAcknowledged) {
   cell.mutable_robot2()->set_mount("wall");
   ASSERT_TRUE(setup->CreateCell("c1", cell).ok());
   auto push_session = setup->CreateSession(kCell, v1::Session());
-  ASSERT_TRUE(push_session.ok()) << push_session.status().error_message();
+  ASSERT_TRUE(push_session.ok()) << push_session.status().message();
   std::vector<std::string> solve_sessions;
   std::vector<std::string> solve_hashes;  // expected PointSet.sha256 per session
   std::vector<std::vector<std::string>> solve_point_names;
   std::mt19937_64 setup_rng(seed);
   for (int s = 0; s < kSolveSessions; ++s) {
     auto session = setup->CreateSession(kCell, v1::Session());
-    ASSERT_TRUE(session.ok()) << session.status().error_message();
+    ASSERT_TRUE(session.ok()) << session.status().message();
     v1::AddPointsRequest request;
     request.set_parent(session->name());
     request.set_request_id("solve-points-" + std::to_string(s));
@@ -371,7 +371,7 @@ TEST_F(CrashE2e, KilledServerKeepsExactlyWhatItAcknowledged) {
       *request.add_points() = RandomPoint(setup_rng, 0.05);
     }
     auto added = setup->AddPoints(request);
-    ASSERT_TRUE(added.ok()) << added.status().error_message();
+    ASSERT_TRUE(added.ok()) << added.status().message();
     std::vector<v1::Point> points(added->points().begin(), added->points().end());
     std::vector<std::string> names;
     for (const auto& p : points) names.push_back(p.name());
@@ -498,7 +498,7 @@ TEST_F(CrashE2e, KilledServerKeepsExactlyWhatItAcknowledged) {
   int64_t expected_points = static_cast<int64_t>(stored.size());
   for (const Batch* batch : unacked) {
     auto again = check->AddPoints(batch->request);
-    ASSERT_TRUE(again.ok()) << again.status().error_message();
+    ASSERT_TRUE(again.ok()) << again.status().message();
     const bool landed = stored_by_request.count(batch->request.request_id()) > 0;
     EXPECT_EQ(again->replayed(), landed) << batch->request.request_id();
     if (!landed) expected_points += kPointsPerBatch;
@@ -654,7 +654,7 @@ TEST_F(CrashE2e, KilledServerKeepsExactlyWhatItAcknowledged) {
     request.set_page_size(1000);
     do {
       auto page = check->ListAuditEvents(request);
-      ASSERT_TRUE(page.ok()) << page.status().error_message();
+      ASSERT_TRUE(page.ok()) << page.status().message();
       for (const auto& e : page->events()) {
         ++by_action[e.action()];
         if (e.action() == "AddPoints" && e.resource() == push_session->name()) {

@@ -218,9 +218,9 @@ class DiskE2e : public ::testing::Test {
     cell.mutable_robot1()->set_mount("floor");
     cell.mutable_robot2()->set_mount("floor");
     auto created = client_->CreateCell("c1", cell);
-    EXPECT_TRUE(created.ok()) << created.status().error_message();
+    EXPECT_TRUE(created.ok()) << created.status().message();
     auto session = client_->CreateSession(kCell, v1::Session());
-    EXPECT_TRUE(session.ok()) << session.status().error_message();
+    EXPECT_TRUE(session.ok()) << session.status().message();
     return session.ok() ? session->name() : std::string();
   }
 
@@ -273,11 +273,11 @@ class DiskE2e : public ::testing::Test {
     }
     EXPECT_EQ(points.size(), expected);
     auto got = client_->GetSession(session);
-    ASSERT_TRUE(got.ok()) << got.status().error_message();
+    ASSERT_TRUE(got.ok()) << got.status().message();
     EXPECT_EQ(got->point_count(), static_cast<int64_t>(expected));
     if (active_version_ != 0) {
       auto active = client_->GetCalibration(std::string(kCell) + "/calibrations/active");
-      ASSERT_TRUE(active.ok()) << active.status().error_message();
+      ASSERT_TRUE(active.ok()) << active.status().message();
       EXPECT_EQ(active->version(), active_version_);
     }
     EXPECT_TRUE(server_->WaitServing(std::chrono::seconds(2))) << "health is not SERVING";
@@ -449,7 +449,7 @@ TEST_F(DiskE2e, StartOnAFileOrFolderTheServerMayNotWriteIsRefused) {
   options.target = server_->target();
   client_ = std::make_unique<Client>(options);
   auto session = client_->CreateSession(kCell, v1::Session());
-  EXPECT_TRUE(session.ok()) << session.status().error_message();
+  EXPECT_TRUE(session.ok()) << session.status().message();
   StopServer();
   EXPECT_EQ(testing::StoreFileProblems(db_path), "");
 }
@@ -487,7 +487,7 @@ TEST_F(DiskE2e, FileTurnedReadOnlyWhileRunningFailsWritesKeepsReadsAndRecovers) 
   const grpc::Status activated = Activate(candidate_version);
   EXPECT_EQ(activated.error_code(), grpc::StatusCode::UNAVAILABLE) << activated.error_message();
   auto opened = client_->CreateSession(kCell, v1::Session());
-  EXPECT_EQ(opened.code(), grpc::StatusCode::UNAVAILABLE) << opened.status().error_message();
+  EXPECT_EQ(opened.code(), handclasp::StatusCode::kUnavailable) << opened.status().message();
   ExpectReadsWork(session, {refused.request_id()});
 
   ASSERT_EQ(immutable.Clear(), "");

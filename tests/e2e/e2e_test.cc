@@ -128,9 +128,9 @@ class E2eTest : public ::testing::Test {
     cell.mutable_robot1()->set_mount("floor");
     cell.mutable_robot2()->set_mount("wall");
     auto created = client_->CreateCell(cell_id, cell);
-    EXPECT_TRUE(created.ok()) << created.status().error_message();
+    EXPECT_TRUE(created.ok()) << created.status().message();
     auto session = client_->CreateSession("cells/" + cell_id, v1::Session());
-    EXPECT_TRUE(session.ok()) << session.status().error_message();
+    EXPECT_TRUE(session.ok()) << session.status().message();
     return session.ok() ? session->name() : std::string();
   }
 
@@ -138,7 +138,7 @@ class E2eTest : public ::testing::Test {
     v1::SolveSessionRequest request;
     request.set_name(session);
     auto c = client_->SolveSession(request);
-    EXPECT_TRUE(c.ok()) << c.status().error_message();
+    EXPECT_TRUE(c.ok()) << c.status().message();
     return c.ok() ? *c : v1::Calibration();
   }
 
@@ -198,7 +198,7 @@ TEST_F(E2eTest, WholeWorkflow) {
 
   const auto points = MakePoints(12);
   auto added = client_->AddPoints(AddRequest(session, points));
-  ASSERT_TRUE(added.ok()) << added.status().error_message();
+  ASSERT_TRUE(added.ok()) << added.status().message();
   ASSERT_EQ(added->points_size(), 12);
   EXPECT_FALSE(added->replayed());
 
@@ -213,7 +213,7 @@ TEST_F(E2eTest, WholeWorkflow) {
   dry.set_name(session);
   dry.set_validate_only(true);
   auto dry_run = client_->SolveSession(dry);
-  ASSERT_TRUE(dry_run.ok()) << dry_run.status().error_message();
+  ASSERT_TRUE(dry_run.ok()) << dry_run.status().message();
   EXPECT_EQ(dry_run->version(), 0);
   EXPECT_TRUE(dry_run->name().empty());
 
@@ -250,7 +250,7 @@ TEST_F(E2eTest, WholeWorkflow) {
   }
 
   auto active1 = client_->ActivateCalibration(v1c.name(), "first calibration");
-  ASSERT_TRUE(active1.ok()) << active1.status().error_message();
+  ASSERT_TRUE(active1.ok()) << active1.status().message();
   EXPECT_EQ(active1->state(), v1::ACTIVE);
   std::this_thread::sleep_for(std::chrono::milliseconds(30));
   const auto t_between =
@@ -261,7 +261,7 @@ TEST_F(E2eTest, WholeWorkflow) {
 
   // v2 after excluding one point.
   auto excluded = client_->ExcludePoint(added->points(11).name(), "bumped");
-  ASSERT_TRUE(excluded.ok()) << excluded.status().error_message();
+  ASSERT_TRUE(excluded.ok()) << excluded.status().message();
   EXPECT_TRUE(excluded->excluded());
   const v1::Calibration v2c = Solve(session);
   EXPECT_EQ(v2c.version(), 2);
@@ -290,7 +290,7 @@ TEST_F(E2eTest, WholeWorkflow) {
     ASSERT_FALSE(page1->next_page_token().empty());
     r.set_page_token(page1->next_page_token());
     auto page2 = client_->ListCalibrations(r);
-    ASSERT_TRUE(page2.ok()) << page2.status().error_message();
+    ASSERT_TRUE(page2.ok()) << page2.status().message();
     ASSERT_EQ(page2->calibrations_size(), 1);
     EXPECT_EQ(page2->calibrations(0).version(), 1);
   }
@@ -303,10 +303,10 @@ TEST_F(E2eTest, WholeWorkflow) {
   at.set_name("cells/c1/calibrations/active");
   *at.mutable_active_time() = t_between;
   auto active_then = client_->GetCalibration(at);
-  ASSERT_TRUE(active_then.ok()) << active_then.status().error_message();
+  ASSERT_TRUE(active_then.ok()) << active_then.status().message();
   EXPECT_EQ(active_then->version(), 1);
   *at.mutable_active_time() = TimeUtil::SecondsToTimestamp(1000);
-  EXPECT_EQ(client_->GetCalibration(at).code(), grpc::StatusCode::NOT_FOUND);
+  EXPECT_EQ(client_->GetCalibration(at).code(), handclasp::StatusCode::kNotFound);
 
   // Rollback to v1.
   auto rollback = client_->ActivateCalibration(v1c.name(), "rollback");
@@ -323,7 +323,7 @@ TEST_F(E2eTest, WholeWorkflow) {
   cmp.set_name_b(v2c.name());
   cmp.set_workspace_radius_mm(1500.0);
   auto diff = client_->CompareCalibrations(cmp);
-  ASSERT_TRUE(diff.ok()) << diff.status().error_message();
+  ASSERT_TRUE(diff.ok()) << diff.status().message();
   const Eigen::Matrix3d Ra = MatrixOf(v1c), Rb = MatrixOf(v2c);
   const Eigen::Vector3d dt = TranslationOf(v2c) - TranslationOf(v1c);
   EXPECT_NEAR(diff->translation_distance_mm(), dt.norm(), 1e-9);
@@ -372,22 +372,22 @@ TEST_F(E2eTest, ErrorCodesAndNothingWritten) {
   ASSERT_FALSE(session.empty());
 
   // Duplicate cell.
-  EXPECT_EQ(client_->CreateCell("c1", v1::Cell()).code(), grpc::StatusCode::ALREADY_EXISTS);
+  EXPECT_EQ(client_->CreateCell("c1", v1::Cell()).code(), handclasp::StatusCode::kAlreadyExists);
   // Bad cell id, unknown mount.
-  EXPECT_EQ(client_->CreateCell("C 1", v1::Cell()).code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_EQ(client_->CreateCell("C 1", v1::Cell()).code(), handclasp::StatusCode::kInvalidArgument);
   v1::Cell bad_mount;
   bad_mount.mutable_robot1()->set_mount("sideways");
-  EXPECT_EQ(client_->CreateCell("c2", bad_mount).code(), grpc::StatusCode::INVALID_ARGUMENT);
-  EXPECT_EQ(client_->GetCell("cells/c2").code(), grpc::StatusCode::NOT_FOUND);
+  EXPECT_EQ(client_->CreateCell("c2", bad_mount).code(), handclasp::StatusCode::kInvalidArgument);
+  EXPECT_EQ(client_->GetCell("cells/c2").code(), handclasp::StatusCode::kNotFound);
 
   // Unknown cell / bad names.
-  EXPECT_EQ(client_->GetCell("cells/nope").code(), grpc::StatusCode::NOT_FOUND);
+  EXPECT_EQ(client_->GetCell("cells/nope").code(), handclasp::StatusCode::kNotFound);
   EXPECT_EQ(client_->CreateSession("cells/nope", v1::Session()).code(),
             grpc::StatusCode::NOT_FOUND);
-  EXPECT_EQ(client_->GetCell("cell/c1").code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_EQ(client_->GetCell("cell/c1").code(), handclasp::StatusCode::kInvalidArgument);
   EXPECT_EQ(client_->GetCalibration("cells/c1/calibrations/0").code(),
             grpc::StatusCode::INVALID_ARGUMENT);
-  EXPECT_EQ(client_->GetCalibration("cells/c1/calibrations/7").code(), grpc::StatusCode::NOT_FOUND);
+  EXPECT_EQ(client_->GetCalibration("cells/c1/calibrations/7").code(), handclasp::StatusCode::kNotFound);
   EXPECT_EQ(client_->GetCalibration("cells/c1/calibrations/active").code(),
             grpc::StatusCode::NOT_FOUND);
 
@@ -396,11 +396,11 @@ TEST_F(E2eTest, ErrorCodesAndNothingWritten) {
   auto request = AddRequest(session, points);
   request.mutable_points(1)->mutable_b2_p_mm()->set_y(std::nan(""));
   auto nan_result = client_->AddPoints(request);
-  EXPECT_EQ(nan_result.code(), grpc::StatusCode::INVALID_ARGUMENT);
-  EXPECT_NE(nan_result.status().error_message().find("points[1].b2_p_mm"), std::string::npos)
-      << nan_result.status().error_message();
+  EXPECT_EQ(nan_result.code(), handclasp::StatusCode::kInvalidArgument);
+  EXPECT_NE(nan_result.status().message().find("points[1].b2_p_mm"), std::string::npos)
+      << nan_result.status().message();
   request.mutable_points(1)->mutable_b2_p_mm()->set_y(1e9);
-  EXPECT_EQ(client_->AddPoints(request).code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_EQ(client_->AddPoints(request).code(), handclasp::StatusCode::kInvalidArgument);
   EXPECT_EQ(client_->GetSession(session)->point_count(), 0);
 
   // Solve with 1 point: FAILED_PRECONDITION, no calibration stored.
@@ -408,8 +408,8 @@ TEST_F(E2eTest, ErrorCodesAndNothingWritten) {
   v1::SolveSessionRequest solve;
   solve.set_name(session);
   auto solved = client_->SolveSession(solve);
-  EXPECT_EQ(solved.code(), grpc::StatusCode::FAILED_PRECONDITION)
-      << solved.status().error_message();
+  EXPECT_EQ(solved.code(), handclasp::StatusCode::kFailedPrecondition)
+      << solved.status().message();
   v1::ListCalibrationsRequest list;
   list.set_parent(kCell);
   EXPECT_EQ(client_->ListCalibrations(list)->calibrations_size(), 0);
@@ -424,7 +424,7 @@ TEST_F(E2eTest, ErrorCodesAndNothingWritten) {
 
   // A closed session takes no points.
   ASSERT_TRUE(client_->CloseSession(session).ok());
-  EXPECT_EQ(client_->CloseSession(session).code(), grpc::StatusCode::FAILED_PRECONDITION);
+  EXPECT_EQ(client_->CloseSession(session).code(), handclasp::StatusCode::kFailedPrecondition);
   EXPECT_EQ(client_->AddPoints(AddRequest(session, MakePoints(2, 7))).code(),
             grpc::StatusCode::FAILED_PRECONDITION);
   EXPECT_EQ(client_->GetSession(session)->point_count(), 1);
@@ -442,7 +442,7 @@ TEST_F(E2eTest, AuditLogHasEveryChangeWithItsActorAndPeerAndNoFailedOne) {
   ASSERT_TRUE(client_->AddPoints(AddRequest(session, MakePoints(12), request_id)).ok());
   EXPECT_EQ(client_->ActivateCalibration("cells/c1/calibrations/9", "why").code(),
             grpc::StatusCode::NOT_FOUND);
-  EXPECT_EQ(client_->CreateCell("c1", v1::Cell()).code(), grpc::StatusCode::ALREADY_EXISTS);
+  EXPECT_EQ(client_->CreateCell("c1", v1::Cell()).code(), handclasp::StatusCode::kAlreadyExists);
   const v1::Calibration c = Solve(session);
   ASSERT_TRUE(client_->ActivateCalibration(c.name(), "commissioning").ok());
 
@@ -452,7 +452,7 @@ TEST_F(E2eTest, AuditLogHasEveryChangeWithItsActorAndPeerAndNoFailedOne) {
   std::vector<v1::AuditEvent> events;
   do {
     auto page = client_->ListAuditEvents(request);
-    ASSERT_TRUE(page.ok()) << page.status().error_message();
+    ASSERT_TRUE(page.ok()) << page.status().message();
     events.insert(events.end(), page->events().begin(), page->events().end());
     request.set_page_token(page->next_page_token());
   } while (!request.page_token().empty());
@@ -476,12 +476,12 @@ TEST_F(E2eTest, AuditLogHasEveryChangeWithItsActorAndPeerAndNoFailedOne) {
   // Bad requests: the specific codes.
   request.set_page_token("");
   request.set_parent("cells/nope");
-  EXPECT_EQ(client_->ListAuditEvents(request).code(), grpc::StatusCode::NOT_FOUND);
+  EXPECT_EQ(client_->ListAuditEvents(request).code(), handclasp::StatusCode::kNotFound);
   request.set_parent("cells/c1/../c2");
-  EXPECT_EQ(client_->ListAuditEvents(request).code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_EQ(client_->ListAuditEvents(request).code(), handclasp::StatusCode::kInvalidArgument);
   request.set_parent(kCell);
   request.set_page_size(-1);
-  EXPECT_EQ(client_->ListAuditEvents(request).code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_EQ(client_->ListAuditEvents(request).code(), handclasp::StatusCode::kInvalidArgument);
 }
 
 TEST_F(E2eTest, AddPointsRetryLandsOnce) {
@@ -489,10 +489,10 @@ TEST_F(E2eTest, AddPointsRetryLandsOnce) {
   ASSERT_FALSE(session.empty());
   const auto request = AddRequest(session, MakePoints(12), "batch-0001");
   auto first = client_->AddPoints(request);
-  ASSERT_TRUE(first.ok()) << first.status().error_message();
+  ASSERT_TRUE(first.ok()) << first.status().message();
   EXPECT_FALSE(first->replayed());
   auto second = client_->AddPoints(request);
-  ASSERT_TRUE(second.ok()) << second.status().error_message();
+  ASSERT_TRUE(second.ok()) << second.status().message();
   EXPECT_TRUE(second->replayed());
   ASSERT_EQ(second->points_size(), 12);
   for (int i = 0; i < 12; ++i) {
@@ -511,11 +511,11 @@ TEST_F(E2eTest, RestartKeepsEverythingAndSigtermExitsZero) {
   RestartServer();  // asserts that SIGTERM exits 0
 
   auto cell = client_->GetCell(kCell);
-  ASSERT_TRUE(cell.ok()) << cell.status().error_message();
+  ASSERT_TRUE(cell.ok()) << cell.status().message();
   EXPECT_EQ(cell->robot2().mount(), "wall");
   EXPECT_EQ(client_->GetSession(session)->point_count(), 12);
   auto after = client_->GetCalibration("cells/c1/calibrations/active");
-  ASSERT_TRUE(after.ok()) << after.status().error_message();
+  ASSERT_TRUE(after.ok()) << after.status().message();
   EXPECT_EQ(after->version(), 1);
   EXPECT_EQ(after->point_set().sha256(), before.point_set().sha256());
   EXPECT_EQ(MatrixOf(after.value()), MatrixOf(before));
@@ -573,7 +573,7 @@ TEST_F(E2eTest, Kill9WhilePushingLosesNoAcknowledgedPoint) {
   list.set_page_size(1000);
   while (true) {
     auto page = client_->ListPoints(list);
-    ASSERT_TRUE(page.ok()) << page.status().error_message();
+    ASSERT_TRUE(page.ok()) << page.status().message();
     for (const auto& p : page->points()) {
       stored.insert(p.name());
       ++per_request[p.request_id()];
@@ -589,7 +589,7 @@ TEST_F(E2eTest, Kill9WhilePushingLosesNoAcknowledgedPoint) {
   // lands exactly once.
   for (const auto& request : sent) {
     auto r = client_->AddPoints(request);
-    ASSERT_TRUE(r.ok()) << r.status().error_message();
+    ASSERT_TRUE(r.ok()) << r.status().message();
     if (acknowledged.count(request.request_id())) {
       EXPECT_TRUE(r->replayed());
     }
@@ -611,12 +611,12 @@ TEST_F(E2eTest, ClientRetriesUnavailableOnlyForIdempotentCalls) {
   options.timeout = std::chrono::seconds(5);
   Client client(options);
   auto t0 = std::chrono::steady_clock::now();
-  EXPECT_EQ(client.GetCell(kCell).code(), grpc::StatusCode::UNAVAILABLE);
+  EXPECT_EQ(client.GetCell(kCell).code(), handclasp::StatusCode::kUnavailable);
   const auto idempotent_ms =
       std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::steady_clock::now() - t0)
           .count();
   t0 = std::chrono::steady_clock::now();
-  EXPECT_EQ(client.CreateCell("c9", v1::Cell()).code(), grpc::StatusCode::UNAVAILABLE);
+  EXPECT_EQ(client.CreateCell("c9", v1::Cell()).code(), handclasp::StatusCode::kUnavailable);
   const auto create_ms =
       std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::steady_clock::now() - t0)
           .count();

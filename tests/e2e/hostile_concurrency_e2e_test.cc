@@ -71,7 +71,7 @@ TEST_F(HostileTest, ConcurrentActivationsKeepTheLogAChain) {
           auto r =
               client.ActivateCalibration("cells/c1/calibrations/" + std::to_string(v), o.reason);
           o.code = r.code();
-          o.message = r.status().error_message();
+          o.message = r.status().message();
           outcomes[t].push_back(o);
         }
       }
@@ -83,11 +83,11 @@ TEST_F(HostileTest, ConcurrentActivationsKeepTheLogAChain) {
   for (const auto& per_thread : outcomes) {
     for (const Outcome& o : per_thread) {
       if (o.version == 4) {
-        EXPECT_EQ(client::StatusCodeName(o.code), std::string("FAILED_PRECONDITION"))
+        EXPECT_EQ(handclasp::StatusCodeName(o.code), std::string("FAILED_PRECONDITION"))
             << o.reason << ": " << o.message;
       } else {
         EXPECT_TRUE(o.code == StatusCode::OK || o.code == StatusCode::ALREADY_EXISTS)
-            << o.reason << ": " << client::StatusCodeName(o.code) << " " << o.message;
+            << o.reason << ": " << handclasp::StatusCodeName(o.code) << " " << o.message;
       }
       if (o.code == StatusCode::OK) ok_reasons.insert(o.reason);
     }
@@ -160,7 +160,7 @@ TEST_F(HostileTest, ConcurrentActivateAndRejectNeverLeaveARejectedVersionActive)
           auto r = o.activate ? client.ActivateCalibration(name, o.reason)
                               : client.RejectCalibration(name, o.reason);
           o.code = r.code();
-          o.message = r.status().error_message();
+          o.message = r.status().message();
           outcomes[t].push_back(o);
         }
       }
@@ -177,7 +177,7 @@ TEST_F(HostileTest, ConcurrentActivateAndRejectNeverLeaveARejectedVersionActive)
       EXPECT_TRUE(o.code == StatusCode::OK || o.code == StatusCode::ALREADY_EXISTS ||
                   o.code == StatusCode::FAILED_PRECONDITION)
           << (o.activate ? "activate " : "reject ") << o.reason << ": "
-          << client::StatusCodeName(o.code) << " " << o.message;
+          << handclasp::StatusCodeName(o.code) << " " << o.message;
       if (o.code != StatusCode::OK) continue;
       if (o.activate) ++activations;
       if (!o.activate) ++rejections[o.version];

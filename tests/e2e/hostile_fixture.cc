@@ -163,10 +163,10 @@ void HostileTest::Seed() {
   ASSERT_TRUE(client_->CreateCell("c2", c2).ok());
 
   auto s1 = client_->CreateSession("cells/c1", v1::Session());
-  ASSERT_TRUE(s1.ok()) << s1.status().error_message();
+  ASSERT_TRUE(s1.ok()) << s1.status().message();
   s1_ = s1->name();
   auto added = client_->AddPoints(PointsRequest(s1_, 12, 1, "seed-1"));
-  ASSERT_TRUE(added.ok()) << added.status().error_message();
+  ASSERT_TRUE(added.ok()) << added.status().message();
   point_ = added->points(0).name();
   for (int v = 1; v <= 4; ++v) {
     if (v == 2) {
@@ -176,7 +176,7 @@ void HostileTest::Seed() {
     solve.set_name(s1_);
     solve.set_label("seed v" + std::to_string(v));
     auto c = client_->SolveSession(solve);
-    ASSERT_TRUE(c.ok()) << c.status().error_message();
+    ASSERT_TRUE(c.ok()) << c.status().message();
     ASSERT_EQ(c->version(), v);
   }
   ASSERT_TRUE(client_->ActivateCalibration("cells/c1/calibrations/1", "first").ok());
@@ -212,7 +212,7 @@ std::string HostileTest::Snapshot(bool mask_states, std::chrono::milliseconds ex
   std::vector<std::string> names;
   while (true) {
     auto page = client_->ListCells(cells);
-    if (!page.ok()) return kSnapshotFailed + "ListCells: " + page.status().error_message();
+    if (!page.ok()) return kSnapshotFailed + "ListCells: " + page.status().message();
     for (const auto& c : page->cells()) {
       out << c.ShortDebugString() << "\n";
       names.push_back(c.name());
@@ -226,7 +226,7 @@ std::string HostileTest::Snapshot(bool mask_states, std::chrono::milliseconds ex
     sessions.set_page_size(1000);
     while (true) {
       auto page = client_->ListSessions(sessions);
-      if (!page.ok()) return kSnapshotFailed + "ListSessions: " + page.status().error_message();
+      if (!page.ok()) return kSnapshotFailed + "ListSessions: " + page.status().message();
       for (const auto& s : page->sessions()) {
         out << s.ShortDebugString() << "\n";
         // Points are append-only and change only by exclusion, so for the
@@ -243,7 +243,7 @@ std::string HostileTest::Snapshot(bool mask_states, std::chrono::milliseconds ex
     calibrations.set_view(v1::FULL);
     while (true) {
       auto page = client_->ListCalibrations(calibrations);
-      if (!page.ok()) return kSnapshotFailed + "ListCalibrations: " + page.status().error_message();
+      if (!page.ok()) return kSnapshotFailed + "ListCalibrations: " + page.status().message();
       for (v1::Calibration c : page->calibrations()) {
         if (mask_states) {
           c.clear_state();
@@ -261,7 +261,7 @@ std::string HostileTest::Snapshot(bool mask_states, std::chrono::milliseconds ex
     audit.set_page_size(1000);
     while (!mask_states) {
       auto page = client_->ListAuditEvents(audit);
-      if (!page.ok()) return kSnapshotFailed + "ListAuditEvents: " + page.status().error_message();
+      if (!page.ok()) return kSnapshotFailed + "ListAuditEvents: " + page.status().message();
       for (const auto& e : page->events()) out << e.ShortDebugString() << "\n";
       if (page->next_page_token().empty()) break;
       audit.set_page_token(page->next_page_token());
@@ -282,7 +282,7 @@ void HostileTest::AppendPoints(const std::string& session, std::ostringstream* o
   while (true) {
     auto page = client_->ListPoints(points);
     if (!page.ok()) {
-      *out << kSnapshotFailed << "ListPoints: " << page.status().error_message() << "\n";
+      *out << kSnapshotFailed << "ListPoints: " << page.status().message() << "\n";
       return;
     }
     for (const auto& p : page->points()) *out << p.ShortDebugString() << "\n";
@@ -352,14 +352,14 @@ bool HostileTest::ExpectServing(const std::string& what) {
         server_->target(), grpc::InsecureChannelCredentials(), FreshChannelArgs()));
     const grpc::Status again = Health(fresh.get());
     ADD_FAILURE() << what << ": health on the caller's connection: "
-                  << client::StatusCodeName(health.error_code()) << " \"" << health.error_message()
-                  << "\"; on a new connection: " << client::StatusCodeName(again.error_code())
+                  << handclasp::StatusCodeName(health.error_code()) << " \"" << health.error_message()
+                  << "\"; on a new connection: " << handclasp::StatusCodeName(again.error_code())
                   << " \"" << again.error_message() << "\"";
   }
   auto cell = client_->GetCell("cells/c1");
   if (!cell.ok() || cell->display_name() != "hostile c1") {
     ADD_FAILURE() << what << ": a real read (GetCell cells/c1) failed: "
-                  << client::StatusCodeName(cell.code()) << " \"" << cell.status().error_message()
+                  << handclasp::StatusCodeName(cell.code()) << " \"" << cell.status().message()
                   << "\"";
   }
   return true;
@@ -398,13 +398,13 @@ bool HostileTest::Check(const Case& c) {
   const grpc::Status status = c.call();
   const std::string& message = status.error_message();
   // The observed outcome of every case, for the record.
-  std::cout << "[hostile] " << c.what << " -> " << client::StatusCodeName(status.error_code())
+  std::cout << "[hostile] " << c.what << " -> " << handclasp::StatusCodeName(status.error_code())
             << (message.empty() ? "" : " \"" + Printable(message, 100) + "\"") << "\n";
   // One line per broken expectation, so that the list of failures reads as
   // the list of fixes.
   if (status.error_code() != c.code) {
-    ADD_FAILURE() << c.what << ": want " << client::StatusCodeName(c.code) << ", got "
-                  << client::StatusCodeName(status.error_code()) << " \"" << Printable(message)
+    ADD_FAILURE() << c.what << ": want " << handclasp::StatusCodeName(c.code) << ", got "
+                  << handclasp::StatusCodeName(status.error_code()) << " \"" << Printable(message)
                   << "\"";
   } else if (c.code != StatusCode::OK) {
     if (message.empty()) {

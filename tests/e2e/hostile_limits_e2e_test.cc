@@ -94,7 +94,7 @@ TEST_F(HostileTest, AMillionPoints) {
   int stored = 0;
   for (int b = 1; stored + kMaxPointsPerRequest <= kMaxPointsPerSession - 5000; ++b) {
     auto r = add(kMaxPointsPerRequest, "batch-" + std::to_string(b));
-    ASSERT_TRUE(r.ok()) << "batch " << b << ": " << r.status().error_message();
+    ASSERT_TRUE(r.ok()) << "batch " << b << ": " << r.status().message();
     stored += kMaxPointsPerRequest;
   }
   ASSERT_TRUE(add(5000, "batch-half").ok());
@@ -109,7 +109,7 @@ TEST_F(HostileTest, AMillionPoints) {
                      StatusCode::RESOURCE_EXHAUSTED, limit}));
   auto last = add(5000, "batch-last");
   ASSERT_TRUE(last.ok()) << "filling the session up to the limit exactly: "
-                         << last.status().error_message();
+                         << last.status().message();
   before_ = Snapshot();
   ASSERT_TRUE(Check({"AddPoints of 1 into a full session",
                      [&] { return add(1, "batch-one-more").status(); },
@@ -131,7 +131,7 @@ TEST_F(HostileTest, AMillionPoints) {
   list.set_parent(big);
   list.set_page_size(std::numeric_limits<int32_t>::max());
   auto page = client_->ListPoints(list);
-  ASSERT_TRUE(page.ok()) << page.status().error_message();
+  ASSERT_TRUE(page.ok()) << page.status().message();
   EXPECT_EQ(page->points_size(), 1000);
   EXPECT_FALSE(page->next_page_token().empty());
 }
@@ -168,15 +168,15 @@ TEST_F(HostileTest, ManyWatchStreamsLeaveRoomForOtherCalls) {
   int refused = 0;
   const grpc::Status health = Health(health_.get());
   EXPECT_TRUE(health.ok()) << "health with " << kWatches
-                           << " watch streams open: " << client::StatusCodeName(health.error_code())
+                           << " watch streams open: " << handclasp::StatusCodeName(health.error_code())
                            << " \"" << health.error_message() << "\"";
   auto cell = client_->GetCell("cells/c1");
   EXPECT_TRUE(cell.ok()) << "GetCell with " << kWatches
-                         << " watch streams open: " << client::StatusCodeName(cell.code()) << " \""
-                         << cell.status().error_message() << "\"";
+                         << " watch streams open: " << handclasp::StatusCodeName(cell.code()) << " \""
+                         << cell.status().message() << "\"";
   std::cout << "[hostile] with " << kWatches << " watches open: health -> "
-            << client::StatusCodeName(health.error_code()) << ", GetCell -> "
-            << client::StatusCodeName(cell.code()) << "\n";
+            << handclasp::StatusCodeName(health.error_code()) << ", GetCell -> "
+            << handclasp::StatusCodeName(cell.code()) << "\n";
   for (auto& s : streams) s->context.TryCancel();
   for (auto& s : streams) {
     v1::ActivationEvent e;
@@ -186,7 +186,7 @@ TEST_F(HostileTest, ManyWatchStreamsLeaveRoomForOtherCalls) {
     if (status.error_code() == StatusCode::RESOURCE_EXHAUSTED) ++refused;
     EXPECT_TRUE(status.error_code() == StatusCode::CANCELLED ||
                 status.error_code() == StatusCode::RESOURCE_EXHAUSTED)
-        << client::StatusCodeName(status.error_code()) << " " << status.error_message();
+        << handclasp::StatusCodeName(status.error_code()) << " " << status.error_message();
   }
   std::cout << "[hostile] " << refused << " of " << kWatches << " watches refused\n";
   // The server notices a cancelled watch within its poll interval (150 ms),

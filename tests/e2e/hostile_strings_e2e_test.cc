@@ -283,7 +283,7 @@ TEST_F(HostileTest, OneMegabyteOutputOnlyFieldsAreIgnoredNotStored) {
   cell.mutable_robot1()->set_mount("floor");
   cell.mutable_robot2()->set_mount("wall");
   auto created = client_->CreateCell("c9", cell);
-  ASSERT_TRUE(created.ok()) << created.status().error_message();
+  ASSERT_TRUE(created.ok()) << created.status().message();
   EXPECT_EQ(created->name(), "cells/c9");
   EXPECT_EQ(created->created_by(), "hostile-test");
 
@@ -294,7 +294,7 @@ TEST_F(HostileTest, OneMegabyteOutputOnlyFieldsAreIgnoredNotStored) {
   session.set_state(v1::Session::CLOSED);
   session.set_point_count(1'000'000);
   auto opened = client_->CreateSession("cells/c9", session);
-  ASSERT_TRUE(opened.ok()) << opened.status().error_message();
+  ASSERT_TRUE(opened.ok()) << opened.status().message();
   EXPECT_EQ(opened->state(), v1::Session::OPEN);
   EXPECT_EQ(opened->opened_by(), "hostile-test");
   EXPECT_EQ(opened->point_count(), 0);
@@ -316,7 +316,7 @@ TEST_F(HostileTest, OneMegabyteOutputOnlyFieldsAreIgnoredNotStored) {
     auto request = PointsRequest(opened->name(), 1, 110 + static_cast<int>(i), id);
     fields[i](request.mutable_points(0));
     auto added = client_->AddPoints(request);
-    ASSERT_TRUE(added.ok()) << id << ": " << added.status().error_message();
+    ASSERT_TRUE(added.ok()) << id << ": " << added.status().message();
     EXPECT_FALSE(added->points(0).excluded()) << id;
     EXPECT_EQ(added->points(0).request_id(), id);
   }

@@ -174,9 +174,9 @@ TEST_F(SecurityTest, TlsServesAClientThatTrustsTheCa) {
         client::MakeChannelCredentials({certs_->ca, "", ""}, &error));
   Client client(Options({certs_->ca, "", ""}));
   auto created = client.CreateCell("c1", TestCell());
-  ASSERT_TRUE(created.ok()) << created.status().error_message();
+  ASSERT_TRUE(created.ok()) << created.status().message();
   auto got = client.GetCell("cells/c1");
-  ASSERT_TRUE(got.ok()) << got.status().error_message();
+  ASSERT_TRUE(got.ok()) << got.status().message();
   EXPECT_EQ(got->display_name(), "test cell");
   EXPECT_NE(server_->stderr_text().find("TLS on"), std::string::npos);
 }
@@ -188,7 +188,7 @@ TEST_F(SecurityTest, PlaintextClientToTlsServerFailsCleanly) {
   Client plaintext(Options());
   auto got = plaintext.ListCells(v1::ListCellsRequest());
   ASSERT_FALSE(got.ok());
-  EXPECT_EQ(got.code(), StatusCode::UNAVAILABLE) << got.status().error_message();
+  EXPECT_EQ(got.code(), StatusCode::UNAVAILABLE) << got.status().message();
   // The server is still there and serves a TLS client.
   Client tls(Options({certs_->ca, "", ""}));
   EXPECT_TRUE(tls.ListCells(v1::ListCellsRequest()).ok());
@@ -203,7 +203,7 @@ TEST_F(SecurityTest, TlsClientThatDoesNotTrustTheServerFails) {
   Client client(Options({certs_->dir + "/rogue-ca.pem", "", ""}));
   auto got = client.ListCells(v1::ListCellsRequest());
   ASSERT_FALSE(got.ok());
-  EXPECT_EQ(got.code(), StatusCode::UNAVAILABLE) << got.status().error_message();
+  EXPECT_EQ(got.code(), StatusCode::UNAVAILABLE) << got.status().message();
 }
 
 TEST_F(SecurityTest, MutualTlsAcceptsOnlyClientsWithATrustedCertificate) {
@@ -212,17 +212,17 @@ TEST_F(SecurityTest, MutualTlsAcceptsOnlyClientsWithATrustedCertificate) {
         MtlsCredentials());
   Client good(Options({certs_->ca, certs_->client_cert, certs_->client_key}));
   auto created = good.CreateCell("c1", TestCell());
-  ASSERT_TRUE(created.ok()) << created.status().error_message();
+  ASSERT_TRUE(created.ok()) << created.status().message();
 
   Client no_cert(Options({certs_->ca, "", ""}));
   auto denied = no_cert.GetCell("cells/c1");
   ASSERT_FALSE(denied.ok());
-  EXPECT_EQ(denied.code(), StatusCode::UNAVAILABLE) << denied.status().error_message();
+  EXPECT_EQ(denied.code(), StatusCode::UNAVAILABLE) << denied.status().message();
 
   Client rogue(Options({certs_->ca, certs_->rogue_cert, certs_->rogue_key}));
   auto rogue_got = rogue.GetCell("cells/c1");
   ASSERT_FALSE(rogue_got.ok());
-  EXPECT_EQ(rogue_got.code(), StatusCode::UNAVAILABLE) << rogue_got.status().error_message();
+  EXPECT_EQ(rogue_got.code(), StatusCode::UNAVAILABLE) << rogue_got.status().message();
 
   // No crash: the server still serves the good client.
   EXPECT_TRUE(good.GetCell("cells/c1").ok());
@@ -235,7 +235,7 @@ TEST_F(SecurityTest, ClientWithUnreadableTlsFilesFailsWithInvalidArgument) {
   auto got = client.ListCells(v1::ListCellsRequest());
   ASSERT_FALSE(got.ok());
   EXPECT_EQ(got.code(), StatusCode::INVALID_ARGUMENT);
-  EXPECT_NE(got.status().error_message().find("--ca"), std::string::npos);
+  EXPECT_NE(got.status().message().find("--ca"), std::string::npos);
 }
 
 TEST_F(SecurityTest, NonLoopbackAddressWithoutTlsIsRefusedBeforeBinding) {
@@ -331,7 +331,7 @@ class TokensTest : public SecurityTest {
     admin_ = std::make_unique<Client>(Options({}, kAdmin));
     for (const char* cell : {"c1", "c2"}) {
       auto created = admin_->CreateCell(cell, TestCell());
-      ASSERT_TRUE(created.ok()) << created.status().error_message();
+      ASSERT_TRUE(created.ok()) << created.status().message();
     }
   }
   void TearDown() override {
@@ -344,10 +344,10 @@ class TokensTest : public SecurityTest {
   // A session with 12 points on `cell`, made by the admin.
   std::string NewSession(const std::string& cell) {
     auto session = admin_->CreateSession("cells/" + cell, v1::Session());
-    EXPECT_TRUE(session.ok()) << session.status().error_message();
+    EXPECT_TRUE(session.ok()) << session.status().message();
     if (!session.ok()) return {};
     auto added = admin_->AddPoints(PointsFor(session->name()));
-    EXPECT_TRUE(added.ok()) << added.status().error_message();
+    EXPECT_TRUE(added.ok()) << added.status().message();
     return session->name();
   }
   std::string FirstPoint(const std::string& session) {
@@ -362,7 +362,7 @@ class TokensTest : public SecurityTest {
     v1::SolveSessionRequest request;
     request.set_name(NewSession(cell));
     auto c = admin_->SolveSession(request);
-    EXPECT_TRUE(c.ok()) << c.status().error_message();
+    EXPECT_TRUE(c.ok()) << c.status().message();
     return c.ok() ? c->name() : std::string();
   }
 
@@ -376,7 +376,7 @@ TEST_F(TokensTest, MissingOrWrongTokenIsUnauthenticated) {
     Client client(Options({}, token));
     auto got = client.GetCell("cells/c1");
     ASSERT_FALSE(got.ok()) << "token '" << token << "'";
-    EXPECT_EQ(got.code(), StatusCode::UNAUTHENTICATED) << got.status().error_message();
+    EXPECT_EQ(got.code(), StatusCode::UNAUTHENTICATED) << got.status().message();
   }
   // Another scheme than Bearer.
   auto channel = grpc::CreateChannel(server_->target(), grpc::InsecureChannelCredentials());
@@ -547,10 +547,10 @@ TEST_F(TokensTest, TheTokenNameIsTheRecordedActor) {
   options.actor = "mallory";  // ignored: the token names the caller
   Client pc(options);
   auto session = pc.CreateSession("cells/c1", v1::Session());
-  ASSERT_TRUE(session.ok()) << session.status().error_message();
+  ASSERT_TRUE(session.ok()) << session.status().message();
   EXPECT_EQ(session->opened_by(), "pc-c1");
   auto added = pc.AddPoints(PointsFor(session->name()));
-  ASSERT_TRUE(added.ok()) << added.status().error_message();
+  ASSERT_TRUE(added.ok()) << added.status().message();
   EXPECT_EQ(added->points(0).actor(), "pc-c1");
   auto cell = admin_->GetCell("cells/c1");
   ASSERT_TRUE(cell.ok());
@@ -559,7 +559,7 @@ TEST_F(TokensTest, TheTokenNameIsTheRecordedActor) {
   v1::ListAuditEventsRequest request;
   request.set_parent("cells/c1");
   auto events = admin_->ListAuditEvents(request);
-  ASSERT_TRUE(events.ok()) << events.status().error_message();
+  ASSERT_TRUE(events.ok()) << events.status().message();
   ASSERT_EQ(events->events_size(), 3);
   EXPECT_EQ(events->events(0).action(), "AddPoints");
   EXPECT_EQ(events->events(0).actor(), "pc-c1");
@@ -635,7 +635,7 @@ TEST_F(TokensTest, RecalibrateRunsWithAJobToken) {
   v1::ListAuditEventsRequest request;
   request.set_parent("cells/c1");
   auto events = admin_->ListAuditEvents(request);
-  ASSERT_TRUE(events.ok()) << events.status().error_message();
+  ASSERT_TRUE(events.ok()) << events.status().message();
   ASSERT_GE(events->events_size(), 2);
   EXPECT_EQ(events->events(0).action(), "ActivateCalibration");
   EXPECT_EQ(events->events(0).actor(), "recalibration-job");
