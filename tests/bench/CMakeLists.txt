@@ -1,5 +1,10 @@
 # The accuracy benchmark: every estimator on every simulated scenario, as one
-# table. A program, not a ctest test: run build/tests/bench/accuracy_bench.
+# table: run build/tests/bench/accuracy_bench. Its --check mode (the README's
+# headline figures at a reduced size, fixed seed) is a ctest test.
 add_executable(accuracy_bench accuracy_bench.cc)
 target_link_libraries(accuracy_bench PRIVATE handclasp_sim CLI11::CLI11)
 handclasp_warnings(accuracy_bench)
+# Label bench-check (ctest -L bench-check). COST: the longest test (about
+# 50 s alone on 2 cores), so that ctest -j starts it first, next to the others.
+add_test(NAME bench.accuracy_check COMMAND accuracy_bench --check)
+set_tests_properties(bench.accuracy_check PROPERTIES LABELS bench-check TIMEOUT 300 COST 1000)

@@ -1,7 +1,8 @@
 # The load benchmark: handclaspd under 32 concurrent clients (cell PCs and
-# engineers) for minutes. A program, not a ctest test:
-# build/tests/e2e/load_bench. Included from tests/e2e/CMakeLists.txt, which
-# has the ServerProcess helper the benchmark starts the server with.
+# engineers) for minutes: build/tests/e2e/load_bench. Its --check mode (5 s,
+# the README's read ratio) is a ctest test. Included from
+# tests/e2e/CMakeLists.txt, which has the ServerProcess helper the benchmark
+# starts the server with.
 if(TARGET handclaspd AND TARGET handclasp_client)
   add_executable(load_bench ${PROJECT_SOURCE_DIR}/tests/bench/load_bench.cc
                  ${CMAKE_CURRENT_SOURCE_DIR}/server_process.cc)
@@ -11,4 +12,6 @@ if(TARGET handclaspd AND TARGET handclasp_client)
   target_compile_definitions(load_bench PRIVATE HANDCLASPD_PATH="$<TARGET_FILE:handclaspd>")
   add_dependencies(load_bench handclaspd)
   handclasp_warnings(load_bench)
+  add_test(NAME bench.load_check COMMAND load_bench --check)
+  set_tests_properties(bench.load_check PROPERTIES LABELS bench-check TIMEOUT 60)
 endif()

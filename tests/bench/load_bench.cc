@@ -28,10 +28,15 @@
 // and message. Exit 1 on any error, or when the points stored differ from the
 // points acknowledged.
 //
-// Usage: load_bench [--target HOST:PORT] [--clients 32] [--seconds 180] [--seed 1]
+// Usage: load_bench [--target HOST:PORT] [--clients 32] [--seconds 180] [--seed 1] [--check]
 // Without --target it starts build's handclaspd on 127.0.0.1:0 with a fresh
 // database in a temp folder (removed at the end). Built by
-// tests/bench/load.cmake (target load_bench); a program, not a ctest test.
+// tests/bench/load.cmake (target load_bench).
+//
+// --check (ctest bench.load_check): --seconds 5 by default, then the README's
+// ratio (section "Benchmarks": reads p50 2-3x the Check) against a generous
+// ceiling, a ratio of p50s within this run, never an absolute time
+// (kCheck* below); exit 1 when it fails, as on any error.
 #include <grpcpp/grpcpp.h>
 #include <sys/stat.h>
 
@@ -83,11 +88,26 @@ const std::vector<std::string> kMethodOrder = {kCheck,
                                                "CreateSession",
                                                "CloseSession"};
 
+// --check: the README's "reads p50 2-3x the Check" as a ceiling on every
+// read method's p50 over the Check's p50 in this run (32 clients, 5 s).
+// In 16 runs on the 2-core development machine with other builds and a
+// Monte-Carlo run beside it (load average 3-9) the ratios were 1.18-2.45;
+// the ceiling is 2x the highest, 1.7x the README's 3x. Reads that queue
+// behind the single writer (p50 about 80x the Check, like the writes) or
+// scan a growing table fail it (a 20 ms sleep in ListCalibrations and
+// GetCalibration gave 26 > 5). Writes are not checked: their ratio (about
+// 100x) is a cost that group commit is meant to cut.
+constexpr double kCheckSeconds = 5;
+constexpr double kCheckReadOverCheckCeiling = 5.0;
+const std::vector<std::string> kReadMethods = {"ListCalibrations", "GetCalibration",
+                                               "GetCalibration (active)", "CompareCalibrations"};
+
 struct Flags {
   std::string target;
   int clients = 32;
   double seconds = 180;
   uint64_t seed = 1;
+  bool check = false;
 };
 
 // A cell and the true b1_T_b2 its points are made from.
@@ -407,6 +427,7 @@ std::string SetUpCell(Client& client, const CellSpec& spec, std::mt19937_64& rng
 }
 
 bool ParseFlags(int argc, char** argv, Flags* flags) {
+  bool seconds_given = false;
   for (int i = 1; i < argc; ++i) {
     const std::string arg = argv[i];
     const bool has_value = i + 1 < argc;
@@ -416,12 +437,16 @@ bool ParseFlags(int argc, char** argv, Flags* flags) {
       flags->clients = std::atoi(argv[++i]);
     } else if (arg == "--seconds" && has_value) {
       flags->seconds = std::atof(argv[++i]);
+      seconds_given = true;
     } else if (arg == "--seed" && has_value) {
       flags->seed = std::strtoull(argv[++i], nullptr, 10);
+    } else if (arg == "--check") {
+      flags->check = true;
     } else {
       return false;
     }
   }
+  if (flags->check && !seconds_given) flags->seconds = kCheckSeconds;
   return flags->clients >= 1 && flags->clients <= 1000 && flags->seconds > 0;
 }
 
@@ -467,14 +492,36 @@ int64_t StoredPoints(Client& client, const std::vector<CellSpec>& cells, std::st
   return total;
 }
 
+int CheckRatios(const std::map<std::string, std::vector<double>>& latency_ms) {
+  std::printf("\n");
+  const auto check = latency_ms.find(kCheck);
+  const double check_p50 = check == latency_ms.end() ? 0 : Quantile(check->second, 0.50);
+  int failed = 0;
+  for (const std::string& method : kReadMethods) {
+    const auto it = latency_ms.find(method);
+    // A read that never ran (or no Check) fails: NaN is not <= the ceiling.
+    const double ratio = it != latency_ms.end() && check_p50 > 0
+                             ? Quantile(it->second, 0.50) / check_p50
+                             : std::nan("");
+    const bool pass = ratio <= kCheckReadOverCheckCeiling;
+    std::printf("%s %s p50 / Check p50: %.2f %s %.2f (README: reads p50 2-3x the Check)\n",
+                pass ? "PASS" : "FAIL", method.c_str(), ratio, pass ? "<=" : ">",
+                kCheckReadOverCheckCeiling);
+    if (!pass) ++failed;
+  }
+  return failed;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   Flags flags;
   if (!ParseFlags(argc, argv, &flags)) {
-    std::fprintf(stderr,
-                 "usage: load_bench [--target HOST:PORT] [--clients N (1..1000, default 32)]\n"
-                 "                  [--seconds S (default 180)] [--seed N (default 1)]\n");
+    std::fprintf(
+        stderr,
+        "usage: load_bench [--target HOST:PORT] [--clients N (1..1000, default 32)]\n"
+        "                  [--seconds S (default 180; 5 with --check)] [--seed N (default 1)]\n"
+        "                  [--check]\n");
     return 2;
   }
   std::string dir;
@@ -605,6 +652,13 @@ int main(int argc, char** argv) {
     for (const auto& line : all.error_lines) std::printf("  %s\n", line.c_str());
   }
   if (total_errors > 0 || !count_error.empty() || stored != expected) status = 1;
+  if (flags.check) {
+    const int failed = CheckRatios(all.latency_ms);
+    std::printf("%s errors and stored points: %lld errors, %lld stored, %lld acknowledged\n",
+                status == 0 ? "PASS" : "FAIL", static_cast<long long>(total_errors),
+                static_cast<long long>(stored), static_cast<long long>(expected));
+    if (failed > 0) status = 1;
+  }
 
   // The server's graceful shutdown waits for connected clients to go away.
   setup.reset();

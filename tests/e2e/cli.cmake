@@ -13,7 +13,8 @@ if(TARGET handclaspd AND TARGET handclasp AND TARGET handclasp_client)
   handclasp_warnings(cli_e2e_test)
   gtest_discover_tests(cli_e2e_test PROPERTIES TIMEOUT 180 DISCOVERY_TIMEOUT 60)
 
-  # A program, not a test: p50/p99 latencies of the service's calls.
+  # p50/p99 latencies of the service's calls; its --check mode (the README's
+  # ratios, about 3 s) is a ctest test.
   add_executable(service_bench ../bench/service_bench.cc server_process.cc)
   target_include_directories(service_bench PRIVATE ${PROJECT_SOURCE_DIR})
   target_link_libraries(service_bench PRIVATE handclasp_client handclasp_proto gRPC::grpc++
@@ -21,4 +22,6 @@ if(TARGET handclaspd AND TARGET handclasp AND TARGET handclasp_client)
   target_compile_definitions(service_bench PRIVATE HANDCLASPD_PATH="$<TARGET_FILE:handclaspd>")
   add_dependencies(service_bench handclaspd)
   handclasp_warnings(service_bench)
+  add_test(NAME bench.service_check COMMAND service_bench --check)
+  set_tests_properties(bench.service_check PROPERTIES LABELS bench-check TIMEOUT 60)
 endif()

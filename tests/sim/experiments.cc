@@ -49,7 +49,7 @@ double OutlierRun::bad_flagged_fraction() const { return Fraction(bad_flagged, b
 double OutlierRun::good_flagged_fraction() const { return Fraction(good_flagged, good); }
 
 OutlierRun RunOutlierExperiment(Family family, int points, int gross_errors, int trials,
-                                std::uint64_t seed) {
+                                std::uint64_t seed, bool with_clean_robust) {
   const Scenario clean = StandardScenario(family, RandomBoxLayout(points), kPaperSigma_mm);
   Scenario gross = clean;
   gross.noise.gross_errors = gross_errors;
@@ -86,7 +86,9 @@ OutlierRun RunOutlierExperiment(Family family, int points, int gross_errors, int
     Record(Solve(tg->problem, EstimatorKind::kOptimal), tg->truth, run.optimal);
     Record(Solve(inliers, EstimatorKind::kOptimal), tc->truth, run.oracle);
     Record(Solve(tc->problem, EstimatorKind::kOptimal), tc->truth, run.clean_optimal);
-    Record(Solve(tc->problem, EstimatorKind::kRobust), tc->truth, run.clean_robust);
+    if (with_clean_robust) {
+      Record(Solve(tc->problem, EstimatorKind::kRobust), tc->truth, run.clean_robust);
+    }
     if (ResolveEstimator(tg->problem, EstimatorKind::kAuto) != EstimatorKind::kRobust) {
       ++run.auto_not_robust;
     }

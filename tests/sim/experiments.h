@@ -29,7 +29,7 @@ struct OutlierRun {
   MethodErrors optimal;            // on the sets with gross errors
   MethodErrors oracle;             // optimal on the true inliers only
   MethodErrors clean_optimal;      // optimal on the sets without gross errors
-  MethodErrors clean_robust;       // robust on the sets without gross errors
+  MethodErrors clean_robust;       // robust on the sets without gross errors (if asked for)
   int bad = 0, bad_flagged = 0;    // rows with a gross error / in `outliers`
   int good = 0, good_flagged = 0;  // the other rows / in `outliers`
   int auto_not_robust = 0;         // sets where auto resolves to another
@@ -38,8 +38,10 @@ struct OutlierRun {
   double good_flagged_fraction() const;
 };
 
+// with_clean_robust = false leaves clean_robust empty (it costs as much as
+// the robust solves on the gross sets; the benchmark does not print it).
 OutlierRun RunOutlierExperiment(Family family, int points, int gross_errors, int trials,
-                                std::uint64_t seed);
+                                std::uint64_t seed, bool with_clean_robust = true);
 
 // ---------------------------------------------------------------------------
 // Interval coverage of `optimal`'s 95% intervals.
