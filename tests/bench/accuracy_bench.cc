@@ -575,10 +575,11 @@ constexpr double kCoplanarFloor = 29.5, kCoplanarTop = 38.5;
 // Gross errors (README: robust within 1-3% of the oracle, flags 99% of the
 // bad points and under 1% of the good ones). robust/oracle median e_tran is
 // a ratio of two medians on 1000 sets and moves by a few % from seed to
-// seed: each family <= 1.06 (obs 0.999-1.053; at 500 trials the mean over
-// the families reached 1.042, hence 1000), and their mean <= 1.04 (obs
-// 1.008-1.031). Bad points flagged >= 98.5% (obs 98.8-99.6); good points
-// flagged <= 1.0%, the README's own figure (obs 0.27-0.79).
+// seed; obs here over seeds 1-12: each family <= 1.06 (obs 0.999-1.053; at
+// 500 trials the mean over the families reached 1.042, hence 1000), and
+// their mean <= 1.04 (obs 1.008-1.031). Bad points flagged >= 98.5% (obs
+// 98.8-99.6); good points flagged <= 1.0%, the README's own figure (obs
+// 0.27-0.91, about 3 seed-to-seed standard deviations below it).
 constexpr double kRobustVsOracleCeiling = 1.06, kRobustVsOracleMeanCeiling = 1.04;
 constexpr double kBadFlaggedFloor_percent = 98.5;
 constexpr double kGoodFlaggedCeiling_percent = 1.0;
