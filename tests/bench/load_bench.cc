@@ -125,12 +125,10 @@ struct Recorder {
   std::vector<std::string> error_lines;
   int64_t points_stored = 0;  // newly stored (not replayed) points acknowledged
 
-  void Record(const std::string& method, Clock::time_point start, const grpc::Status& status) {
+  void Record(const std::string& method, Clock::time_point start, const handclasp::Status& status) {
     latency_ms[method].push_back(
         std::chrono::duration<double, std::milli>(Clock::now() - start).count());
-    if (!status.ok())
-      Fail(method, std::string(handclasp::handclasp::StatusCodeName(status.error_code())) + ": " +
-                       status.error_message());
+    if (!status.ok()) Fail(method, status.ToString());
   }
   void Fail(const std::string& method, const std::string& what) {
     ++errors[method];
@@ -176,7 +174,7 @@ void HealthCheck(Connection& c, Recorder& rec) {
   if (status.ok() && response.status() != grpc::health::v1::HealthCheckResponse::SERVING) {
     status = grpc::Status(grpc::StatusCode::UNAVAILABLE, "health says not SERVING");
   }
-  rec.Record(kCheck, start, status);
+  rec.Record(kCheck, start, handclasp::client::FromGrpcStatus(status));
 }
 
 // The true pose of robot 2's base for a cell with the given mounts: a

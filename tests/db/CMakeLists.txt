@@ -2,6 +2,7 @@
 add_executable(db_store_test
   migrations_test.cc
   store_test.cc
+  store_history_test.cc
   durability_test.cc
   audit_test.cc
 )
