@@ -25,19 +25,19 @@ enum class StatusCode : int {
   kOk = 0,
   kCancelled = 1,
   kUnknown = 2,
-  kInvalidArgument = 3,     // malformed input: NaN, out of range, unknown mount, bad id
+  kInvalidArgument = 3,  // malformed input: NaN, out of range, unknown mount, bad id
   kDeadlineExceeded = 4,
-  kNotFound = 5,            // the cell, session, point or version does not exist
-  kAlreadyExists = 6,       // unique id taken; already active / rejected / excluded
+  kNotFound = 5,       // the cell, session, point or version does not exist
+  kAlreadyExists = 6,  // unique id taken; already active / rejected / excluded
   kPermissionDenied = 7,
   kResourceExhausted = 8,   // disk full, a size limit
   kFailedPrecondition = 9,  // valid input the state forbids, or that cannot be solved as asked
   kAborted = 10,
   kOutOfRange = 11,
   kUnimplemented = 12,
-  kInternal = 13,           // a bug: an invariant did not hold
-  kUnavailable = 14,        // retry can fix it: busy database, I/O, server away
-  kDataLoss = 15,           // the database file is damaged
+  kInternal = 13,     // a bug: an invariant did not hold
+  kUnavailable = 14,  // retry can fix it: busy database, I/O, server away
+  kDataLoss = 15,     // the database file is damaged
   kUnauthenticated = 16,
 };
 

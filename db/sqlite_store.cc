@@ -196,8 +196,7 @@ StatusOr<std::unique_ptr<Store>> Store::OpenSqlite(const std::string& path,
   internal::ConnectionOptions copts;
   copts.busy_timeout_ms = options.busy_timeout_ms;
   copts.create_if_missing = options.create_if_missing;
-  StatusOr<std::unique_ptr<internal::Connection>> writer =
-      internal::Connection::Open(path, copts);
+  StatusOr<std::unique_ptr<internal::Connection>> writer = internal::Connection::Open(path, copts);
   if (!writer.ok()) return writer.status();
   Status migrated = internal::Migrate((*writer)->raw());
   if (!migrated.ok()) return migrated.Annotated(path);

@@ -1,9 +1,9 @@
 // HandclaspServiceImpl: a cell's audit log (ListAuditEvents).
 #include <string>
 
+#include "core/resource_names.h"
 #include "server/convert.h"
 #include "server/handler.h"
-#include "core/resource_names.h"
 #include "server/service.h"
 #include "server/status_map.h"
 #include "server/validate.h"

@@ -5,10 +5,10 @@
 #include <string>
 #include <utility>
 
+#include "core/resource_names.h"
 #include "server/compare.h"
 #include "server/convert.h"
 #include "server/handler.h"
-#include "core/resource_names.h"
 #include "server/service.h"
 #include "server/solve.h"
 #include "server/status_map.h"

@@ -1,9 +1,9 @@
 // HandclaspServiceImpl: the cells (CreateCell, GetCell, ListCells).
 #include <string>
 
+#include "core/resource_names.h"
 #include "server/convert.h"
 #include "server/handler.h"
-#include "core/resource_names.h"
 #include "server/service.h"
 #include "server/status_map.h"
 #include "server/validate.h"

@@ -5,8 +5,8 @@
 #include <cmath>
 
 #include "core/metrics.h"
-#include "core/rotation.h"
 #include "core/resource_names.h"
+#include "core/rotation.h"
 #include "server/status_map.h"
 
 namespace handclasp::server {

@@ -83,8 +83,9 @@ grpc::Status RunHandler(const char* method, ServerContext* context, const TokenS
                 cell.empty() ? "-" : cell, ms, context->peer(), who);
   } else {
     spdlog::log(level, "{} cell={} code={} duration_ms={:.2f} peer={} token={} msg=\"{}\"", method,
-                cell.empty() ? "-" : cell, handclasp::StatusCodeName(static_cast<handclasp::StatusCode>(code)), ms, context->peer(), who,
-                status.error_message());
+                cell.empty() ? "-" : cell,
+                handclasp::StatusCodeName(static_cast<handclasp::StatusCode>(code)), ms,
+                context->peer(), who, status.error_message());
   }
   return status;
 }

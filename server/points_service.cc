@@ -3,9 +3,9 @@
 #include <string>
 #include <vector>
 
+#include "core/resource_names.h"
 #include "server/convert.h"
 #include "server/handler.h"
-#include "core/resource_names.h"
 #include "server/service.h"
 #include "server/status_map.h"
 #include "server/validate.h"

@@ -6,9 +6,9 @@
 #include <optional>
 #include <utility>
 
+#include "core/resource_names.h"
 #include "core/rotation.h"
 #include "server/convert.h"
-#include "core/resource_names.h"
 #include "server/sha256.h"
 #include "server/status_map.h"
 

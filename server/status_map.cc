@@ -14,9 +14,8 @@ grpc::Status ToGrpcStatus(const handclasp::Status& status) {
   if (status.ok()) return grpc::Status::OK;
   const int code = static_cast<int>(status.code());
   if (code <= 0 || code > grpc::StatusCode::UNAUTHENTICATED) {
-    return grpc::Status(grpc::StatusCode::INTERNAL, "unknown status code " +
-                                                        std::to_string(code) + ": " +
-                                                        status.message());
+    return grpc::Status(grpc::StatusCode::INTERNAL,
+                        "unknown status code " + std::to_string(code) + ": " + status.message());
   }
   return grpc::Status(static_cast<grpc::StatusCode>(code), status.message());
 }

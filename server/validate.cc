@@ -5,9 +5,9 @@
 #include <utility>
 
 #include "core/model.h"
+#include "core/resource_names.h"
 #include "core/tolerances.h"
 #include "server/convert.h"
-#include "core/resource_names.h"
 #include "server/status_map.h"
 
 namespace handclasp::server {

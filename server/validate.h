@@ -26,7 +26,7 @@ inline constexpr size_t kMaxDescription = 4096;
 inline constexpr double kMaxToolOffset_mm = 10'000.0;
 inline constexpr double kDefaultWorkspaceRadius_mm = 2000.0;
 inline constexpr double kMaxWorkspaceRadius_mm = 1e6;
-inline constexpr size_t kMaxMount = 64;              // "tilted:<deg>" is far shorter
+inline constexpr size_t kMaxMount = 64;  // "tilted:<deg>" is far shorter
 
 // --- fields -------------------------------------------------------------------
 

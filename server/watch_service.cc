@@ -4,9 +4,9 @@
 #include <mutex>
 #include <string>
 
+#include "core/resource_names.h"
 #include "server/convert.h"
 #include "server/handler.h"
-#include "core/resource_names.h"
 #include "server/service.h"
 #include "server/status_map.h"
 

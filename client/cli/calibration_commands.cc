@@ -107,7 +107,7 @@ int RunShow(const CalibrationFlags& f, const GlobalOptions& global) {
   auto calibration = client.GetCalibration(request);
   if (!calibration.ok()) {
     return ReportServiceError("show " + request.name() + (f.at.empty() ? "" : " at " + f.at),
-                           calibration.status(), global);
+                              calibration.status(), global);
   }
   return Emit(global, CalibrationToJson(*calibration), FormatCalibrationTable(*calibration));
 }
@@ -119,7 +119,7 @@ int RunActivateOrReject(const CalibrationFlags& f, const GlobalOptions& global, 
                               : client.RejectCalibration(name, f.reason);
   if (!calibration.ok()) {
     return ReportServiceError(std::string(activate ? "activate " : "reject ") + name,
-                           calibration.status(), global);
+                              calibration.status(), global);
   }
   return Emit(global, CalibrationToJson(*calibration),
               calibration->name() + " is now " + StateName(calibration->state()) + "\n");
@@ -138,7 +138,7 @@ int RunCompare(const CalibrationFlags& f, const GlobalOptions& global) {
   auto response = client.CompareCalibrations(request);
   if (!response.ok()) {
     return ReportServiceError("compare " + request.name_a() + " with " + request.name_b(),
-                           response.status(), global);
+                              response.status(), global);
   }
   const auto& r = *response;
   const std::vector<std::vector<std::string>> rows = {

@@ -20,7 +20,7 @@ int SessionTools(const std::string& session_name, const GlobalOptions& global,
   auto session = client.GetSession(session_name);
   if (!session.ok()) {
     return ReportServiceError("session get " + session_name + " (for its tool offsets)",
-                           session.status(), global);
+                              session.status(), global);
   }
   tools[0] = FromVector3(session->robot1_tool_offset_mm());
   tools[1] = FromVector3(session->robot2_tool_offset_mm());

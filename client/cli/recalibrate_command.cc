@@ -113,7 +113,7 @@ int RunRecalibrate(const RecalibrateFlags& f, const GlobalOptions& global) {
       active = *got;
     } else if (got.status().code() != handclasp::StatusCode::kNotFound) {
       return ReportServiceError("recalibrate: get the active calibration of " + cell, got.status(),
-                             global);
+                                global);
     }
   }
 
@@ -136,8 +136,9 @@ int RunRecalibrate(const RecalibrateFlags& f, const GlobalOptions& global) {
     auto compared = client.CompareCalibrations(compare);
     if (!compared.ok()) {
       return ReportServiceError("recalibrate: compare " + calibration.name() + " with " +
-                                 active->name() + " (" + calibration.name() + " stays CANDIDATE)",
-                             compared.status(), global);
+                                    active->name() + " (" + calibration.name() +
+                                    " stays CANDIDATE)",
+                                compared.status(), global);
     }
     drift = *compared;
   }
@@ -197,7 +198,7 @@ int RunRecalibrate(const RecalibrateFlags& f, const GlobalOptions& global) {
       auto activated = client.ActivateCalibration(calibration.name(), reason);
       if (!activated.ok()) {
         return ReportServiceError("recalibrate: activate " + calibration.name(), activated.status(),
-                               global);
+                                  global);
       }
       state = activated->state();
       verdict = "ACTIVATED";
@@ -213,7 +214,7 @@ int RunRecalibrate(const RecalibrateFlags& f, const GlobalOptions& global) {
       auto rejected = client.RejectCalibration(calibration.name(), reason);
       if (!rejected.ok()) {
         return ReportServiceError("recalibrate: reject " + calibration.name(), rejected.status(),
-                               global);
+                                  global);
       }
       state = rejected->state();
       verdict = "REJECTED";

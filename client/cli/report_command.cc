@@ -65,8 +65,8 @@ std::string LocalNow() {
 // the stream is cancelled once it has been quiet for `idle` after the first
 // event (or after `first_wait` when `expect_events` is false).
 Status ReadActivationLog(client::Client& client, const std::string& cell, bool expect_events,
-                               std::chrono::milliseconds first_wait, std::chrono::milliseconds idle,
-                               std::vector<v1::ActivationEvent>* out) {
+                         std::chrono::milliseconds first_wait, std::chrono::milliseconds idle,
+                         std::vector<v1::ActivationEvent>* out) {
   v1::WatchCalibrationsRequest request;
   request.set_parent(cell);
   request.set_after_sequence(0);

@@ -11,7 +11,6 @@ namespace handclasp::cli {
 
 // Prints "handclasp: error: <what>: <message> (<CODE>)", with a hint for an
 // unreachable or slow server, and returns ExitCodeFor(status.code()).
-int ReportServiceError(const std::string& what, const Status& status,
-                       const GlobalOptions& global);
+int ReportServiceError(const std::string& what, const Status& status, const GlobalOptions& global);
 
 }  // namespace handclasp::cli

@@ -81,7 +81,7 @@ int RunSessionGetOrClose(const SessionFlags& f, const GlobalOptions& global, boo
   auto session = close ? client.CloseSession(name) : client.GetSession(name);
   if (!session.ok()) {
     return ReportServiceError(std::string("session ") + (close ? "close " : "get ") + name,
-                           session.status(), global);
+                              session.status(), global);
   }
   return Emit(
       global, SessionToJson(*session),

@@ -43,7 +43,7 @@ struct SpoolFlushReport {
   size_t replayed = 0;                // of those, batches the server had already stored
   size_t points = 0;                  // points in the acknowledged batches
   size_t remaining = 0;               // entries still waiting
-  Status stop_status;           // the transient error that stopped the flush, if any
+  Status stop_status;                 // the transient error that stopped the flush, if any
   std::vector<std::string> rejected;  // "<file>: <error>" for entries moved to rejected/
   std::string local_error;            // a local failure (cannot read the folder, ...)
 };

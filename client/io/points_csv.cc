@@ -15,8 +15,8 @@ std::string_view Trim(std::string_view s) {
   while (!s.empty() && (s.front() == ' ' || s.front() == '\t')) {
     s.remove_prefix(1);
   }
-  while (!s.empty() && (s.back() == ' ' || s.back() == '\t' ||
-                        s.back() == '\r' || s.back() == '\n')) {
+  while (!s.empty() &&
+         (s.back() == ' ' || s.back() == '\t' || s.back() == '\r' || s.back() == '\n')) {
     s.remove_suffix(1);
   }
   return s;
@@ -28,8 +28,7 @@ std::vector<std::string> SplitFields(std::string_view line) {
   while (true) {
     const size_t comma = line.find(',', start);
     const std::string_view piece = line.substr(
-        start, comma == std::string_view::npos ? std::string_view::npos
-                                               : comma - start);
+        start, comma == std::string_view::npos ? std::string_view::npos : comma - start);
     fields.emplace_back(Trim(piece));
     if (comma == std::string_view::npos) break;
     start = comma + 1;
@@ -41,8 +40,8 @@ std::string Location(std::string_view source, int line) {
   return std::string(source) + ":" + std::to_string(line);
 }
 
-Status Invalid(std::string message, ErrorKind kind = ErrorKind::kNone,
-               int row = -1, std::string field = {}) {
+Status Invalid(std::string message, ErrorKind kind = ErrorKind::kNone, int row = -1,
+               std::string field = {}) {
   return InvalidArgument(kind, std::move(message), row, std::move(field));
 }
 
@@ -59,8 +58,7 @@ std::optional<std::string> ParseNumber(std::string_view text, double& value) {
   }
   const char* begin = digits.data();
   const char* end = digits.data() + digits.size();
-  const auto result =
-      std::from_chars(begin, end, value, std::chars_format::general);
+  const auto result = std::from_chars(begin, end, value, std::chars_format::general);
   if (result.ec == std::errc::result_out_of_range) {
     return "\"" + std::string(text) + "\" is out of the range of a double";
   }
@@ -68,8 +66,7 @@ std::optional<std::string> ParseNumber(std::string_view text, double& value) {
     return "\"" + std::string(text) + "\" is not a number";
   }
   if (!std::isfinite(value)) {
-    return "\"" + std::string(text) +
-           "\" is not finite (NaN and Inf are refused)";
+    return "\"" + std::string(text) + "\" is not finite (NaN and Inf are refused)";
   }
   return std::nullopt;
 }
@@ -96,8 +93,7 @@ std::string PointsFile::Where(int row) const {
   return Location(source, lines[static_cast<size_t>(row)]);
 }
 
-StatusOr<PointsFile> ParsePointsCsv(std::string_view text,
-                                    std::string_view source_name) {
+StatusOr<PointsFile> ParsePointsCsv(std::string_view text, std::string_view source_name) {
   PointsFile file;
   file.source = std::string(source_name);
 
@@ -112,8 +108,7 @@ StatusOr<PointsFile> ParsePointsCsv(std::string_view text,
   while (pos < text.size()) {
     const size_t newline = text.find('\n', pos);
     const std::string_view raw = text.substr(
-        pos, newline == std::string_view::npos ? std::string_view::npos
-                                               : newline - pos);
+        pos, newline == std::string_view::npos ? std::string_view::npos : newline - pos);
     pos = newline == std::string_view::npos ? text.size() : newline + 1;
     ++line_number;
 
@@ -130,14 +125,12 @@ StatusOr<PointsFile> ParsePointsCsv(std::string_view text,
           if (found++ == 0) column_of[c] = i;
         }
         if (found == 0) {
-          return Invalid(Location(file.source, line_number) +
-                         ": header lacks column " + kPointColumns[c] +
-                         " (need p1_x,p1_y,p1_z,p2_x,p2_y,p2_z)");
+          return Invalid(Location(file.source, line_number) + ": header lacks column " +
+                         kPointColumns[c] + " (need p1_x,p1_y,p1_z,p2_x,p2_y,p2_z)");
         }
         if (found > 1) {
-          return Invalid(Location(file.source, line_number) +
-                         ": header names column " + kPointColumns[c] +
-                         " more than once");
+          return Invalid(Location(file.source, line_number) + ": header names column " +
+                         kPointColumns[c] + " more than once");
         }
       }
       continue;
@@ -147,8 +140,7 @@ StatusOr<PointsFile> ParsePointsCsv(std::string_view text,
     std::vector<std::string> fields = SplitFields(line);
     if (fields.size() != file.header.size()) {
       return Invalid(Location(file.source, line_number) + ": expected " +
-                         std::to_string(file.header.size()) +
-                         " fields (as the header on line " +
+                         std::to_string(file.header.size()) + " fields (as the header on line " +
                          std::to_string(file.header_line) + "), found " +
                          std::to_string(fields.size()),
                      ErrorKind::kNone, row);
@@ -158,10 +150,9 @@ StatusOr<PointsFile> ParsePointsCsv(std::string_view text,
       const std::string& field = fields[column_of[c]];
       if (auto reason = ParseNumber(field, values[c])) {
         const bool non_finite = reason->find("not finite") != std::string::npos;
-        return Invalid(Location(file.source, line_number) + ": field " +
-                           kPointColumns[c] + ": " + *reason,
-                       non_finite ? ErrorKind::kNonFinite : ErrorKind::kNone,
-                       row, kPointColumns[c]);
+        return Invalid(
+            Location(file.source, line_number) + ": field " + kPointColumns[c] + ": " + *reason,
+            non_finite ? ErrorKind::kNonFinite : ErrorKind::kNone, row, kPointColumns[c]);
       }
     }
     PointPair pair;
@@ -178,9 +169,9 @@ StatusOr<PointsFile> ParsePointsCsv(std::string_view text,
                    "need p1_x,p1_y,p1_z,p2_x,p2_y,p2_z");
   }
   if (file.points.empty()) {
-    return Invalid(file.source + ": no data rows after the header on line " +
-                       std::to_string(file.header_line),
-                   ErrorKind::kTooFewPoints);
+    return Invalid(
+        file.source + ": no data rows after the header on line " + std::to_string(file.header_line),
+        ErrorKind::kTooFewPoints);
   }
   return file;
 }

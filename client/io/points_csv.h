@@ -28,8 +28,7 @@
 namespace handclasp::io {
 
 // The six columns every points file must have, in canonical order.
-inline constexpr const char* kPointColumns[6] = {"p1_x", "p1_y", "p1_z",
-                                                 "p2_x", "p2_y", "p2_z"};
+inline constexpr const char* kPointColumns[6] = {"p1_x", "p1_y", "p1_z", "p2_x", "p2_y", "p2_z"};
 
 struct PointsFile {
   std::string source;               // file path or name used in messages
@@ -50,8 +49,7 @@ struct PointsFile {
 };
 
 // Parses CSV text; source_name only appears in messages and PointsFile::source.
-StatusOr<PointsFile> ParsePointsCsv(std::string_view text,
-                                    std::string_view source_name);
+StatusOr<PointsFile> ParsePointsCsv(std::string_view text, std::string_view source_name);
 
 // Reads and parses a file; a file that cannot be opened is kInvalidArgument
 // ("cannot open points.csv: No such file or directory").

@@ -96,12 +96,11 @@ TEST(PointsCsv, NotANumberNamesLineAndField) {
 }
 
 TEST(PointsCsv, RejectsMalformedNumbers) {
-  for (const char* bad :
-       {"0x10", "1.5.2", "+-1", "--1", "1 2", "abc", "+", "1e", "."}) {
+  for (const char* bad : {"0x10", "1.5.2", "+-1", "--1", "1 2", "abc", "+", "1e", "."}) {
     SCOPED_TRACE(bad);
     const Status s = ParseError(std::string(kHeader) + bad + ",2,3,4,5,6\n");
-    EXPECT_EQ(s.message(), std::string("points.csv:2: field p1_x: \"") + bad +
-                               "\" is not a number");
+    EXPECT_EQ(s.message(),
+              std::string("points.csv:2: field p1_x: \"") + bad + "\" is not a number");
     EXPECT_EQ(s.field(), "p1_x");
   }
 }
@@ -114,15 +113,12 @@ TEST(PointsCsv, RejectsEmptyField) {
 TEST(PointsCsv, RejectsNonFinite) {
   for (const char* bad : {"nan", "NaN", "inf", "-inf", "Infinity", "1e999"}) {
     SCOPED_TRACE(bad);
-    const Status s = ParseError(std::string(kHeader) + "1,2,3,4,5,6\n" +
-                                "1,2,3,4,5," + bad + "\n");
-    EXPECT_EQ(s.message().rfind("points.csv:3: field p2_z: \"", 0), 0u)
-        << s.message();
+    const Status s = ParseError(std::string(kHeader) + "1,2,3,4,5,6\n" + "1,2,3,4,5," + bad + "\n");
+    EXPECT_EQ(s.message().rfind("points.csv:3: field p2_z: \"", 0), 0u) << s.message();
     EXPECT_EQ(s.field(), "p2_z");
     EXPECT_EQ(s.row(), 1);
   }
-  EXPECT_EQ(ParseError(std::string(kHeader) + "nan,2,3,4,5,6\n").kind(),
-            ErrorKind::kNonFinite);
+  EXPECT_EQ(ParseError(std::string(kHeader) + "nan,2,3,4,5,6\n").kind(), ErrorKind::kNonFinite);
   EXPECT_EQ(ParseError(std::string(kHeader) + "nan,2,3,4,5,6\n").message(),
             "points.csv:2: field p1_x: \"nan\" is not finite (NaN and Inf are "
             "refused)");
@@ -145,10 +141,9 @@ TEST(PointsCsv, DuplicateHeaderColumn) {
 }
 
 TEST(PointsCsv, WrongFieldCount) {
-  EXPECT_EQ(
-      ParseError(std::string(kHeader) + "1,2,3,4,5,6\n1,2,3,4,5\n").message(),
-      "points.csv:3: expected 6 fields (as the header on line 1), "
-      "found 5");
+  EXPECT_EQ(ParseError(std::string(kHeader) + "1,2,3,4,5,6\n1,2,3,4,5\n").message(),
+            "points.csv:3: expected 6 fields (as the header on line 1), "
+            "found 5");
   EXPECT_EQ(ParseError(std::string(kHeader) + "1,2,3,4,5,6,\n").message(),
             "points.csv:2: expected 6 fields (as the header on line 1), "
             "found 7");
@@ -180,8 +175,7 @@ TEST(PointsCsv, ReadsFileAndNamesUnopenableOnes) {
   StatusOr<PointsFile> missing = ReadPointsCsv(path);
   ASSERT_FALSE(missing.ok());
   EXPECT_EQ(missing.status().code(), StatusCode::kInvalidArgument);
-  EXPECT_EQ(missing.status().message(),
-            "cannot open " + path + ": No such file or directory");
+  EXPECT_EQ(missing.status().message(), "cannot open " + path + ": No such file or directory");
 }
 
 }  // namespace

@@ -39,12 +39,10 @@ TEST(Durability, AcknowledgedWritesSurviveAKilledServer) {
     if (!store.CreateSession(s).ok()) _exit(4);
     for (int i = 0;; ++i) {
       const std::string request = "req-" + std::to_string(i);
-      if (!store.AddPoints("c1", 1, request, MakePoints(2, i), "pc", "p")
-               .ok()) {
+      if (!store.AddPoints("c1", 1, request, MakePoints(2, i), "pc", "p").ok()) {
         _exit(5);
       }
-      StatusOr<Calibration> c =
-          store.InsertCalibration(MakeCalibration("c1", 1, {1}));
+      StatusOr<Calibration> c = store.InsertCalibration(MakeCalibration("c1", 1, {1}));
       if (!c.ok()) _exit(6);
       if (i % 3 == 0 && !store.Activate("c1", c->version, "job", "").ok()) {
         _exit(7);
@@ -73,8 +71,7 @@ TEST(Durability, AcknowledgedWritesSurviveAKilledServer) {
   Store& store = **reopened;
   for (int v = 1; v <= last_ack; ++v) {
     StatusOr<Calibration> c = store.GetCalibration("c1", v);
-    ASSERT_TRUE(c.ok()) << "acknowledged version " << v
-                        << " lost: " << c.status().ToString();
+    ASSERT_TRUE(c.ok()) << "acknowledged version " << v << " lost: " << c.status().ToString();
   }
   StatusOr<Session> session = store.GetSession("c1", 1);
   ASSERT_TRUE(session.ok());

@@ -52,15 +52,15 @@ TEST(Migrations, FromEmptyCreatesLatestSchemaInWalMode) {
   {
     StatusOr<std::unique_ptr<Store>> store = Store::OpenSqlite(path);
     ASSERT_TRUE(store.ok()) << store.status().ToString();
-    EXPECT_NE((*store)->Describe().find("schema " + std::to_string(kLatestSchemaVersion)), std::string::npos);
+    EXPECT_NE((*store)->Describe().find("schema " + std::to_string(kLatestSchemaVersion)),
+              std::string::npos);
   }
   RawDb raw(path);
   EXPECT_EQ(raw.Int("PRAGMA user_version"), kLatestSchemaVersion);
   EXPECT_EQ(raw.Int("PRAGMA application_id"), internal::kApplicationId);
   EXPECT_EQ(raw.Column("PRAGMA journal_mode"), std::vector<std::string>{"wal"});
-  for (const char* table :
-       {"cells", "sessions", "points", "point_requests", "point_exclusions",
-        "calibrations", "activations", "rejections", "audit_events"}) {
+  for (const char* table : {"cells", "sessions", "points", "point_requests", "point_exclusions",
+                            "calibrations", "activations", "rejections", "audit_events"}) {
     EXPECT_EQ(raw.Int(std::string("SELECT count(*) FROM sqlite_schema WHERE "
                                   "type = 'table' AND name = '") +
                       table + "'"),
@@ -120,8 +120,7 @@ TEST(Migrations, FromEachEarlierVersionKeepsData) {
     again[1].p1_mm = {7, 8, 9};
     again[1].p2_mm = {10, 11, 12};
     again[1].raw_pose1_json = R"({"convention":"abb"})";
-    StatusOr<AddPointsResult> replay =
-        store.AddPoints("old", 1, "req-1", again, "carol", "x");
+    StatusOr<AddPointsResult> replay = store.AddPoints("old", 1, "req-1", again, "carol", "x");
     ASSERT_TRUE(replay.ok()) << replay.status().ToString();
     EXPECT_TRUE(replay->replayed);
     EXPECT_EQ(replay->point_ids, (std::vector<int64_t>{1, 2}));
@@ -147,16 +146,13 @@ TEST(Migrations, FromEachEarlierVersionKeepsData) {
       times_us.push_back(e.time_us);
       EXPECT_EQ(e.actor, "carol");
     }
-    EXPECT_EQ(actions,
-              (std::vector<std::string>{"ActivateCalibration",
-                                        "CreateCalibration", "AddPoints",
-                                        "CreateSession", "CreateCell"}));
+    EXPECT_EQ(actions, (std::vector<std::string>{"ActivateCalibration", "CreateCalibration",
+                                                 "AddPoints", "CreateSession", "CreateCell"}));
     EXPECT_EQ(times_us, (std::vector<int64_t>{500, 400, 300, 200, 100}));
     ASSERT_EQ(audit->items.size(), 5u);
     EXPECT_EQ(audit->items[2].peer, "ipv4:10.0.0.1");  // the points' source
     EXPECT_EQ(audit->items[2].resource, "cells/old/sessions/1");
-    EXPECT_NE(audit->items[2].details_json.find(R"("points":2)"),
-              std::string::npos)
+    EXPECT_NE(audit->items[2].details_json.find(R"("points":2)"), std::string::npos)
         << audit->items[2].details_json;
     EXPECT_EQ(audit->items[0].peer, "unknown (before schema 4)");
 
@@ -209,10 +205,11 @@ TEST(Migrations, RefusesANewerFileAndLeavesItAlone) {
   StatusOr<std::unique_ptr<Store>> store = Store::OpenSqlite(path);
   ASSERT_FALSE(store.ok());
   EXPECT_EQ(store.status().code(), StatusCode::kFailedPrecondition);
-  EXPECT_NE(store.status().message().find(
-                "database schema version 7 is newer than this handclaspd "
-                "(supports up to " + std::to_string(kLatestSchemaVersion) + "); upgrade handclaspd"),
-            std::string::npos)
+  EXPECT_NE(
+      store.status().message().find("database schema version 7 is newer than this handclaspd "
+                                    "(supports up to " +
+                                    std::to_string(kLatestSchemaVersion) + "); upgrade handclaspd"),
+      std::string::npos)
       << store.status().message();
   RawDb raw(path);
   EXPECT_EQ(raw.Int("PRAGMA user_version"), 7);
@@ -228,15 +225,13 @@ TEST(Migrations, RefusesAnotherApplicationsDatabase) {
   StatusOr<std::unique_ptr<Store>> store = Store::OpenSqlite(path);
   ASSERT_FALSE(store.ok());
   EXPECT_EQ(store.status().code(), StatusCode::kFailedPrecondition);
-  EXPECT_NE(store.status().message().find("not a handclasp database"),
-            std::string::npos)
+  EXPECT_NE(store.status().message().find("not a handclasp database"), std::string::npos)
       << store.status().message();
 
   const std::string tagged = dir.File("tagged.db");
   {
     RawDb raw(tagged);
-    ASSERT_EQ(raw.Exec("PRAGMA application_id = 42; PRAGMA user_version = 1;"),
-              SQLITE_OK);
+    ASSERT_EQ(raw.Exec("PRAGMA application_id = 42; PRAGMA user_version = 1;"), SQLITE_OK);
   }
   store = Store::OpenSqlite(tagged);
   ASSERT_FALSE(store.ok());
@@ -259,8 +254,7 @@ TEST(Migrations, MissingFileWithoutCreateIsRefused) {
   TempDir dir;
   SqliteOptions options;
   options.create_if_missing = false;
-  StatusOr<std::unique_ptr<Store>> store =
-      Store::OpenSqlite(dir.File("missing.db"), options);
+  StatusOr<std::unique_ptr<Store>> store = Store::OpenSqlite(dir.File("missing.db"), options);
   ASSERT_FALSE(store.ok());
   EXPECT_EQ(store.status().code(), StatusCode::kFailedPrecondition);
   EXPECT_EQ(Store::OpenSqlite(":memory:").status().code(), StatusCode::kInvalidArgument);
@@ -275,8 +269,7 @@ TEST(Connection, EveryConnectionGetsTheDurableSettings) {
     internal::ConnectionOptions options;
     options.reader = reader;
     options.busy_timeout_ms = 1234;
-    StatusOr<std::unique_ptr<internal::Connection>> c =
-        internal::Connection::Open(path, options);
+    StatusOr<std::unique_ptr<internal::Connection>> c = internal::Connection::Open(path, options);
     ASSERT_TRUE(c.ok()) << c.status().ToString();
     EXPECT_EQ(*(*c)->QueryInt("PRAGMA synchronous"), 2);  // FULL
     EXPECT_EQ(*(*c)->QueryInt("PRAGMA foreign_keys"), 1);
@@ -297,8 +290,7 @@ TEST(Connection, SqliteCodesMapToClearErrors) {
       {SQLITE_LOCKED, StatusCode::kUnavailable, "retry"},
       {SQLITE_CONSTRAINT_PRIMARYKEY, StatusCode::kAlreadyExists, "constraint"},
       {SQLITE_CONSTRAINT_UNIQUE, StatusCode::kAlreadyExists, "constraint"},
-      {SQLITE_CONSTRAINT_FOREIGNKEY, StatusCode::kFailedPrecondition,
-       "constraint"},
+      {SQLITE_CONSTRAINT_FOREIGNKEY, StatusCode::kFailedPrecondition, "constraint"},
       {SQLITE_CONSTRAINT_TRIGGER, StatusCode::kFailedPrecondition, "constraint"},
       {SQLITE_CONSTRAINT_CHECK, StatusCode::kInvalidArgument, "constraint"},
       {SQLITE_CONSTRAINT_NOTNULL, StatusCode::kInvalidArgument, "constraint"},

@@ -25,11 +25,11 @@
 
 namespace {
 
+using handclasp::StatusOr;
 using handclasp::db::Calibration;
 using handclasp::db::CalibrationFilter;
 using handclasp::db::CalibrationState;
 using handclasp::db::Cell;
-using handclasp::StatusOr;
 using handclasp::db::Robot;
 using handclasp::db::Store;
 
@@ -37,8 +37,7 @@ constexpr int64_t kBase_us = 1'700'000'000'000'000;
 constexpr int64_t kStep_us = 60'000'000;  // a version a minute
 constexpr int kBigVersions = 10'000;
 constexpr int kPerSmallCell = 10'000;
-constexpr const char* kHash =
-    "0123456789abcdef0123456789abcdef0123456789abcdef0123456789abcdef";
+constexpr const char* kHash = "0123456789abcdef0123456789abcdef0123456789abcdef0123456789abcdef";
 
 [[noreturn]] void Die(const std::string& what) {
   std::fprintf(stderr, "store_bench: %s\n", what.c_str());
@@ -52,8 +51,7 @@ void Check(sqlite3* db, int rc, const char* what) {
 }
 
 double Seconds(std::chrono::steady_clock::time_point since) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - since)
-      .count();
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
 }
 
 Cell MakeCell(const std::string& id) {
@@ -66,8 +64,8 @@ Cell MakeCell(const std::string& id) {
 
 // Inserts `versions` calibrations for `cell` (and, for the big cell, an
 // activation every 5th version) with one prepared statement.
-void BulkInsert(sqlite3* db, sqlite3_stmt* cal, sqlite3_stmt* act,
-                const std::string& cell, int versions, bool activations) {
+void BulkInsert(sqlite3* db, sqlite3_stmt* cal, sqlite3_stmt* act, const std::string& cell,
+                int versions, bool activations) {
   int64_t seq = 0;
   int64_t previous = 0;
   for (int v = 1; v <= versions; ++v) {
@@ -97,8 +95,8 @@ void BulkInsert(sqlite3* db, sqlite3_stmt* cal, sqlite3_stmt* act,
 
 void Populate(const std::string& path, int64_t total) {
   const auto start = std::chrono::steady_clock::now();
-  const int small_cells = static_cast<int>(
-      std::max<int64_t>(0, total - kBigVersions) / kPerSmallCell);
+  const int small_cells =
+      static_cast<int>(std::max<int64_t>(0, total - kBigVersions) / kPerSmallCell);
   {
     StatusOr<std::unique_ptr<Store>> store = Store::OpenSqlite(path);
     if (!store.ok()) Die(store.status().ToString());
@@ -112,10 +110,7 @@ void Populate(const std::string& path, int64_t total) {
   sqlite3* db = nullptr;
   Check(db, sqlite3_open(path.c_str(), &db), "open");
   // Setup only: the measured store connections use synchronous=FULL.
-  Check(db,
-        sqlite3_exec(db, "PRAGMA synchronous=OFF; BEGIN", nullptr, nullptr,
-                     nullptr),
-        "begin");
+  Check(db, sqlite3_exec(db, "PRAGMA synchronous=OFF; BEGIN", nullptr, nullptr, nullptr), "begin");
   sqlite3_stmt* cal = nullptr;
   const std::string insert =
       "INSERT INTO calibrations (cell_id, version, session_id, r11, r12, "
@@ -129,8 +124,7 @@ void Populate(const std::string& path, int64_t total) {
       std::string(kHash) +
       "', '[0.1,0.2,0.3,0.1,0.2,0.3,0.1,0.2]', '{\"t95_mm\":[0.1,0.1,0.2]}', "
       "NULL, 'converged', 'job', ?4)";
-  Check(db, sqlite3_prepare_v2(db, insert.c_str(), -1, &cal, nullptr),
-        "prepare");
+  Check(db, sqlite3_prepare_v2(db, insert.c_str(), -1, &cal, nullptr), "prepare");
   sqlite3_stmt* act = nullptr;
   Check(db,
         sqlite3_prepare_v2(db,
@@ -143,25 +137,21 @@ void Populate(const std::string& path, int64_t total) {
     std::snprintf(id, sizeof id, "c%04d", i);
     BulkInsert(db, cal, act, id, kPerSmallCell, false);
     if ((i + 1) % 10 == 0) {
-      std::fprintf(stderr, "  %d calibrations, %.0f s\n",
-                   (i + 1) * kPerSmallCell, Seconds(start));
+      std::fprintf(stderr, "  %d calibrations, %.0f s\n", (i + 1) * kPerSmallCell, Seconds(start));
     }
   }
   BulkInsert(db, cal, act, "big", kBigVersions, true);
   sqlite3_finalize(cal);
   sqlite3_finalize(act);
   Check(db, sqlite3_exec(db, "COMMIT", nullptr, nullptr, nullptr), "commit");
-  Check(db,
-        sqlite3_exec(db, "PRAGMA wal_checkpoint(TRUNCATE)", nullptr, nullptr,
-                     nullptr),
+  Check(db, sqlite3_exec(db, "PRAGMA wal_checkpoint(TRUNCATE)", nullptr, nullptr, nullptr),
         "checkpoint");
   sqlite3_close(db);
   std::printf(
       "populated %lld calibrations (%d cells + 'big' with %d) in "
       "%.1f s, file %.0f MB\n",
-      static_cast<long long>(small_cells) * kPerSmallCell + kBigVersions,
-      small_cells, kBigVersions, Seconds(start),
-      std::filesystem::file_size(path) / 1e6);
+      static_cast<long long>(small_cells) * kPerSmallCell + kBigVersions, small_cells, kBigVersions,
+      Seconds(start), std::filesystem::file_size(path) / 1e6);
 }
 
 void Time(const char* name, int n, const std::function<bool(int)>& call) {
@@ -171,17 +161,15 @@ void Time(const char* name, int n, const std::function<bool(int)>& call) {
   for (int i = 0; i < n; ++i) {
     const auto t0 = std::chrono::steady_clock::now();
     const bool ok = call(i);
-    us.push_back(std::chrono::duration<double, std::micro>(
-                     std::chrono::steady_clock::now() - t0)
-                     .count());
+    us.push_back(
+        std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count());
     if (!ok) Die(std::string(name) + " failed");
   }
   std::sort(us.begin(), us.end());
   auto at = [&](double q) {
     return us[std::min(us.size() - 1, static_cast<size_t>(q * us.size()))];
   };
-  std::printf("| %-44s | %6d | %9.1f | %9.1f | %9.1f |\n", name, n, at(0.50),
-              at(0.99), us.back());
+  std::printf("| %-44s | %6d | %9.1f | %9.1f | %9.1f |\n", name, n, at(0.50), at(0.99), us.back());
 }
 
 }  // namespace
@@ -202,8 +190,7 @@ int main(int argc, char** argv) {
   bool remove_dir = false;
   if (dir.empty()) {
     std::string pattern =
-        (std::filesystem::temp_directory_path() / "handclasp-bench-XXXXXX")
-            .string();
+        (std::filesystem::temp_directory_path() / "handclasp-bench-XXXXXX").string();
     if (mkdtemp(pattern.data()) == nullptr) Die("mkdtemp");
     dir = pattern;
     remove_dir = true;
@@ -220,14 +207,13 @@ int main(int argc, char** argv) {
   Store& store = **opened;
   std::mt19937_64 rng(7);
   std::uniform_int_distribution<int64_t> version(1, kBigVersions);
-  std::uniform_int_distribution<int64_t> when(
-      kBase_us, kBase_us + (kBigVersions + 10) * kStep_us);
+  std::uniform_int_distribution<int64_t> when(kBase_us, kBase_us + (kBigVersions + 10) * kStep_us);
 
-  std::printf("\n| %-44s | %6s | %9s | %9s | %9s |\n", "call (cell 'big')", "n",
-              "p50 us", "p99 us", "max us");
-  std::printf("|%s|%s|%s|%s|%s|\n", std::string(46, '-').c_str(),
-              std::string(8, '-').c_str(), std::string(11, '-').c_str(),
-              std::string(11, '-').c_str(), std::string(11, '-').c_str());
+  std::printf("\n| %-44s | %6s | %9s | %9s | %9s |\n", "call (cell 'big')", "n", "p50 us", "p99 us",
+              "max us");
+  std::printf("|%s|%s|%s|%s|%s|\n", std::string(46, '-').c_str(), std::string(8, '-').c_str(),
+              std::string(11, '-').c_str(), std::string(11, '-').c_str(),
+              std::string(11, '-').c_str());
   Time("ListCalibrations first page (50, full)", 2000, [&](int) {
     auto r = store.ListCalibrations("big", {}, 50, "");
     return r.ok() && r->items.size() == 50 && r->items[0].version >= 10000;
@@ -246,8 +232,7 @@ int main(int argc, char** argv) {
   });
   Time("ListCalibrations 10 pages of 100 (tokens)", 500, [&](int) {
     std::string token;
-    StatusOr<handclasp::db::Page<Calibration>> r =
-        store.ListCalibrations("big", basic, 100, "");
+    StatusOr<handclasp::db::Page<Calibration>> r = store.ListCalibrations("big", basic, 100, "");
     // Walk to the 10th page of 100; time is per page.
     for (int p = 0; p < 9 && r.ok(); ++p) {
       r = store.ListCalibrations("big", basic, 100, r->next_page_token);
@@ -256,16 +241,14 @@ int main(int argc, char** argv) {
   });
   CalibrationFilter candidates;
   candidates.state = CalibrationState::kCandidate;
-  Time("ListCalibrations state=CANDIDATE (50)", 2000, [&](int) {
-    return store.ListCalibrations("big", candidates, 50, "").ok();
-  });
+  Time("ListCalibrations state=CANDIDATE (50)", 2000,
+       [&](int) { return store.ListCalibrations("big", candidates, 50, "").ok(); });
   Time("GetActiveCalibration at random T", 5000, [&](int) {
     auto r = store.GetActiveCalibration("big", when(rng));
     return r.ok() || r.status().code() == handclasp::StatusCode::kNotFound;
   });
-  Time("GetActiveCalibration now", 5000, [&](int) {
-    return store.GetActiveCalibration("big", std::nullopt).ok();
-  });
+  Time("GetActiveCalibration now", 5000,
+       [&](int) { return store.GetActiveCalibration("big", std::nullopt).ok(); });
   Time("GetCalibration random version", 5000,
        [&](int) { return store.GetCalibration("big", version(rng)).ok(); });
   Calibration record;
@@ -276,9 +259,8 @@ int main(int argc, char** argv) {
   record.residuals_json = "[0.1,0.2]";
   Time("InsertCalibration (durable commit)", 300,
        [&](int) { return store.InsertCalibration(record).ok(); });
-  Time("Activate (durable commit)", 300, [&](int i) {
-    return store.Activate("big", kBigVersions + 1 + (i % 2), "bench", "").ok();
-  });
+  Time("Activate (durable commit)", 300,
+       [&](int i) { return store.Activate("big", kBigVersions + 1 + (i % 2), "bench", "").ok(); });
   {
     // The floor under every write: one row, BEGIN IMMEDIATE, COMMIT with
     // synchronous=FULL in WAL mode.
@@ -295,8 +277,7 @@ int main(int argc, char** argv) {
           "BEGIN IMMEDIATE; INSERT INTO bench_bare "
           "VALUES (" +
           std::to_string(i) + "); COMMIT";
-      return sqlite3_exec(db, sql.c_str(), nullptr, nullptr, nullptr) ==
-             SQLITE_OK;
+      return sqlite3_exec(db, sql.c_str(), nullptr, nullptr, nullptr) == SQLITE_OK;
     });
     sqlite3_close(db);
   }

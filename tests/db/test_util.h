@@ -19,9 +19,7 @@ namespace handclasp::db::testing {
 class TempDir {
  public:
   TempDir() {
-    std::string pattern =
-        (std::filesystem::temp_directory_path() / "handclasp-db-XXXXXX")
-            .string();
+    std::string pattern = (std::filesystem::temp_directory_path() / "handclasp-db-XXXXXX").string();
     char* made = mkdtemp(pattern.data());
     EXPECT_NE(made, nullptr);
     path_ = pattern;
@@ -40,8 +38,7 @@ class TempDir {
 
 // A clock the test sets; shared by copies of the options.
 struct FakeClock {
-  std::shared_ptr<std::atomic<int64_t>> now =
-      std::make_shared<std::atomic<int64_t>>(1'000'000);
+  std::shared_ptr<std::atomic<int64_t>> now = std::make_shared<std::atomic<int64_t>>(1'000'000);
   void Set(int64_t t) { now->store(t); }
   int64_t Get() const { return now->load(); }
   std::function<int64_t()> Fn() const {
@@ -112,11 +109,9 @@ inline std::vector<NewPoint> MakePoints(int n, double offset = 0) {
   return points;
 }
 
-inline const char* kHash =
-    "0123456789abcdef0123456789abcdef0123456789abcdef0123456789abcdef";
+inline const char* kHash = "0123456789abcdef0123456789abcdef0123456789abcdef0123456789abcdef";
 
-inline Calibration MakeCalibration(const std::string& cell,
-                                   std::optional<int64_t> session,
+inline Calibration MakeCalibration(const std::string& cell, std::optional<int64_t> session,
                                    std::vector<int64_t> point_ids) {
   Calibration c;
   c.cell_id = cell;

@@ -387,7 +387,8 @@ TEST_F(E2eTest, ErrorCodesAndNothingWritten) {
   EXPECT_EQ(client_->GetCell("cell/c1").code(), handclasp::StatusCode::kInvalidArgument);
   EXPECT_EQ(client_->GetCalibration("cells/c1/calibrations/0").code(),
             grpc::StatusCode::INVALID_ARGUMENT);
-  EXPECT_EQ(client_->GetCalibration("cells/c1/calibrations/7").code(), handclasp::StatusCode::kNotFound);
+  EXPECT_EQ(client_->GetCalibration("cells/c1/calibrations/7").code(),
+            handclasp::StatusCode::kNotFound);
   EXPECT_EQ(client_->GetCalibration("cells/c1/calibrations/active").code(),
             grpc::StatusCode::NOT_FOUND);
 
@@ -408,8 +409,7 @@ TEST_F(E2eTest, ErrorCodesAndNothingWritten) {
   v1::SolveSessionRequest solve;
   solve.set_name(session);
   auto solved = client_->SolveSession(solve);
-  EXPECT_EQ(solved.code(), handclasp::StatusCode::kFailedPrecondition)
-      << solved.status().message();
+  EXPECT_EQ(solved.code(), handclasp::StatusCode::kFailedPrecondition) << solved.status().message();
   v1::ListCalibrationsRequest list;
   list.set_parent(kCell);
   EXPECT_EQ(client_->ListCalibrations(list)->calibrations_size(), 0);

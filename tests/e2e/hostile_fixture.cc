@@ -352,7 +352,8 @@ bool HostileTest::ExpectServing(const std::string& what) {
         server_->target(), grpc::InsecureChannelCredentials(), FreshChannelArgs()));
     const grpc::Status again = Health(fresh.get());
     ADD_FAILURE() << what << ": health on the caller's connection: "
-                  << handclasp::StatusCodeName(health.error_code()) << " \"" << health.error_message()
+                  << handclasp::StatusCodeName(health.error_code()) << " \""
+                  << health.error_message()
                   << "\"; on a new connection: " << handclasp::StatusCodeName(again.error_code())
                   << " \"" << again.error_message() << "\"";
   }

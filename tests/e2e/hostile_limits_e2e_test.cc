@@ -167,13 +167,13 @@ TEST_F(HostileTest, ManyWatchStreamsLeaveRoomForOtherCalls) {
   for (auto& s : streams) s->reader->WaitForInitialMetadata();
   int refused = 0;
   const grpc::Status health = Health(health_.get());
-  EXPECT_TRUE(health.ok()) << "health with " << kWatches
-                           << " watch streams open: " << handclasp::StatusCodeName(health.error_code())
-                           << " \"" << health.error_message() << "\"";
+  EXPECT_TRUE(health.ok()) << "health with " << kWatches << " watch streams open: "
+                           << handclasp::StatusCodeName(health.error_code()) << " \""
+                           << health.error_message() << "\"";
   auto cell = client_->GetCell("cells/c1");
   EXPECT_TRUE(cell.ok()) << "GetCell with " << kWatches
-                         << " watch streams open: " << handclasp::StatusCodeName(cell.code()) << " \""
-                         << cell.status().message() << "\"";
+                         << " watch streams open: " << handclasp::StatusCodeName(cell.code())
+                         << " \"" << cell.status().message() << "\"";
   std::cout << "[hostile] with " << kWatches << " watches open: health -> "
             << handclasp::StatusCodeName(health.error_code()) << ", GetCell -> "
             << handclasp::StatusCodeName(cell.code()) << "\n";

@@ -629,8 +629,7 @@ TEST_F(TokensTest, RecalibrateRunsWithAJobToken) {
     int status = -1;
     const std::string out = Capture(cli, &status);
     EXPECT_EQ(status, 0) << out;
-    EXPECT_NE(out.find(std::string("\"verdict\": \"") + verdict + "\""), std::string::npos)
-        << out;
+    EXPECT_NE(out.find(std::string("\"verdict\": \"") + verdict + "\""), std::string::npos) << out;
   }
   v1::ListAuditEventsRequest request;
   request.set_parent("cells/c1");

@@ -24,10 +24,10 @@
 #include <memory>
 #include <string>
 
+#include "core/resource_names.h"
 #include "core/rotation.h"
 #include "db/store.h"
 #include "handclasp/v1/handclasp.pb.h"
-#include "core/resource_names.h"
 #include "server/service.h"
 #include "tests/fuzz/fuzz_util.h"
 #include "tests/fuzz/solve_request_input.h"

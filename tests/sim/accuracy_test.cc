@@ -50,9 +50,8 @@ void Print(const std::string& scenario, const MethodErrors& e) {
   std::printf(
       "[ stats    ] %-42s %-16s median e_tran %7.3f mm  p95 %7.3f mm  "
       "median geodesic %7.4f deg  solved %d/%d  refused %d  errors %d\n",
-      scenario.c_str(), e.method.c_str(), Median(e.e_tran_mm),
-      Percentile(e.e_tran_mm, 95.0), Median(e.geodesic_deg),
-      static_cast<int>(e.e_tran_mm.size()), e.trials, e.refused, e.errors);
+      scenario.c_str(), e.method.c_str(), Median(e.e_tran_mm), Percentile(e.e_tran_mm, 95.0),
+      Median(e.geodesic_deg), static_cast<int>(e.e_tran_mm.size()), e.trials, e.refused, e.errors);
   if (!e.first_refusal.empty()) {
     std::printf("[ stats    ]   first refusal: %s\n", e.first_refusal.c_str());
   }
@@ -89,8 +88,8 @@ TEST_P(PaperExperiment, PaperMedianTranslationErrorMatchesPublished) {
   Scenario scenario = StandardScenario(family, TetrahedronLayout(), 3.7);
   // The experiment's truth as measured, slightly off the nominal family.
   scenario.truth.mode = TruthMode::kPaperRaw;
-  const auto runs = RunTrials(scenario, {EstimatorMethod(kPaper)},
-                              kPaperExperimentTrials, /*seed=*/2014);
+  const auto runs =
+      RunTrials(scenario, {EstimatorMethod(kPaper)}, kPaperExperimentTrials, /*seed=*/2014);
   ExpectNoErrors(runs);
   const MethodErrors& paper = runs[0];
   Print(scenario.name + " (paper truth)", paper);
@@ -103,19 +102,16 @@ TEST_P(PaperExperiment, PaperMedianTranslationErrorMatchesPublished) {
   // The same on the nominal family, for the record: the off-family tilt of
   // the paper's truth (0.126 deg for floor:wall) is a small model error.
   scenario.truth.mode = TruthMode::kNominal;
-  const auto nominal = RunTrials(scenario, {EstimatorMethod(kPaper)},
-                                 kPaperExperimentTrials, /*seed=*/2014);
+  const auto nominal =
+      RunTrials(scenario, {EstimatorMethod(kPaper)}, kPaperExperimentTrials, /*seed=*/2014);
   ExpectNoErrors(nominal);
   Print(scenario.name + " (nominal)", nominal[0]);
 }
 
 INSTANTIATE_TEST_SUITE_P(ThreeTruePoses, PaperExperiment,
-                         ::testing::Values(Family::kFloorFloor,
-                                           Family::kFloorCeiling,
+                         ::testing::Values(Family::kFloorFloor, Family::kFloorCeiling,
                                            Family::kFloorWall),
-                         [](const auto& test_info) {
-                           return FamilyTestName(test_info.param);
-                         });
+                         [](const auto& test_info) { return FamilyTestName(test_info.param); });
 
 // ---------------------------------------------------------------------------
 // 2. Optimal against paper on 12 points.
@@ -123,13 +119,11 @@ INSTANTIATE_TEST_SUITE_P(ThreeTruePoses, PaperExperiment,
 class TwelveRandomPoints : public ::testing::TestWithParam<Family> {};
 
 TEST_P(TwelveRandomPoints, OptimalBeatsPaperOnTheSameSets) {
-  const Scenario scenario =
-      StandardScenario(GetParam(), RandomBoxLayout(12), 3.7);
-  const auto runs =
-      RunTrials(scenario,
-                {EstimatorMethod(kOptimal), EstimatorMethod(kPaper),
-                 EstimatorMethod(kPaper, /*first_points=*/4)},
-                kComparisonTrials, /*seed=*/12);
+  const Scenario scenario = StandardScenario(GetParam(), RandomBoxLayout(12), 3.7);
+  const auto runs = RunTrials(scenario,
+                              {EstimatorMethod(kOptimal), EstimatorMethod(kPaper),
+                               EstimatorMethod(kPaper, /*first_points=*/4)},
+                              kComparisonTrials, /*seed=*/12);
   ExpectNoErrors(runs);
   for (const auto& run : runs) Print(scenario.name, run);
   const MethodErrors& optimal = runs[0];
@@ -146,26 +140,22 @@ TEST_P(TwelveRandomPoints, OptimalBeatsPaperOnTheSameSets) {
   const double m_optimal = Median(optimal.e_tran_mm);
   const double m_paper = Median(paper.e_tran_mm);
   const double m_paper4 = Median(paper4.e_tran_mm);
-  std::printf(
-      "[ stats    ] %-42s paper/optimal %.3f  paper(first 4)/optimal %.3f\n",
-      scenario.name.c_str(), m_paper / m_optimal, m_paper4 / m_optimal);
+  std::printf("[ stats    ] %-42s paper/optimal %.3f  paper(first 4)/optimal %.3f\n",
+              scenario.name.c_str(), m_paper / m_optimal, m_paper4 / m_optimal);
   EXPECT_LE(m_optimal, m_paper);
   EXPECT_GE(m_paper4 / m_optimal, kManyPointsGain);
 }
 
-INSTANTIATE_TEST_SUITE_P(
-    AllFamilies, TwelveRandomPoints,
-    ::testing::Values(Family::kFloorFloor, Family::kFloorCeiling,
-                      Family::kFloorWall, Family::kGeneral),
-    [](const auto& test_info) { return FamilyTestName(test_info.param); });
+INSTANTIATE_TEST_SUITE_P(AllFamilies, TwelveRandomPoints,
+                         ::testing::Values(Family::kFloorFloor, Family::kFloorCeiling,
+                                           Family::kFloorWall, Family::kGeneral),
+                         [](const auto& test_info) { return FamilyTestName(test_info.param); });
 
 TEST(NearlyCoplanar, OptimalMuchBetterThanPaperForFloorWall) {
   const Scenario scenario = StandardScenario(
-      Family::kFloorWall, NearlyCoplanarLayout(12, /*out_of_plane_std_mm=*/3.0),
-      3.7);
-  const auto runs =
-      RunTrials(scenario, {EstimatorMethod(kOptimal), EstimatorMethod(kPaper)},
-                kComparisonTrials, /*seed=*/33);
+      Family::kFloorWall, NearlyCoplanarLayout(12, /*out_of_plane_std_mm=*/3.0), 3.7);
+  const auto runs = RunTrials(scenario, {EstimatorMethod(kOptimal), EstimatorMethod(kPaper)},
+                              kComparisonTrials, /*seed=*/33);
   ExpectNoErrors(runs);
   for (const auto& run : runs) Print(scenario.name, run);
   const MethodErrors& optimal = runs[0];
@@ -178,8 +168,7 @@ TEST(NearlyCoplanar, OptimalMuchBetterThanPaperForFloorWall) {
       << "paper refused " << paper.refused << " sets: " << paper.first_refusal;
   ASSERT_FALSE(optimal.e_tran_mm.empty());
   const double ratio = Median(paper.e_tran_mm) / Median(optimal.e_tran_mm);
-  std::printf("[ stats    ] %-42s paper/optimal %.3f\n", scenario.name.c_str(),
-              ratio);
+  std::printf("[ stats    ] %-42s paper/optimal %.3f\n", scenario.name.c_str(), ratio);
   EXPECT_GE(ratio, kCoplanarGain);
 }
 
@@ -193,8 +182,7 @@ struct ExactCase {
 };
 
 void PrintTo(const ExactCase& c, std::ostream* os) {
-  *os << ModelName(c.family) << ", " << LayoutKindName(c.layout) << ", "
-      << TruthModeName(c.truth);
+  *os << ModelName(c.family) << ", " << LayoutKindName(c.layout) << ", " << TruthModeName(c.truth);
 }
 
 class ExactData : public ::testing::TestWithParam<ExactCase> {};
@@ -202,14 +190,12 @@ class ExactData : public ::testing::TestWithParam<ExactCase> {};
 TEST_P(ExactData, BothEstimatorsRecoverTheTruth) {
   const ExactCase c = GetParam();
   LayoutSpec layout = c.layout == LayoutKind::kTetrahedron ? TetrahedronLayout()
-                      : c.layout == LayoutKind::kRandomBox
-                          ? RandomBoxLayout(12)
-                          : NearlyCoplanarLayout(12);
+                      : c.layout == LayoutKind::kRandomBox ? RandomBoxLayout(12)
+                                                           : NearlyCoplanarLayout(12);
   Scenario scenario = StandardScenario(c.family, layout, /*sigma_mm=*/0.0);
   scenario.truth.mode = c.truth;
-  const auto runs =
-      RunTrials(scenario, {EstimatorMethod(kPaper), EstimatorMethod(kOptimal)},
-                kExactTrials, /*seed=*/7);
+  const auto runs = RunTrials(scenario, {EstimatorMethod(kPaper), EstimatorMethod(kOptimal)},
+                              kExactTrials, /*seed=*/7);
   for (const auto& run : runs) {
     SCOPED_TRACE(scenario.name + " " + run.method);
     EXPECT_EQ(run.errors, 0) << run.first_refusal;
@@ -225,8 +211,8 @@ TEST_P(ExactData, BothEstimatorsRecoverTheTruth) {
 std::vector<ExactCase> AllExactCases() {
   std::vector<ExactCase> cases;
   for (Family family : AllFamilies()) {
-    for (LayoutKind layout : {LayoutKind::kTetrahedron, LayoutKind::kRandomBox,
-                              LayoutKind::kNearlyCoplanar}) {
+    for (LayoutKind layout :
+         {LayoutKind::kTetrahedron, LayoutKind::kRandomBox, LayoutKind::kNearlyCoplanar}) {
       for (TruthMode truth : {TruthMode::kNominal, TruthMode::kRandomAngles}) {
         cases.push_back({family, layout, truth});
       }
@@ -235,19 +221,14 @@ std::vector<ExactCase> AllExactCases() {
   return cases;
 }
 
-INSTANTIATE_TEST_SUITE_P(AllScenarios, ExactData,
-                         ::testing::ValuesIn(AllExactCases()),
+INSTANTIATE_TEST_SUITE_P(AllScenarios, ExactData, ::testing::ValuesIn(AllExactCases()),
                          [](const auto& test_info) {
                            const ExactCase& c = test_info.param;
                            std::string name = FamilyTestName(c.family);
-                           name += c.layout == LayoutKind::kTetrahedron
-                                       ? "Tetrahedron"
-                                   : c.layout == LayoutKind::kRandomBox
-                                       ? "RandomBox"
-                                       : "NearlyCoplanar";
-                           name += c.truth == TruthMode::kNominal
-                                       ? "Nominal"
-                                       : "RandomAngles";
+                           name += c.layout == LayoutKind::kTetrahedron ? "Tetrahedron"
+                                   : c.layout == LayoutKind::kRandomBox ? "RandomBox"
+                                                                        : "NearlyCoplanar";
+                           name += c.truth == TruthMode::kNominal ? "Nominal" : "RandomAngles";
                            return name;
                          });
 
@@ -258,8 +239,7 @@ constexpr int kOptimalityTrials = 100;
 constexpr double kRelativeCost = 1e-9;  // relative slack on RSS comparisons
 constexpr double kOnFamily = 1e-9;      // |R(2,2) - cos(tilt)|
 
-double Rss(const PointPairs& points, const Eigen::Matrix3d& r,
-           const Eigen::Vector3d& t) {
+double Rss(const PointPairs& points, const Eigen::Matrix3d& r, const Eigen::Vector3d& t) {
   double rss = 0;
   for (const auto& p : points) {
     rss += (p.b1_p_mm - r * p.b2_p_mm - t).squaredNorm();
@@ -306,39 +286,35 @@ struct OptimalityCase {
 };
 
 void PrintTo(const OptimalityCase& c, std::ostream* os) {
-  *os << ModelName(c.family) << ", " << LayoutKindName(c.layout) << ", sigma "
-      << c.sigma_mm << " mm";
+  *os << ModelName(c.family) << ", " << LayoutKindName(c.layout) << ", sigma " << c.sigma_mm
+      << " mm";
 }
 
 class Optimality : public ::testing::TestWithParam<OptimalityCase> {};
 
 TEST_P(Optimality, OptimalIsTheMinimumOverTheFamily) {
   const OptimalityCase c = GetParam();
-  const LayoutSpec layout =
-      c.layout == LayoutKind::kTetrahedron ? TetrahedronLayout()
-      : c.layout == LayoutKind::kRandomBox ? RandomBoxLayout(12)
-                                           : NearlyCoplanarLayout(12);
+  const LayoutSpec layout = c.layout == LayoutKind::kTetrahedron ? TetrahedronLayout()
+                            : c.layout == LayoutKind::kRandomBox ? RandomBoxLayout(12)
+                                                                 : NearlyCoplanarLayout(12);
   Scenario scenario = StandardScenario(c.family, layout, c.sigma_mm);
   scenario.truth.mode = TruthMode::kRandomAngles;
   int compared = 0;
   double worst_gain_over_grid = -1e300;
-  const Status drawn = ForEachTrial(
-      scenario, kOptimalityTrials, /*seed=*/44, [&](int i, const Trial& t) {
+  const Status drawn =
+      ForEachTrial(scenario, kOptimalityTrials, /*seed=*/44, [&](int i, const Trial& t) {
         SCOPED_TRACE(scenario.name + ", trial " + std::to_string(i));
         const auto optimal = Solve(t.problem, kOptimal);
         const auto paper = Solve(t.problem, kPaper);
         ASSERT_TRUE(optimal.ok()) << optimal.status().message();
         const PointPairs& pts = t.problem.points;
-        const double rss_optimal =
-            Rss(pts, optimal->b1_R_b2, optimal->b1_t_b2_mm);
+        const double rss_optimal = Rss(pts, optimal->b1_R_b2, optimal->b1_t_b2_mm);
         // The reported RSS is the RSS of the reported transform.
-        ASSERT_NEAR(optimal->rss_mm2, rss_optimal,
-                    kRelativeCost * (1.0 + rss_optimal));
+        ASSERT_NEAR(optimal->rss_mm2, rss_optimal, kRelativeCost * (1.0 + rss_optimal));
         for (const auto* sol : {&optimal, &paper}) {
           if (!sol->ok()) continue;
           const Eigen::Matrix3d& r = (*sol)->b1_R_b2;
-          ASSERT_NEAR((r.transpose() * r - Eigen::Matrix3d::Identity()).norm(),
-                      0.0, kOnFamily);
+          ASSERT_NEAR((r.transpose() * r - Eigen::Matrix3d::Identity()).norm(), 0.0, kOnFamily);
           ASSERT_NEAR(r.determinant(), 1.0, kOnFamily);
           switch (c.family) {
             case Family::kFloorFloor:
@@ -362,8 +338,7 @@ TEST_P(Optimality, OptimalIsTheMinimumOverTheFamily) {
         if (c.family == Family::kFloorWall) {
           const double grid = GridMinimumRssFloorWall(pts);
           ASSERT_LE(rss_optimal, grid + kRelativeCost * (1.0 + grid));
-          worst_gain_over_grid =
-              std::max(worst_gain_over_grid, (rss_optimal - grid) / grid);
+          worst_gain_over_grid = std::max(worst_gain_over_grid, (rss_optimal - grid) / grid);
         }
       });
   ASSERT_TRUE(drawn.ok()) << drawn.message();
@@ -379,8 +354,8 @@ TEST_P(Optimality, OptimalIsTheMinimumOverTheFamily) {
 std::vector<OptimalityCase> AllOptimalityCases() {
   std::vector<OptimalityCase> cases;
   for (Family family : AllFamilies()) {
-    for (LayoutKind layout : {LayoutKind::kTetrahedron, LayoutKind::kRandomBox,
-                              LayoutKind::kNearlyCoplanar}) {
+    for (LayoutKind layout :
+         {LayoutKind::kTetrahedron, LayoutKind::kRandomBox, LayoutKind::kNearlyCoplanar}) {
       // The paper's noise, and a large one where local minima of the 2-DOF
       // family are more likely to matter.
       for (double sigma : {3.7, 50.0}) cases.push_back({family, layout, sigma});
@@ -389,18 +364,14 @@ std::vector<OptimalityCase> AllOptimalityCases() {
   return cases;
 }
 
-INSTANTIATE_TEST_SUITE_P(AllScenarios, Optimality,
-                         ::testing::ValuesIn(AllOptimalityCases()),
+INSTANTIATE_TEST_SUITE_P(AllScenarios, Optimality, ::testing::ValuesIn(AllOptimalityCases()),
                          [](const auto& test_info) {
                            const OptimalityCase& c = test_info.param;
                            std::string name = FamilyTestName(c.family);
-                           name += c.layout == LayoutKind::kTetrahedron
-                                       ? "Tetrahedron"
-                                   : c.layout == LayoutKind::kRandomBox
-                                       ? "RandomBox"
-                                       : "NearlyCoplanar";
-                           name +=
-                               c.sigma_mm < 10 ? "PaperNoise" : "LargeNoise";
+                           name += c.layout == LayoutKind::kTetrahedron ? "Tetrahedron"
+                                   : c.layout == LayoutKind::kRandomBox ? "RandomBox"
+                                                                        : "NearlyCoplanar";
+                           name += c.sigma_mm < 10 ? "PaperNoise" : "LargeNoise";
                            return name;
                          });
 

@@ -26,8 +26,7 @@ double TiltDeg(const Eigen::Matrix3d& r) {
 }
 
 double AngleDeg(const Eigen::Matrix3d& a, const Eigen::Matrix3d& b) {
-  const double c =
-      std::clamp(((a.transpose() * b).trace() - 1.0) / 2.0, -1.0, 1.0);
+  const double c = std::clamp(((a.transpose() * b).trace() - 1.0) / 2.0, -1.0, 1.0);
   return std::acos(c) * 180.0 / kPi;
 }
 
@@ -56,8 +55,7 @@ TEST(Rotations, AgreeWithCore) {
 TEST(Truths, NominalTruthsLieOnTheirFamilies) {
   const Pose ff = NominalTruth(Family::kFloorFloor);
   EXPECT_NEAR(ff.b1_R_b2(2, 2), 1.0, kExact);
-  EXPECT_NEAR(NearestAboutZAngleDeg(ff.b1_R_b2, Eigen::Matrix3d::Identity()),
-              -44.501, 1e-6);
+  EXPECT_NEAR(NearestAboutZAngleDeg(ff.b1_R_b2, Eigen::Matrix3d::Identity()), -44.501, 1e-6);
 
   const Pose fc = NominalTruth(Family::kFloorCeiling);
   const Eigen::Matrix3d fc_about_z = fc.b1_R_b2 * RotX(180).transpose();
@@ -68,12 +66,9 @@ TEST(Truths, NominalTruthsLieOnTheirFamilies) {
   EXPECT_NEAR(fw.b1_R_b2(2, 2), 0.0, kExact);
 
   // Each is the paper's truth moved by about its tilt error, no more.
-  EXPECT_NEAR(AngleDeg(ff.b1_R_b2, PaperTruth(Family::kFloorFloor).b1_R_b2),
-              0.001, 2e-4);
-  EXPECT_NEAR(AngleDeg(fc.b1_R_b2, PaperTruth(Family::kFloorCeiling).b1_R_b2),
-              0.001, 2e-4);
-  EXPECT_NEAR(AngleDeg(fw.b1_R_b2, PaperTruth(Family::kFloorWall).b1_R_b2),
-              0.126, 1e-3);
+  EXPECT_NEAR(AngleDeg(ff.b1_R_b2, PaperTruth(Family::kFloorFloor).b1_R_b2), 0.001, 2e-4);
+  EXPECT_NEAR(AngleDeg(fc.b1_R_b2, PaperTruth(Family::kFloorCeiling).b1_R_b2), 0.001, 2e-4);
+  EXPECT_NEAR(AngleDeg(fw.b1_R_b2, PaperTruth(Family::kFloorWall).b1_R_b2), 0.126, 1e-3);
   for (Family f : AllFamilies()) {
     EXPECT_EQ(NominalTruth(f).b1_t_b2_mm, PaperTruth(f).b1_t_b2_mm);
   }
@@ -88,8 +83,7 @@ TEST(Truths, RandomAnglesStayOnTheFamily) {
       auto trial = DrawTrial(s, /*seed=*/3, i);
       ASSERT_TRUE(trial.ok()) << trial.status().message();
       const Eigen::Matrix3d& r = trial->truth.b1_R_b2;
-      ASSERT_NEAR((r.transpose() * r - Eigen::Matrix3d::Identity()).norm(), 0,
-                  kExact);
+      ASSERT_NEAR((r.transpose() * r - Eigen::Matrix3d::Identity()).norm(), 0, kExact);
       ASSERT_NEAR(r.determinant(), 1.0, kExact);
       tilts.push_back(TiltDeg(r));
     }
@@ -126,8 +120,7 @@ TEST(Layouts, TetrahedronHasOneMetreEdgesInTheWorkspace) {
   }
   // P4 off the plane of P1 P2 P3 by the tetrahedron's height, 816.5 mm.
   const Eigen::Vector3d n = (p[1] - p[0]).cross(p[2] - p[0]).normalized();
-  EXPECT_NEAR(std::abs(n.dot(p[3] - p[0])), 1000.0 * std::sqrt(2.0 / 3.0),
-              1e-9);
+  EXPECT_NEAR(std::abs(n.dot(p[3] - p[0])), 1000.0 * std::sqrt(2.0 / 3.0), 1e-9);
 }
 
 TEST(Layouts, RandomBoxStaysInTheBox) {
@@ -181,8 +174,7 @@ TEST(Trials, ExactReadingsSatisfyTheTruth) {
     ASSERT_EQ(trial->problem.points.size(), 12u);
     EXPECT_EQ(trial->problem.model.name, ModelName(family));
     for (const auto& pair : trial->exact) {
-      const Eigen::Vector3d p1 =
-          trial->truth.b1_R_b2 * pair.b2_p_mm + trial->truth.b1_t_b2_mm;
+      const Eigen::Vector3d p1 = trial->truth.b1_R_b2 * pair.b2_p_mm + trial->truth.b1_t_b2_mm;
       ASSERT_LE((p1 - pair.b1_p_mm).norm(), kCoordinate_mm);
     }
   }
@@ -210,10 +202,8 @@ TEST(Noise, GaussianErrorHasTheRequestedSigma) {
   ASSERT_TRUE(ForEachTrial(s, 500, 11, [&](int, const Trial& t) {
                 for (std::size_t i = 0; i < t.exact.size(); ++i) {
                   for (int k = 0; k < 3; ++k) {
-                    e1.push_back(t.problem.points[i].b1_p_mm[k] -
-                                 t.exact[i].b1_p_mm[k]);
-                    e2.push_back(t.problem.points[i].b2_p_mm[k] -
-                                 t.exact[i].b2_p_mm[k]);
+                    e1.push_back(t.problem.points[i].b1_p_mm[k] - t.exact[i].b1_p_mm[k]);
+                    e2.push_back(t.problem.points[i].b2_p_mm[k] - t.exact[i].b2_p_mm[k]);
                   }
                 }
               }).ok());
@@ -230,24 +220,21 @@ TEST(Noise, GaussianErrorHasTheRequestedSigma) {
 TEST(Noise, GrossErrorsHitExactlyTheReportedRows) {
   Scenario s = StandardScenario(Family::kFloorFloor, RandomBoxLayout(12), 0.0);
   s.noise.gross_errors = 3;
-  ASSERT_TRUE(
-      ForEachTrial(s, 200, 13, [&](int, const Trial& t) {
-        ASSERT_EQ(t.gross_error_rows.size(), 3u);
-        for (int i = 0; i < 12; ++i) {
-          const double e =
-              (t.problem.points[i].b1_p_mm - t.exact[i].b1_p_mm).norm() +
-              (t.problem.points[i].b2_p_mm - t.exact[i].b2_p_mm).norm();
-          const bool gross =
-              std::find(t.gross_error_rows.begin(), t.gross_error_rows.end(),
-                        i) != t.gross_error_rows.end();
-          if (gross) {
-            ASSERT_GE(e, 30.0 - 1e-9);
-            ASSERT_LE(e, 80.0 + 1e-9);
-          } else {
-            ASSERT_LE(e, kCoordinate_mm);
-          }
-        }
-      }).ok());
+  ASSERT_TRUE(ForEachTrial(s, 200, 13, [&](int, const Trial& t) {
+                ASSERT_EQ(t.gross_error_rows.size(), 3u);
+                for (int i = 0; i < 12; ++i) {
+                  const double e = (t.problem.points[i].b1_p_mm - t.exact[i].b1_p_mm).norm() +
+                                   (t.problem.points[i].b2_p_mm - t.exact[i].b2_p_mm).norm();
+                  const bool gross = std::find(t.gross_error_rows.begin(), t.gross_error_rows.end(),
+                                               i) != t.gross_error_rows.end();
+                  if (gross) {
+                    ASSERT_GE(e, 30.0 - 1e-9);
+                    ASSERT_LE(e, 80.0 + 1e-9);
+                  } else {
+                    ASSERT_LE(e, kCoordinate_mm);
+                  }
+                }
+              }).ok());
 }
 
 TEST(Statistics, PercentilesInterpolate) {
