@@ -96,9 +96,10 @@ v1::Point RandomPoint(std::mt19937_64& rng, double noise_mm) {
   return p;
 }
 
-bool Transient(grpc::StatusCode code) {
-  return code == grpc::StatusCode::UNAVAILABLE || code == grpc::StatusCode::DEADLINE_EXCEEDED ||
-         code == grpc::StatusCode::CANCELLED;
+bool Transient(handclasp::StatusCode code) {
+  return code == handclasp::StatusCode::kUnavailable ||
+         code == handclasp::StatusCode::kDeadlineExceeded ||
+         code == handclasp::StatusCode::kCancelled;
 }
 
 std::string Sha256Hex(const std::string& data) {
@@ -187,10 +188,10 @@ struct Shared {
     for (const std::string& e : unexpected) text += e + "\n";
     return text;
   }
-  void Unexpected(const std::string& what, const grpc::Status& status) {
+  void Unexpected(const std::string& what, const handclasp::Status& status) {
     std::lock_guard<std::mutex> lock(mu);
-    unexpected.push_back(what + ": code " + std::to_string(status.error_code()) + ": " +
-                         status.error_message());
+    unexpected.push_back(what + ": code " + std::to_string(static_cast<int>(status.code())) + ": " +
+                         status.message());
   }
 };
 
@@ -215,7 +216,7 @@ void Pusher(int thread, uint64_t seed, const std::string& target, const std::str
         shared->Served(thread, epoch);
         break;
       }
-      if (!Transient(added.code())) {
+      if (!Transient(added.status().code())) {
         shared->Unexpected("AddPoints " + batch.request.request_id(), added.status());
         shared->stop = true;
         break;
@@ -249,7 +250,7 @@ void Solver(uint64_t seed, const std::string& target, const std::vector<std::str
       shared->Served(kSolverThread, epoch);
       std::lock_guard<std::mutex> lock(shared->mu);
       shared->solved_versions.push_back(solved->version());
-    } else if (Transient(solved.code())) {
+    } else if (Transient(solved.status().code())) {
       ++shared->transient_failures;
       std::this_thread::sleep_for(kRetryPause);
     } else {
@@ -288,13 +289,13 @@ void Activator(uint64_t seed, const std::string& target, Shared* shared,
         shared->Unexpected("ActivateCalibration " + attempt.reason + " answered version " +
                                std::to_string(activated->version()) + " state " +
                                std::to_string(activated->state()),
-                           grpc::Status::OK);
+                           handclasp::OkStatus());
       }
       shared->Served(kActivatorThread, epoch);
-    } else if (activated.code() == handclasp::StatusCode::kAlreadyExists) {
+    } else if (activated.status().code() == handclasp::StatusCode::kAlreadyExists) {
       attempt.outcome = Outcome::kRefused;  // already the active one: nothing written
       shared->Served(kActivatorThread, epoch);
-    } else if (Transient(activated.code())) {
+    } else if (Transient(activated.status().code())) {
       ++shared->transient_failures;
       std::this_thread::sleep_for(kRetryPause);
     } else {

@@ -224,36 +224,37 @@ class DiskE2e : public ::testing::Test {
     return session.ok() ? session->name() : std::string();
   }
 
-  grpc::Status Push(const v1::AddPointsRequest& request) {
+  handclasp::Status Push(const v1::AddPointsRequest& request) {
     auto added = client_->AddPoints(request);
     if (!added.ok()) return added.status();
-    if (added->replayed()) return grpc::Status(grpc::StatusCode::ALREADY_EXISTS, "replayed");
+    if (added->replayed())
+      return handclasp::Status(handclasp::StatusCode::kAlreadyExists, "replayed");
     acked_[request.request_id()] = request;
-    return grpc::Status::OK;
+    return handclasp::OkStatus();
   }
 
-  grpc::Status Solve(const std::string& session) {
+  handclasp::Status Solve(const std::string& session) {
     v1::SolveSessionRequest request;
     request.set_name(session);
     auto solved = client_->SolveSession(request);
     if (solved.ok()) last_version_ = solved->version();
-    return solved.ok() ? grpc::Status::OK : solved.status();
+    return solved.ok() ? handclasp::OkStatus() : solved.status();
   }
 
-  grpc::Status Activate(int64_t version) {
+  handclasp::Status Activate(int64_t version) {
     auto activated = client_->ActivateCalibration(
         std::string(kCell) + "/calibrations/" + std::to_string(version), "disk e2e");
     if (!activated.ok()) return activated.status();
     active_version_ = version;
-    return grpc::Status::OK;
+    return handclasp::OkStatus();
   }
 
   // Reads that must keep working: the points (every acknowledged batch once,
   // `absent` request ids not at all), the session, the active calibration.
   void ExpectReadsWork(const std::string& session, const std::vector<std::string>& absent) {
     std::vector<v1::Point> points;
-    const grpc::Status listed = testing::ListAllPoints(*client_, session, &points);
-    ASSERT_TRUE(listed.ok()) << listed.error_message();
+    const handclasp::Status listed = testing::ListAllPoints(*client_, session, &points);
+    ASSERT_TRUE(listed.ok()) << listed.message();
     std::map<std::string, std::vector<const v1::Point*>> by_request;
     for (size_t i = 0; i < points.size(); ++i) {
       EXPECT_EQ(points[i].name(), session + "/points/" + std::to_string(i + 1));
@@ -316,37 +317,36 @@ TEST_F(DiskE2e, FullDiskFailsWritesCleanlyKeepsReadsAndRecoversWhenSpaceIsFreed)
   }
   std::vector<v1::AddPointsRequest> failed_requests;
   std::vector<std::string> failed;
-  grpc::Status full;
+  handclasp::Status full;
   for (int attempt = 0; attempt < 2000 && failed.empty(); ++attempt, ++next_batch) {
     const v1::AddPointsRequest request = Batch(session, next_batch);
-    const grpc::Status pushed = Push(request);
+    const handclasp::Status pushed = Push(request);
     if (pushed.ok()) continue;
-    ASSERT_EQ(pushed.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << pushed.error_message();
+    ASSERT_EQ(pushed.code(), handclasp::StatusCode::kResourceExhausted) << pushed.message();
     failed_requests.push_back(request);
     failed.push_back(request.request_id());
     full = pushed;
   }
   ASSERT_FALSE(failed.empty()) << "the store never reported a full disk";
   std::printf("disk full after %d batches of %d points; the client got: %s\n", next_batch,
-              kPointsPerBatch, full.error_message().c_str());
-  EXPECT_TRUE(Contains(full.error_message(), "disk full")) << full.error_message();
-  EXPECT_TRUE(Contains(full.error_message(), db_path)) << full.error_message();
-  EXPECT_TRUE(Contains(full.error_message(), "free space")) << full.error_message();
+              kPointsPerBatch, full.message().c_str());
+  EXPECT_TRUE(Contains(full.message(), "disk full")) << full.message();
+  EXPECT_TRUE(Contains(full.message(), db_path)) << full.message();
+  EXPECT_TRUE(Contains(full.message(), "free space")) << full.message();
 
   // Other writes fail the same way while the disk is full.
   const v1::AddPointsRequest another = Batch(session, next_batch++);
-  const grpc::Status pushed = Push(another);
-  EXPECT_EQ(pushed.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << pushed.error_message();
+  const handclasp::Status pushed = Push(another);
+  EXPECT_EQ(pushed.code(), handclasp::StatusCode::kResourceExhausted) << pushed.message();
   if (!pushed.ok()) {
     failed_requests.push_back(another);
     failed.push_back(another.request_id());
   }
-  const grpc::Status solved = Solve(session);
-  EXPECT_EQ(solved.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << solved.error_message();
-  EXPECT_TRUE(Contains(solved.error_message(), "disk full")) << solved.error_message();
-  const grpc::Status activated = Activate(candidate_version);
-  EXPECT_EQ(activated.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED)
-      << activated.error_message();
+  const handclasp::Status solved = Solve(session);
+  EXPECT_EQ(solved.code(), handclasp::StatusCode::kResourceExhausted) << solved.message();
+  EXPECT_TRUE(Contains(solved.message(), "disk full")) << solved.message();
+  const handclasp::Status activated = Activate(candidate_version);
+  EXPECT_EQ(activated.code(), handclasp::StatusCode::kResourceExhausted) << activated.message();
 
   ExpectReadsWork(session, failed);
   ASSERT_TRUE(server_->running()) << server_->stderr_text();
@@ -357,15 +357,15 @@ TEST_F(DiskE2e, FullDiskFailsWritesCleanlyKeepsReadsAndRecoversWhenSpaceIsFreed)
   StartServer(db_path);
   ExpectReadsWork(session, failed);
   const v1::AddPointsRequest after_restart = Batch(session, next_batch++);
-  const grpc::Status refused = Push(after_restart);
-  EXPECT_EQ(refused.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << refused.error_message();
+  const handclasp::Status refused = Push(after_restart);
+  EXPECT_EQ(refused.code(), handclasp::StatusCode::kResourceExhausted) << refused.message();
   if (!refused.ok()) failed.push_back(after_restart.request_id());
 
   // Free the space: the same server takes writes again, and the failed
   // batches were not half-stored (a retry stores them, not a replay).
   ASSERT_EQ(unlink(reserve.c_str()), 0);
-  const grpc::Status retried = Push(failed_requests.front());
-  ASSERT_TRUE(retried.ok()) << retried.error_message() << " (ALREADY_EXISTS = it had landed)";
+  const handclasp::Status retried = Push(failed_requests.front());
+  ASSERT_TRUE(retried.ok()) << retried.message() << " (ALREADY_EXISTS = it had landed)";
   ASSERT_TRUE(Push(Batch(session, next_batch++)).ok());
   ASSERT_TRUE(Solve(session).ok());
   ASSERT_TRUE(Activate(last_version_).ok());
@@ -476,23 +476,24 @@ TEST_F(DiskE2e, FileTurnedReadOnlyWhileRunningFailsWritesKeepsReadsAndRecovers) 
   }
 
   const v1::AddPointsRequest refused = Batch(session, 3);
-  const grpc::Status pushed = Push(refused);
-  EXPECT_EQ(pushed.error_code(), grpc::StatusCode::UNAVAILABLE) << pushed.error_message();
-  EXPECT_TRUE(Contains(pushed.error_message(), db_path)) << pushed.error_message();
-  EXPECT_TRUE(Contains(pushed.error_message(), "read-only")) << pushed.error_message();
-  std::printf("the client got: %s\n", pushed.error_message().c_str());
-  const grpc::Status solved = Solve(session);
-  EXPECT_EQ(solved.error_code(), grpc::StatusCode::UNAVAILABLE) << solved.error_message();
-  EXPECT_TRUE(Contains(solved.error_message(), "read-only")) << solved.error_message();
-  const grpc::Status activated = Activate(candidate_version);
-  EXPECT_EQ(activated.error_code(), grpc::StatusCode::UNAVAILABLE) << activated.error_message();
+  const handclasp::Status pushed = Push(refused);
+  EXPECT_EQ(pushed.code(), handclasp::StatusCode::kUnavailable) << pushed.message();
+  EXPECT_TRUE(Contains(pushed.message(), db_path)) << pushed.message();
+  EXPECT_TRUE(Contains(pushed.message(), "read-only")) << pushed.message();
+  std::printf("the client got: %s\n", pushed.message().c_str());
+  const handclasp::Status solved = Solve(session);
+  EXPECT_EQ(solved.code(), handclasp::StatusCode::kUnavailable) << solved.message();
+  EXPECT_TRUE(Contains(solved.message(), "read-only")) << solved.message();
+  const handclasp::Status activated = Activate(candidate_version);
+  EXPECT_EQ(activated.code(), handclasp::StatusCode::kUnavailable) << activated.message();
   auto opened = client_->CreateSession(kCell, v1::Session());
-  EXPECT_EQ(opened.code(), handclasp::StatusCode::kUnavailable) << opened.status().message();
+  EXPECT_EQ(opened.status().code(), handclasp::StatusCode::kUnavailable)
+      << opened.status().message();
   ExpectReadsWork(session, {refused.request_id()});
 
   ASSERT_EQ(immutable.Clear(), "");
-  const grpc::Status retried = Push(refused);
-  ASSERT_TRUE(retried.ok()) << retried.error_message() << " (ALREADY_EXISTS = it had landed)";
+  const handclasp::Status retried = Push(refused);
+  ASSERT_TRUE(retried.ok()) << retried.message() << " (ALREADY_EXISTS = it had landed)";
   ASSERT_TRUE(Solve(session).ok());
   ASSERT_TRUE(Activate(last_version_).ok());
   ExpectReadsWork(session, {});

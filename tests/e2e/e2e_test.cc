@@ -306,7 +306,7 @@ TEST_F(E2eTest, WholeWorkflow) {
   ASSERT_TRUE(active_then.ok()) << active_then.status().message();
   EXPECT_EQ(active_then->version(), 1);
   *at.mutable_active_time() = TimeUtil::SecondsToTimestamp(1000);
-  EXPECT_EQ(client_->GetCalibration(at).code(), handclasp::StatusCode::kNotFound);
+  EXPECT_EQ(client_->GetCalibration(at).status().code(), handclasp::StatusCode::kNotFound);
 
   // Rollback to v1.
   auto rollback = client_->ActivateCalibration(v1c.name(), "rollback");
@@ -314,8 +314,8 @@ TEST_F(E2eTest, WholeWorkflow) {
   EXPECT_EQ(rollback->state(), v1::ACTIVE);
   EXPECT_EQ(client_->GetCalibration(v2c.name())->state(), v1::SUPERSEDED);
   EXPECT_EQ(client_->GetCalibration("cells/c1/calibrations/active")->version(), 1);
-  EXPECT_EQ(client_->ActivateCalibration(v1c.name(), "again").code(),
-            grpc::StatusCode::ALREADY_EXISTS);
+  EXPECT_EQ(client_->ActivateCalibration(v1c.name(), "again").status().code(),
+            handclasp::StatusCode::kAlreadyExists);
 
   // Compare v1 and v2.
   v1::CompareCalibrationsRequest cmp;
@@ -343,7 +343,7 @@ TEST_F(E2eTest, WholeWorkflow) {
   }
   watch->Cancel();
   watcher.join();
-  EXPECT_EQ(watch->Finish().error_code(), grpc::StatusCode::CANCELLED);
+  EXPECT_EQ(watch->Finish().code(), handclasp::StatusCode::kCancelled);
   ASSERT_EQ(events.size(), 3u);
   EXPECT_EQ(events[0].version(), 1);
   EXPECT_EQ(events[0].previous_version(), 0);
@@ -372,36 +372,39 @@ TEST_F(E2eTest, ErrorCodesAndNothingWritten) {
   ASSERT_FALSE(session.empty());
 
   // Duplicate cell.
-  EXPECT_EQ(client_->CreateCell("c1", v1::Cell()).code(), handclasp::StatusCode::kAlreadyExists);
+  EXPECT_EQ(client_->CreateCell("c1", v1::Cell()).status().code(),
+            handclasp::StatusCode::kAlreadyExists);
   // Bad cell id, unknown mount.
-  EXPECT_EQ(client_->CreateCell("C 1", v1::Cell()).code(), handclasp::StatusCode::kInvalidArgument);
+  EXPECT_EQ(client_->CreateCell("C 1", v1::Cell()).status().code(),
+            handclasp::StatusCode::kInvalidArgument);
   v1::Cell bad_mount;
   bad_mount.mutable_robot1()->set_mount("sideways");
-  EXPECT_EQ(client_->CreateCell("c2", bad_mount).code(), handclasp::StatusCode::kInvalidArgument);
-  EXPECT_EQ(client_->GetCell("cells/c2").code(), handclasp::StatusCode::kNotFound);
+  EXPECT_EQ(client_->CreateCell("c2", bad_mount).status().code(),
+            handclasp::StatusCode::kInvalidArgument);
+  EXPECT_EQ(client_->GetCell("cells/c2").status().code(), handclasp::StatusCode::kNotFound);
 
   // Unknown cell / bad names.
-  EXPECT_EQ(client_->GetCell("cells/nope").code(), handclasp::StatusCode::kNotFound);
-  EXPECT_EQ(client_->CreateSession("cells/nope", v1::Session()).code(),
-            grpc::StatusCode::NOT_FOUND);
-  EXPECT_EQ(client_->GetCell("cell/c1").code(), handclasp::StatusCode::kInvalidArgument);
-  EXPECT_EQ(client_->GetCalibration("cells/c1/calibrations/0").code(),
-            grpc::StatusCode::INVALID_ARGUMENT);
-  EXPECT_EQ(client_->GetCalibration("cells/c1/calibrations/7").code(),
+  EXPECT_EQ(client_->GetCell("cells/nope").status().code(), handclasp::StatusCode::kNotFound);
+  EXPECT_EQ(client_->CreateSession("cells/nope", v1::Session()).status().code(),
             handclasp::StatusCode::kNotFound);
-  EXPECT_EQ(client_->GetCalibration("cells/c1/calibrations/active").code(),
-            grpc::StatusCode::NOT_FOUND);
+  EXPECT_EQ(client_->GetCell("cell/c1").status().code(), handclasp::StatusCode::kInvalidArgument);
+  EXPECT_EQ(client_->GetCalibration("cells/c1/calibrations/0").status().code(),
+            handclasp::StatusCode::kInvalidArgument);
+  EXPECT_EQ(client_->GetCalibration("cells/c1/calibrations/7").status().code(),
+            handclasp::StatusCode::kNotFound);
+  EXPECT_EQ(client_->GetCalibration("cells/c1/calibrations/active").status().code(),
+            handclasp::StatusCode::kNotFound);
 
   // A NaN point: INVALID_ARGUMENT, and nothing of the batch is stored.
   auto points = MakePoints(3);
   auto request = AddRequest(session, points);
   request.mutable_points(1)->mutable_b2_p_mm()->set_y(std::nan(""));
   auto nan_result = client_->AddPoints(request);
-  EXPECT_EQ(nan_result.code(), handclasp::StatusCode::kInvalidArgument);
+  EXPECT_EQ(nan_result.status().code(), handclasp::StatusCode::kInvalidArgument);
   EXPECT_NE(nan_result.status().message().find("points[1].b2_p_mm"), std::string::npos)
       << nan_result.status().message();
   request.mutable_points(1)->mutable_b2_p_mm()->set_y(1e9);
-  EXPECT_EQ(client_->AddPoints(request).code(), handclasp::StatusCode::kInvalidArgument);
+  EXPECT_EQ(client_->AddPoints(request).status().code(), handclasp::StatusCode::kInvalidArgument);
   EXPECT_EQ(client_->GetSession(session)->point_count(), 0);
 
   // Solve with 1 point: FAILED_PRECONDITION, no calibration stored.
@@ -409,24 +412,26 @@ TEST_F(E2eTest, ErrorCodesAndNothingWritten) {
   v1::SolveSessionRequest solve;
   solve.set_name(session);
   auto solved = client_->SolveSession(solve);
-  EXPECT_EQ(solved.code(), handclasp::StatusCode::kFailedPrecondition) << solved.status().message();
+  EXPECT_EQ(solved.status().code(), handclasp::StatusCode::kFailedPrecondition)
+      << solved.status().message();
   v1::ListCalibrationsRequest list;
   list.set_parent(kCell);
   EXPECT_EQ(client_->ListCalibrations(list)->calibrations_size(), 0);
 
   // Activation needs a version and a reason.
-  EXPECT_EQ(client_->ActivateCalibration("cells/c1/calibrations/active", "x").code(),
-            grpc::StatusCode::INVALID_ARGUMENT);
-  EXPECT_EQ(client_->ActivateCalibration("cells/c1/calibrations/1", "").code(),
-            grpc::StatusCode::INVALID_ARGUMENT);
-  EXPECT_EQ(client_->ActivateCalibration("cells/c1/calibrations/1", "why").code(),
-            grpc::StatusCode::NOT_FOUND);
+  EXPECT_EQ(client_->ActivateCalibration("cells/c1/calibrations/active", "x").status().code(),
+            handclasp::StatusCode::kInvalidArgument);
+  EXPECT_EQ(client_->ActivateCalibration("cells/c1/calibrations/1", "").status().code(),
+            handclasp::StatusCode::kInvalidArgument);
+  EXPECT_EQ(client_->ActivateCalibration("cells/c1/calibrations/1", "why").status().code(),
+            handclasp::StatusCode::kNotFound);
 
   // A closed session takes no points.
   ASSERT_TRUE(client_->CloseSession(session).ok());
-  EXPECT_EQ(client_->CloseSession(session).code(), handclasp::StatusCode::kFailedPrecondition);
-  EXPECT_EQ(client_->AddPoints(AddRequest(session, MakePoints(2, 7))).code(),
-            grpc::StatusCode::FAILED_PRECONDITION);
+  EXPECT_EQ(client_->CloseSession(session).status().code(),
+            handclasp::StatusCode::kFailedPrecondition);
+  EXPECT_EQ(client_->AddPoints(AddRequest(session, MakePoints(2, 7))).status().code(),
+            handclasp::StatusCode::kFailedPrecondition);
   EXPECT_EQ(client_->GetSession(session)->point_count(), 1);
 
   // The server is still healthy after all that.
@@ -440,9 +445,10 @@ TEST_F(E2eTest, AuditLogHasEveryChangeWithItsActorAndPeerAndNoFailedOne) {
   ASSERT_TRUE(client_->AddPoints(AddRequest(session, MakePoints(12), request_id)).ok());
   // A retry of the same batch and refused calls change nothing: no events.
   ASSERT_TRUE(client_->AddPoints(AddRequest(session, MakePoints(12), request_id)).ok());
-  EXPECT_EQ(client_->ActivateCalibration("cells/c1/calibrations/9", "why").code(),
-            grpc::StatusCode::NOT_FOUND);
-  EXPECT_EQ(client_->CreateCell("c1", v1::Cell()).code(), handclasp::StatusCode::kAlreadyExists);
+  EXPECT_EQ(client_->ActivateCalibration("cells/c1/calibrations/9", "why").status().code(),
+            handclasp::StatusCode::kNotFound);
+  EXPECT_EQ(client_->CreateCell("c1", v1::Cell()).status().code(),
+            handclasp::StatusCode::kAlreadyExists);
   const v1::Calibration c = Solve(session);
   ASSERT_TRUE(client_->ActivateCalibration(c.name(), "commissioning").ok());
 
@@ -476,12 +482,14 @@ TEST_F(E2eTest, AuditLogHasEveryChangeWithItsActorAndPeerAndNoFailedOne) {
   // Bad requests: the specific codes.
   request.set_page_token("");
   request.set_parent("cells/nope");
-  EXPECT_EQ(client_->ListAuditEvents(request).code(), handclasp::StatusCode::kNotFound);
+  EXPECT_EQ(client_->ListAuditEvents(request).status().code(), handclasp::StatusCode::kNotFound);
   request.set_parent("cells/c1/../c2");
-  EXPECT_EQ(client_->ListAuditEvents(request).code(), handclasp::StatusCode::kInvalidArgument);
+  EXPECT_EQ(client_->ListAuditEvents(request).status().code(),
+            handclasp::StatusCode::kInvalidArgument);
   request.set_parent(kCell);
   request.set_page_size(-1);
-  EXPECT_EQ(client_->ListAuditEvents(request).code(), handclasp::StatusCode::kInvalidArgument);
+  EXPECT_EQ(client_->ListAuditEvents(request).status().code(),
+            handclasp::StatusCode::kInvalidArgument);
 }
 
 TEST_F(E2eTest, AddPointsRetryLandsOnce) {
@@ -611,12 +619,13 @@ TEST_F(E2eTest, ClientRetriesUnavailableOnlyForIdempotentCalls) {
   options.timeout = std::chrono::seconds(5);
   Client client(options);
   auto t0 = std::chrono::steady_clock::now();
-  EXPECT_EQ(client.GetCell(kCell).code(), handclasp::StatusCode::kUnavailable);
+  EXPECT_EQ(client.GetCell(kCell).status().code(), handclasp::StatusCode::kUnavailable);
   const auto idempotent_ms =
       std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::steady_clock::now() - t0)
           .count();
   t0 = std::chrono::steady_clock::now();
-  EXPECT_EQ(client.CreateCell("c9", v1::Cell()).code(), handclasp::StatusCode::kUnavailable);
+  EXPECT_EQ(client.CreateCell("c9", v1::Cell()).status().code(),
+            handclasp::StatusCode::kUnavailable);
   const auto create_ms =
       std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::steady_clock::now() - t0)
           .count();

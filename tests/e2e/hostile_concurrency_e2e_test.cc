@@ -21,7 +21,7 @@ namespace {
 struct Outcome {
   int64_t version = 0;
   bool activate = true;
-  StatusCode code = StatusCode::OK;
+  StatusCode code = StatusCode::kOk;
   std::string message;
   std::string reason;
 };
@@ -70,7 +70,7 @@ TEST_F(HostileTest, ConcurrentActivationsKeepTheLogAChain) {
               "t" + std::to_string(t) + " r" + std::to_string(round) + " v" + std::to_string(v);
           auto r =
               client.ActivateCalibration("cells/c1/calibrations/" + std::to_string(v), o.reason);
-          o.code = r.code();
+          o.code = r.status().code();
           o.message = r.status().message();
           outcomes[t].push_back(o);
         }
@@ -86,10 +86,10 @@ TEST_F(HostileTest, ConcurrentActivationsKeepTheLogAChain) {
         EXPECT_EQ(handclasp::StatusCodeName(o.code), std::string("FAILED_PRECONDITION"))
             << o.reason << ": " << o.message;
       } else {
-        EXPECT_TRUE(o.code == StatusCode::OK || o.code == StatusCode::ALREADY_EXISTS)
+        EXPECT_TRUE(o.code == StatusCode::kOk || o.code == StatusCode::kAlreadyExists)
             << o.reason << ": " << handclasp::StatusCodeName(o.code) << " " << o.message;
       }
-      if (o.code == StatusCode::OK) ok_reasons.insert(o.reason);
+      if (o.code == StatusCode::kOk) ok_reasons.insert(o.reason);
     }
   }
   const int expected_events = 2 + static_cast<int>(ok_reasons.size());
@@ -159,7 +159,7 @@ TEST_F(HostileTest, ConcurrentActivateAndRejectNeverLeaveARejectedVersionActive)
           const std::string name = "cells/c1/calibrations/" + std::to_string(v);
           auto r = o.activate ? client.ActivateCalibration(name, o.reason)
                               : client.RejectCalibration(name, o.reason);
-          o.code = r.code();
+          o.code = r.status().code();
           o.message = r.status().message();
           outcomes[t].push_back(o);
         }
@@ -174,11 +174,11 @@ TEST_F(HostileTest, ConcurrentActivateAndRejectNeverLeaveARejectedVersionActive)
     for (const Outcome& o : per_thread) {
       // Activate: OK, already ACTIVE, or REJECTED. Reject: OK, already
       // REJECTED, or it is the ACTIVE one.
-      EXPECT_TRUE(o.code == StatusCode::OK || o.code == StatusCode::ALREADY_EXISTS ||
-                  o.code == StatusCode::FAILED_PRECONDITION)
+      EXPECT_TRUE(o.code == StatusCode::kOk || o.code == StatusCode::kAlreadyExists ||
+                  o.code == StatusCode::kFailedPrecondition)
           << (o.activate ? "activate " : "reject ") << o.reason << ": "
           << handclasp::StatusCodeName(o.code) << " " << o.message;
-      if (o.code != StatusCode::OK) continue;
+      if (o.code != StatusCode::kOk) continue;
       if (o.activate) ++activations;
       if (!o.activate) ++rejections[o.version];
     }

@@ -345,37 +345,36 @@ bool HostileTest::ExpectServing(const std::string& what) {
     ADD_FAILURE() << what << ": handclaspd died; stderr:\n" << Tail(server_->stderr_text(), 40);
     return false;
   }
-  const grpc::Status health = Health(health_.get());
+  const Status health = Health(health_.get());
   if (!health.ok()) {
     // Tell a dead server from a broken connection of this caller.
     auto fresh = grpc::health::v1::Health::NewStub(grpc::CreateCustomChannel(
         server_->target(), grpc::InsecureChannelCredentials(), FreshChannelArgs()));
-    const grpc::Status again = Health(fresh.get());
+    const Status again = Health(fresh.get());
     ADD_FAILURE() << what << ": health on the caller's connection: "
-                  << handclasp::StatusCodeName(health.error_code()) << " \""
-                  << health.error_message()
-                  << "\"; on a new connection: " << handclasp::StatusCodeName(again.error_code())
-                  << " \"" << again.error_message() << "\"";
+                  << handclasp::StatusCodeName(health.code()) << " \"" << health.message()
+                  << "\"; on a new connection: " << handclasp::StatusCodeName(again.code()) << " \""
+                  << again.message() << "\"";
   }
   auto cell = client_->GetCell("cells/c1");
   if (!cell.ok() || cell->display_name() != "hostile c1") {
     ADD_FAILURE() << what << ": a real read (GetCell cells/c1) failed: "
-                  << handclasp::StatusCodeName(cell.code()) << " \"" << cell.status().message()
-                  << "\"";
+                  << handclasp::StatusCodeName(cell.status().code()) << " \""
+                  << cell.status().message() << "\"";
   }
   return true;
 }
 
-grpc::Status HostileTest::Health(grpc::health::v1::Health::Stub* stub) {
+Status HostileTest::Health(grpc::health::v1::Health::Stub* stub) {
   grpc::ClientContext context;
   context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
   grpc::health::v1::HealthCheckRequest request;
   grpc::health::v1::HealthCheckResponse response;
-  grpc::Status status = stub->Check(&context, request, &response);
+  const grpc::Status status = stub->Check(&context, request, &response);
   if (status.ok() && response.status() != grpc::health::v1::HealthCheckResponse::SERVING) {
-    status = grpc::Status(StatusCode::UNAVAILABLE, "health says NOT_SERVING");
+    return UnavailableError("health says NOT_SERVING");
   }
-  return status;
+  return client::FromGrpcStatus(status);
 }
 
 grpc::ChannelArguments HostileTest::FreshChannelArgs() {
@@ -396,18 +395,18 @@ void HostileTest::ExpectUnchanged(const std::string& what) {
 }
 
 bool HostileTest::Check(const Case& c) {
-  const grpc::Status status = c.call();
-  const std::string& message = status.error_message();
+  const Status status = c.call();
+  const std::string& message = status.message();
   // The observed outcome of every case, for the record.
-  std::cout << "[hostile] " << c.what << " -> " << handclasp::StatusCodeName(status.error_code())
+  std::cout << "[hostile] " << c.what << " -> " << handclasp::StatusCodeName(status.code())
             << (message.empty() ? "" : " \"" + Printable(message, 100) + "\"") << "\n";
   // One line per broken expectation, so that the list of failures reads as
   // the list of fixes.
-  if (status.error_code() != c.code) {
+  if (status.code() != c.code) {
     ADD_FAILURE() << c.what << ": want " << handclasp::StatusCodeName(c.code) << ", got "
-                  << handclasp::StatusCodeName(status.error_code()) << " \"" << Printable(message)
+                  << handclasp::StatusCodeName(status.code()) << " \"" << Printable(message)
                   << "\"";
-  } else if (c.code != StatusCode::OK) {
+  } else if (c.code != StatusCode::kOk) {
     if (message.empty()) {
       ADD_FAILURE() << c.what << ": empty message";
     } else if (message.find(c.names) == std::string::npos) {
@@ -428,8 +427,8 @@ void HostileTest::CheckAll(const std::vector<Case>& cases) {
   }
 }
 
-grpc::Status HostileTest::Raw(const std::string& method, const std::string& bytes,
-                              std::string* response) {
+Status HostileTest::Raw(const std::string& method, const std::string& bytes,
+                        std::string* response) {
   grpc::GenericStub stub(channel_);
   grpc::ClientContext context;
   // Watch is a stream: a wrongly accepted request would never end.
@@ -441,7 +440,7 @@ grpc::Status HostileTest::Raw(const std::string& method, const std::string& byte
   std::promise<grpc::Status> done;
   stub.UnaryCall(&context, kService + method, grpc::StubOptions(), &request, &reply,
                  [&done](grpc::Status s) { done.set_value(std::move(s)); });
-  grpc::Status status = done.get_future().get();
+  const grpc::Status status = done.get_future().get();
   if (response != nullptr && status.ok()) {
     std::vector<grpc::Slice> slices;
     (void)reply.Dump(&slices);
@@ -450,7 +449,7 @@ grpc::Status HostileTest::Raw(const std::string& method, const std::string& byte
       response->append(reinterpret_cast<const char*>(s.begin()), s.size());
     }
   }
-  return status;
+  return client::FromGrpcStatus(status);
 }
 
 Case HostileTest::RawCase(std::string what, std::string method, std::string bytes, StatusCode code,
@@ -461,7 +460,7 @@ Case HostileTest::RawCase(std::string what, std::string method, std::string byte
       code, std::move(names)};
 }
 
-grpc::Status HostileTest::Watch(const v1::WatchCalibrationsRequest& request) {
+Status HostileTest::Watch(const v1::WatchCalibrationsRequest& request) {
   auto watch = client_->WatchCalibrations(request, std::chrono::seconds(5));
   v1::ActivationEvent e;
   while (watch->Next(&e)) {
@@ -476,7 +475,7 @@ std::vector<Case> HostileTest::NameCases(const std::string& label, const std::st
                                          const std::string& calibration_name, StatusCode code) {
   std::vector<Case> cases;
   auto add = [&](const std::string& method, const std::string& field,
-                 std::function<grpc::Status()> call) {
+                 std::function<Status()> call) {
     cases.push_back(Case{method + "." + field + " = " + label, std::move(call), code, field});
   };
   if (!cell_id.empty()) {

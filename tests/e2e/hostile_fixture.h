@@ -60,7 +60,8 @@ namespace handclasp::hostile {
 
 using client::Client;
 using client::ConnectionOptions;
-using grpc::StatusCode;
+using handclasp::Status;
+using handclasp::StatusCode;
 using testing::ServerProcess;
 
 inline constexpr size_t kMaxReceive_bytes = 16u << 20;
@@ -94,8 +95,8 @@ v1::AddPointsRequest PointsRequest(const std::string& session, int n, int salt,
 // One hostile call and what it must get back.
 struct Case {
   std::string what;
-  std::function<grpc::Status()> call;
-  StatusCode code = StatusCode::INVALID_ARGUMENT;
+  std::function<Status()> call;
+  StatusCode code = StatusCode::kInvalidArgument;
   // The message must contain this (the field's name; for RESOURCE_EXHAUSTED
   // from gRPC itself, its wording).
   std::string names;
@@ -146,7 +147,7 @@ class HostileTest : public ::testing::Test {
   bool ExpectServing(const std::string& what);
 
   // OK when health says SERVING.
-  static grpc::Status Health(grpc::health::v1::Health::Stub* stub);
+  static Status Health(grpc::health::v1::Health::Stub* stub);
 
   // A channel of its own connection (gRPC shares connections between
   // channels with equal arguments).
@@ -163,13 +164,12 @@ class HostileTest : public ::testing::Test {
   // --- calls -------------------------------------------------------------------
 
   // A unary call with hand-built request bytes.
-  grpc::Status Raw(const std::string& method, const std::string& bytes,
-                   std::string* response = nullptr);
+  Status Raw(const std::string& method, const std::string& bytes, std::string* response = nullptr);
 
   Case RawCase(std::string what, std::string method, std::string bytes, StatusCode code,
                std::string names);
 
-  grpc::Status Watch(const v1::WatchCalibrationsRequest& request);
+  Status Watch(const v1::WatchCalibrationsRequest& request);
 
   // One case per method that takes a resource name, with `name` in it (and
   // everything else valid), plus CreateCell with `cell_id` as the id.

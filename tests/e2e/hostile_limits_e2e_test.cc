@@ -28,17 +28,17 @@ TEST_F(HostileTest, MessagesOverTheReceiveLimitAreResourceExhausted) {
                      cell.set_description(std::string(kMaxReceive_bytes + 1024, 'd'));
                      return client_->CreateCell("c9", cell).status();
                    },
-                   StatusCode::RESOURCE_EXHAUSTED, "larger than max"});
+                   StatusCode::kResourceExhausted, "larger than max"});
   cases.push_back(
       {"GetCell with a 17 MiB name",
        [this] { return client_->GetCell("cells/" + std::string(17u << 20, 'n')).status(); },
-       StatusCode::RESOURCE_EXHAUSTED, "larger than max"});
+       StatusCode::kResourceExhausted, "larger than max"});
   cases.push_back({"AddPoints of 40 MiB (unknown field)",
                    [this] {
                      return Raw("AddPoints", PointsRequest(s1_, 2, 120).SerializeAsString() +
                                                  LenField(99, std::string(40u << 20, 'p')));
                    },
-                   StatusCode::RESOURCE_EXHAUSTED, "larger than max"});
+                   StatusCode::kResourceExhausted, "larger than max"});
   // Under 16 MiB the server reads the request and refuses it itself (this
   // pins the limit: gRPC's default is 4 MiB).
   cases.push_back({"CreateCell with a description of 15 MiB",
@@ -47,14 +47,14 @@ TEST_F(HostileTest, MessagesOverTheReceiveLimitAreResourceExhausted) {
                      cell.set_description(std::string(15u << 20, 'd'));
                      return client_->CreateCell("c9", cell).status();
                    },
-                   StatusCode::INVALID_ARGUMENT, "cell.description"});
+                   StatusCode::kInvalidArgument, "cell.description"});
   cases.push_back({"ListCells with a page_token of 8 MiB",
                    [this] {
                      v1::ListCellsRequest r;
                      r.set_page_token(std::string(8u << 20, 'a'));
                      return client_->ListCells(r).status();
                    },
-                   StatusCode::INVALID_ARGUMENT, "page_token"});
+                   StatusCode::kInvalidArgument, "page_token"});
   CheckAll(cases);
 }
 
@@ -74,14 +74,14 @@ TEST_F(HostileTest, AMillionPoints) {
     for (int i = 0; i < 1'000'000; ++i) bytes += one;
     ASSERT_TRUE(
         Check(RawCase("AddPoints with 1,000,000 points in one request", "AddPoints",
-                      std::move(bytes), StatusCode::RESOURCE_EXHAUSTED, "larger than max")));
+                      std::move(bytes), StatusCode::kResourceExhausted, "larger than max")));
   }
   ASSERT_TRUE(Check(
       {"AddPoints with 10,001 points in one request",
        [this] {
          return client_->AddPoints(PointsRequest(s1_, kMaxPointsPerRequest + 1, 130)).status();
        },
-       StatusCode::INVALID_ARGUMENT, "points"}));
+       StatusCode::kInvalidArgument, "points"}));
 
   // As many 10,000-point batches into one session: up to the limit, then over.
   auto session = client_->CreateSession("cells/c1", v1::Session());
@@ -106,14 +106,14 @@ TEST_F(HostileTest, AMillionPoints) {
   std::string limit = std::to_string(kMaxPointsPerSession);
   ASSERT_TRUE(Check({"AddPoints of 10,000 into a session of 95,000",
                      [&] { return add(kMaxPointsPerRequest, "batch-over").status(); },
-                     StatusCode::RESOURCE_EXHAUSTED, limit}));
+                     StatusCode::kResourceExhausted, limit}));
   auto last = add(5000, "batch-last");
   ASSERT_TRUE(last.ok()) << "filling the session up to the limit exactly: "
                          << last.status().message();
   before_ = Snapshot();
   ASSERT_TRUE(Check({"AddPoints of 1 into a full session",
                      [&] { return add(1, "batch-one-more").status(); },
-                     StatusCode::RESOURCE_EXHAUSTED, limit}));
+                     StatusCode::kResourceExhausted, limit}));
   // A retry of the batch that filled the session stores nothing: it is
   // replayed (exactly-once), not refused for the limit.
   ASSERT_TRUE(Check({"AddPoints retry of the last accepted batch",
@@ -124,7 +124,7 @@ TEST_F(HostileTest, AMillionPoints) {
                        }
                        return r.status();
                      },
-                     StatusCode::OK, ""}));
+                     StatusCode::kOk, ""}));
   EXPECT_EQ(client_->GetSession(big)->point_count(), kMaxPointsPerSession);
   // page_size above 1000 is clamped.
   v1::ListPointsRequest list;
@@ -166,27 +166,27 @@ TEST_F(HostileTest, ManyWatchStreamsLeaveRoomForOtherCalls) {
   // refused; wait for that before probing.
   for (auto& s : streams) s->reader->WaitForInitialMetadata();
   int refused = 0;
-  const grpc::Status health = Health(health_.get());
-  EXPECT_TRUE(health.ok()) << "health with " << kWatches << " watch streams open: "
-                           << handclasp::StatusCodeName(health.error_code()) << " \""
-                           << health.error_message() << "\"";
+  const Status health = Health(health_.get());
+  EXPECT_TRUE(health.ok()) << "health with " << kWatches
+                           << " watch streams open: " << handclasp::StatusCodeName(health.code())
+                           << " \"" << health.message() << "\"";
   auto cell = client_->GetCell("cells/c1");
-  EXPECT_TRUE(cell.ok()) << "GetCell with " << kWatches
-                         << " watch streams open: " << handclasp::StatusCodeName(cell.code())
-                         << " \"" << cell.status().message() << "\"";
+  EXPECT_TRUE(cell.ok()) << "GetCell with " << kWatches << " watch streams open: "
+                         << handclasp::StatusCodeName(cell.status().code()) << " \""
+                         << cell.status().message() << "\"";
   std::cout << "[hostile] with " << kWatches << " watches open: health -> "
-            << handclasp::StatusCodeName(health.error_code()) << ", GetCell -> "
-            << handclasp::StatusCodeName(cell.code()) << "\n";
+            << handclasp::StatusCodeName(health.code()) << ", GetCell -> "
+            << handclasp::StatusCodeName(cell.status().code()) << "\n";
   for (auto& s : streams) s->context.TryCancel();
   for (auto& s : streams) {
     v1::ActivationEvent e;
     while (s->reader->Read(&e)) {
     }
-    const grpc::Status status = s->reader->Finish();
-    if (status.error_code() == StatusCode::RESOURCE_EXHAUSTED) ++refused;
-    EXPECT_TRUE(status.error_code() == StatusCode::CANCELLED ||
-                status.error_code() == StatusCode::RESOURCE_EXHAUSTED)
-        << handclasp::StatusCodeName(status.error_code()) << " " << status.error_message();
+    const Status status = client::FromGrpcStatus(s->reader->Finish());
+    if (status.code() == StatusCode::kResourceExhausted) ++refused;
+    EXPECT_TRUE(status.code() == StatusCode::kCancelled ||
+                status.code() == StatusCode::kResourceExhausted)
+        << handclasp::StatusCodeName(status.code()) << " " << status.message();
   }
   std::cout << "[hostile] " << refused << " of " << kWatches << " watches refused\n";
   // The server notices a cancelled watch within its poll interval (150 ms),
@@ -200,7 +200,7 @@ TEST_F(HostileTest, ManyWatchStreamsLeaveRoomForOtherCalls) {
     v1::ActivationEvent e;
     while (reader->Read(&e)) {
     }
-    accepted = reader->Finish().error_code() != StatusCode::RESOURCE_EXHAUSTED;
+    accepted = client::FromGrpcStatus(reader->Finish()).code() != StatusCode::kResourceExhausted;
     if (!accepted) std::this_thread::sleep_for(std::chrono::milliseconds(100));
   }
   EXPECT_TRUE(accepted) << "watch slots were not released after the streams were cancelled";

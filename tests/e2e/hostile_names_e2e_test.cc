@@ -46,7 +46,7 @@ TEST_F(HostileTest, PathLikeIdsAreInvalid) {
     for (const Case& c :
          NameCases("'" + Printable(id) + "' as {cell}", id, cell, cell + "/sessions/" + sid,
                    cell + "/sessions/" + sid + "/points/" + pid, cell + "/calibrations/1",
-                   StatusCode::INVALID_ARGUMENT)) {
+                   StatusCode::kInvalidArgument)) {
       cases.push_back(c);
     }
   }
@@ -69,13 +69,13 @@ TEST_F(HostileTest, PathLikeIdsAreInvalid) {
                                           "cells/c1/sessions/" + sid + "/../../../c2"};
   for (const std::string& name : names) {
     for (const Case& c : NameCases("'" + Printable(name) + "'", "", name, name, name, name,
-                                   StatusCode::INVALID_ARGUMENT)) {
+                                   StatusCode::kInvalidArgument)) {
       cases.push_back(c);
     }
   }
   // A name of another kind: a session where a cell is expected, and so on.
   for (const Case& c : NameCases("a name of another kind", "", s1_, "cells/c1", s1_, point_,
-                                 StatusCode::INVALID_ARGUMENT)) {
+                                 StatusCode::kInvalidArgument)) {
     cases.push_back(c);
   }
   // Odd {session}, {point} and {version} parts.
@@ -84,11 +84,11 @@ TEST_F(HostileTest, PathLikeIdsAreInvalid) {
         " " + sid, "0x1"s, "9223372036854775808"s, sid + ".0", "\xd9\xa1"s}) {
     const std::string label = "'" + Printable(id) + "' as id";
     for (const Case& c : NameCases(label + " (session)", "", "", "cells/c1/sessions/" + id, "", "",
-                                   StatusCode::INVALID_ARGUMENT)) {
+                                   StatusCode::kInvalidArgument)) {
       cases.push_back(c);
     }
     for (const Case& c : NameCases(label + " (point)", "", "", "", s1_ + "/points/" + id, "",
-                                   StatusCode::INVALID_ARGUMENT)) {
+                                   StatusCode::kInvalidArgument)) {
       cases.push_back(c);
     }
   }
@@ -97,7 +97,7 @@ TEST_F(HostileTest, PathLikeIdsAreInvalid) {
         "+1"s, "1 "s, "99999999999999999999"s}) {
     for (const Case& c :
          NameCases("'" + Printable(version) + "' as {version}", "", "", "", "",
-                   "cells/c1/calibrations/" + version, StatusCode::INVALID_ARGUMENT)) {
+                   "cells/c1/calibrations/" + version, StatusCode::kInvalidArgument)) {
       cases.push_back(c);
     }
   }
@@ -115,34 +115,34 @@ TEST_F(HostileTest, WellFormedNamesThatDoNotExistAreNotFound) {
   };
   const std::string long_id = "a" + std::string(61, 'b') + "c";  // 63 characters
   for (const std::string& cell : {"cells/nope"s, "cells/" + long_id}) {
-    add_all(NameCases("missing " + cell, "", cell, "", "", "", StatusCode::NOT_FOUND), cell);
+    add_all(NameCases("missing " + cell, "", cell, "", "", "", StatusCode::kNotFound), cell);
   }
   // Ids are per parent: ids that exist under one cell or session must not
   // resolve under another (c1 has sessions 1 and 2, c2 only 1; s1 has 12
   // points, s2 6 and s3 8).
   for (const std::string& session :
        {"cells/c1/sessions/999999999999999999"s, "cells/c2/sessions/" + s2_id}) {
-    add_all(NameCases("missing " + session, "", "", session, "", "", StatusCode::NOT_FOUND),
+    add_all(NameCases("missing " + session, "", "", session, "", "", StatusCode::kNotFound),
             session);
   }
   for (const std::string& point :
        {s1_ + "/points/999999999999999999", s2_ + "/points/12", s3_ + "/points/12"}) {
-    add_all(NameCases("missing " + point, "", "", "", point, "", StatusCode::NOT_FOUND), point);
+    add_all(NameCases("missing " + point, "", "", "", point, "", StatusCode::kNotFound), point);
   }
   // Under a missing session the message names the session.
   add_all(NameCases("missing", "", "", "", "cells/c2/sessions/" + s2_id + "/points/1", "",
-                    StatusCode::NOT_FOUND),
+                    StatusCode::kNotFound),
           "cells/c2/sessions/" + s2_id);
   add_all(NameCases("missing cells/c1/calibrations/999999999999999999", "", "", "", "",
-                    "cells/c1/calibrations/999999999999999999", StatusCode::NOT_FOUND),
+                    "cells/c1/calibrations/999999999999999999", StatusCode::kNotFound),
           "cells/c1/calibrations/999999999999999999");
   add_all(NameCases("missing cells/c2/calibrations/1", "", "", "", "", "cells/c2/calibrations/1",
-                    StatusCode::NOT_FOUND),
+                    StatusCode::kNotFound),
           "cells/c2/calibrations/1");
   // Under a missing cell the message names the cell.
   add_all(NameCases("under a missing cell", "", "", "cells/nope/sessions/1",
                     "cells/nope/sessions/1/points/1", "cells/nope/calibrations/1",
-                    StatusCode::NOT_FOUND),
+                    StatusCode::kNotFound),
           "cells/nope");
   // No active calibration (c2 never had one): GetCalibration and Compare.
   for (const std::string& active :
@@ -150,7 +150,7 @@ TEST_F(HostileTest, WellFormedNamesThatDoNotExistAreNotFound) {
     const std::string cell = active.substr(0, active.find("/calibrations"));
     cases.push_back({"GetCalibration.name = " + active,
                      [this, active] { return client_->GetCalibration(active).status(); },
-                     StatusCode::NOT_FOUND, cell});
+                     StatusCode::kNotFound, cell});
     cases.push_back({"CompareCalibrations.name_a = " + active,
                      [this, active] {
                        v1::CompareCalibrationsRequest r;
@@ -158,7 +158,7 @@ TEST_F(HostileTest, WellFormedNamesThatDoNotExistAreNotFound) {
                        r.set_name_b("cells/c1/calibrations/1");
                        return client_->CompareCalibrations(r).status();
                      },
-                     StatusCode::NOT_FOUND, cell});
+                     StatusCode::kNotFound, cell});
   }
   CheckAll(cases);
 }

@@ -119,7 +119,7 @@ TEST_F(HostileTest, InvalidUtf8InEveryStringField) {
       // refuses the whole message before any handler runs, so the message
       // names the cause (UTF-8) and the method, not the field.
       cases.push_back(RawCase(f.method + " " + f.names + " with " + label, f.method,
-                              f.base + f.wrap(f.prefix + bytes), StatusCode::INVALID_ARGUMENT,
+                              f.base + f.wrap(f.prefix + bytes), StatusCode::kInvalidArgument,
                               "not valid UTF-8"));
     }
   }
@@ -143,13 +143,13 @@ TEST_F(HostileTest, OneMegabyteStringsInEveryStringField) {
   };
   cases.push_back({"CreateCell cell_id = 1 MB",
                    [this, big] { return client_->CreateCell(big, v1::Cell()).status(); },
-                   StatusCode::INVALID_ARGUMENT, "cell_id"});
+                   StatusCode::kInvalidArgument, "cell_id"});
   cases.push_back({"CreateCell cell.display_name = 1 MB",
                    cell_with([big](v1::Cell* c) { c->set_display_name(big); }),
-                   StatusCode::INVALID_ARGUMENT, "cell.display_name"});
+                   StatusCode::kInvalidArgument, "cell.display_name"});
   cases.push_back({"CreateCell cell.description = 1 MB",
                    cell_with([big](v1::Cell* c) { c->set_description(big); }),
-                   StatusCode::INVALID_ARGUMENT, "cell.description"});
+                   StatusCode::kInvalidArgument, "cell.description"});
   for (int robot = 1; robot <= 2; ++robot) {
     const std::string r = "cell.robot" + std::to_string(robot);
     auto robot_of = [robot](v1::Cell* c) {
@@ -158,17 +158,17 @@ TEST_F(HostileTest, OneMegabyteStringsInEveryStringField) {
     cases.push_back(
         {"CreateCell " + r + ".display_name = 1 MB",
          cell_with([big, robot_of](v1::Cell* c) { robot_of(c)->set_display_name(big); }),
-         StatusCode::INVALID_ARGUMENT, r + ".display_name"});
+         StatusCode::kInvalidArgument, r + ".display_name"});
     cases.push_back({"CreateCell " + r + ".model = 1 MB",
                      cell_with([big, robot_of](v1::Cell* c) { robot_of(c)->set_model(big); }),
-                     StatusCode::INVALID_ARGUMENT, r + ".model"});
+                     StatusCode::kInvalidArgument, r + ".model"});
     cases.push_back({"CreateCell " + r + ".mount = 1 MB",
                      cell_with([big, robot_of](v1::Cell* c) { robot_of(c)->set_mount(big); }),
-                     StatusCode::INVALID_ARGUMENT, r + ".mount"});
+                     StatusCode::kInvalidArgument, r + ".mount"});
     cases.push_back(
         {"CreateCell " + r + ".mount = tilted:<1 MB of digits>",
          cell_with([digits, robot_of](v1::Cell* c) { robot_of(c)->set_mount("tilted:" + digits); }),
-         StatusCode::INVALID_ARGUMENT, r + ".mount"});
+         StatusCode::kInvalidArgument, r + ".mount"});
   }
   cases.push_back({"ListCells page_token = 1 MB",
                    [this, big] {
@@ -176,7 +176,7 @@ TEST_F(HostileTest, OneMegabyteStringsInEveryStringField) {
                      r.set_page_token(big);
                      return client_->ListCells(r).status();
                    },
-                   StatusCode::INVALID_ARGUMENT, "page_token"});
+                   StatusCode::kInvalidArgument, "page_token"});
   auto session_with = [this](std::function<void(v1::Session*)> set) {
     return [this, set] {
       v1::Session session;
@@ -186,13 +186,13 @@ TEST_F(HostileTest, OneMegabyteStringsInEveryStringField) {
   };
   cases.push_back({"CreateSession session.robot1_mount = 1 MB",
                    session_with([big](v1::Session* s) { s->set_robot1_mount(big); }),
-                   StatusCode::INVALID_ARGUMENT, "session.robot1_mount"});
+                   StatusCode::kInvalidArgument, "session.robot1_mount"});
   cases.push_back({"CreateSession session.robot2_mount = 1 MB",
                    session_with([big](v1::Session* s) { s->set_robot2_mount(big); }),
-                   StatusCode::INVALID_ARGUMENT, "session.robot2_mount"});
+                   StatusCode::kInvalidArgument, "session.robot2_mount"});
   cases.push_back({"CreateSession session.description = 1 MB",
                    session_with([big](v1::Session* s) { s->set_description(big); }),
-                   StatusCode::INVALID_ARGUMENT, "session.description"});
+                   StatusCode::kInvalidArgument, "session.description"});
   cases.push_back({"ListSessions page_token = 1 MB",
                    [this, big] {
                      v1::ListSessionsRequest r;
@@ -200,18 +200,18 @@ TEST_F(HostileTest, OneMegabyteStringsInEveryStringField) {
                      r.set_page_token(big);
                      return client_->ListSessions(r).status();
                    },
-                   StatusCode::INVALID_ARGUMENT, "page_token"});
+                   StatusCode::kInvalidArgument, "page_token"});
   cases.push_back(
       {"AddPoints request_id = 1 MB",
        [this, big] { return client_->AddPoints(PointsRequest(s1_, 2, 100, big)).status(); },
-       StatusCode::INVALID_ARGUMENT, "request_id"});
+       StatusCode::kInvalidArgument, "request_id"});
   cases.push_back({"AddPoints source = 1 MB",
                    [this, big] {
                      auto r = PointsRequest(s1_, 2, 101);
                      r.set_source(big);
                      return client_->AddPoints(r).status();
                    },
-                   StatusCode::INVALID_ARGUMENT, "source"});
+                   StatusCode::kInvalidArgument, "source"});
   cases.push_back({"ListPoints page_token = 1 MB",
                    [this, big] {
                      v1::ListPointsRequest r;
@@ -219,10 +219,10 @@ TEST_F(HostileTest, OneMegabyteStringsInEveryStringField) {
                      r.set_page_token(big);
                      return client_->ListPoints(r).status();
                    },
-                   StatusCode::INVALID_ARGUMENT, "page_token"});
+                   StatusCode::kInvalidArgument, "page_token"});
   cases.push_back({"ExcludePoint reason = 1 MB",
                    [this, big] { return client_->ExcludePoint(point_, big).status(); },
-                   StatusCode::INVALID_ARGUMENT, "reason"});
+                   StatusCode::kInvalidArgument, "reason"});
   cases.push_back({"SolveSession label = 1 MB",
                    [this, big] {
                      v1::SolveSessionRequest r;
@@ -230,7 +230,7 @@ TEST_F(HostileTest, OneMegabyteStringsInEveryStringField) {
                      r.set_label(big);
                      return client_->SolveSession(r).status();
                    },
-                   StatusCode::INVALID_ARGUMENT, "label"});
+                   StatusCode::kInvalidArgument, "label"});
   cases.push_back({"ListAuditEvents page_token = 1 MB",
                    [this, big] {
                      v1::ListAuditEventsRequest r;
@@ -238,7 +238,7 @@ TEST_F(HostileTest, OneMegabyteStringsInEveryStringField) {
                      r.set_page_token(big);
                      return client_->ListAuditEvents(r).status();
                    },
-                   StatusCode::INVALID_ARGUMENT, "page_token"});
+                   StatusCode::kInvalidArgument, "page_token"});
   cases.push_back({"ListCalibrations page_token = 1 MB",
                    [this, big] {
                      v1::ListCalibrationsRequest r;
@@ -246,27 +246,27 @@ TEST_F(HostileTest, OneMegabyteStringsInEveryStringField) {
                      r.set_page_token(big);
                      return client_->ListCalibrations(r).status();
                    },
-                   StatusCode::INVALID_ARGUMENT, "page_token"});
+                   StatusCode::kInvalidArgument, "page_token"});
   cases.push_back({"ActivateCalibration reason = 1 MB",
                    [this, big] {
                      return client_->ActivateCalibration("cells/c1/calibrations/3", big).status();
                    },
-                   StatusCode::INVALID_ARGUMENT, "reason"});
+                   StatusCode::kInvalidArgument, "reason"});
   cases.push_back(
       {"RejectCalibration reason = 1 MB",
        [this, big] { return client_->RejectCalibration("cells/c1/calibrations/3", big).status(); },
-       StatusCode::INVALID_ARGUMENT, "reason"});
+       StatusCode::kInvalidArgument, "reason"});
   // Names: 1 MB in the place of each id.
   const std::string session_id = s1_.substr(s1_.rfind('/') + 1);
   for (const Case& c : NameCases("1 MB", "", "cells/" + big, "cells/c1/sessions/" + digits,
                                  s1_ + "/points/" + digits, "cells/c1/calibrations/" + digits,
-                                 StatusCode::INVALID_ARGUMENT)) {
+                                 StatusCode::kInvalidArgument)) {
     cases.push_back(c);
   }
   for (const Case& c :
        NameCases("1 MB cell id", "", "", "cells/" + big + "/sessions/" + session_id,
                  "cells/" + big + "/sessions/" + session_id + "/points/1",
-                 "cells/" + big + "/calibrations/1", StatusCode::INVALID_ARGUMENT)) {
+                 "cells/" + big + "/calibrations/1", StatusCode::kInvalidArgument)) {
     cases.push_back(c);
   }
   CheckAll(cases);

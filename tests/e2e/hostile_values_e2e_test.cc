@@ -20,16 +20,16 @@ using namespace std::string_literals;  // "...\0..."s keeps the NUL bytes
 
 TEST_F(HostileTest, EmptyRequestsForEveryMethod) {
   // Written out per method: the request types differ.
-  auto call = [this](auto fn) -> std::function<grpc::Status()> {
+  auto call = [this](auto fn) -> std::function<Status()> {
     return [this, fn] {
       grpc::ClientContext context;
       context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
-      return fn(stub_.get(), &context);
+      return client::FromGrpcStatus(fn(stub_.get(), &context));
     };
   };
   using Stub = v1::HandclaspService::Stub;
   using Ctx = grpc::ClientContext;
-  const StatusCode kInvalid = StatusCode::INVALID_ARGUMENT;
+  const StatusCode kInvalid = StatusCode::kInvalidArgument;
   std::vector<Case> cases = {
       {"CreateCell({})", call([](Stub* s, Ctx* c) {
          v1::Cell r;
@@ -46,7 +46,7 @@ TEST_F(HostileTest, EmptyRequestsForEveryMethod) {
          v1::ListCellsResponse r;
          return s->ListCells(c, v1::ListCellsRequest(), &r);
        }),
-       StatusCode::OK, ""},
+       StatusCode::kOk, ""},
       {"CreateSession({})", call([](Stub* s, Ctx* c) {
          v1::Session r;
          return s->CreateSession(c, v1::CreateSessionRequest(), &r);
@@ -175,7 +175,7 @@ TEST_F(HostileTest, NonFiniteAndHugeCoordinatesInPoints) {
                                    value);
                            return client_->AddPoints(r).status();
                          },
-                         StatusCode::INVALID_ARGUMENT, field});
+                         StatusCode::kInvalidArgument, field});
       }
     }
   }
@@ -194,7 +194,7 @@ TEST_F(HostileTest, NonFiniteAndHugeCoordinatesInPoints) {
                SetAxis(q->mutable_position_mm(), axis, value);
                return client_->AddPoints(r).status();
              },
-             StatusCode::INVALID_ARGUMENT, pose + ".position_mm"});
+             StatusCode::kInvalidArgument, pose + ".position_mm"});
       }
       for (int component = 0; component < 4; ++component) {
         cases.push_back({"AddPoints points[0]." + pose + ".orientation_wxyz." +
@@ -212,7 +212,7 @@ TEST_F(HostileTest, NonFiniteAndHugeCoordinatesInPoints) {
                            if (component == 3) o->set_z(value);
                            return client_->AddPoints(r).status();
                          },
-                         StatusCode::INVALID_ARGUMENT, pose + ".orientation_wxyz"});
+                         StatusCode::kInvalidArgument, pose + ".orientation_wxyz"});
       }
     }
   }
@@ -235,7 +235,7 @@ TEST_F(HostileTest, NonFiniteAndHugeToolOffsetsAndTilts) {
                            SetAxis(rb->mutable_tool_offset_mm(), axis, value);
                            return client_->CreateCell("c9", cell).status();
                          },
-                         StatusCode::INVALID_ARGUMENT, "cell." + r + ".tool_offset_mm"});
+                         StatusCode::kInvalidArgument, "cell." + r + ".tool_offset_mm"});
         cases.push_back(
             {"CreateSession session." + r + "_tool_offset_mm." + axes[axis] + " = " + label,
              [this, robot, axis, value = value] {
@@ -247,7 +247,7 @@ TEST_F(HostileTest, NonFiniteAndHugeToolOffsetsAndTilts) {
                        axis, value);
                return client_->CreateSession("cells/c1", session).status();
              },
-             StatusCode::INVALID_ARGUMENT, "session." + r + "_tool_offset_mm"});
+             StatusCode::kInvalidArgument, "session." + r + "_tool_offset_mm"});
       }
     }
   }
@@ -264,7 +264,7 @@ TEST_F(HostileTest, NonFiniteAndHugeToolOffsetsAndTilts) {
              (robot == 1 ? cell.mutable_robot1() : cell.mutable_robot2())->set_mount(mount);
              return client_->CreateCell("c9", cell).status();
            },
-           StatusCode::INVALID_ARGUMENT, "cell." + r + ".mount"});
+           StatusCode::kInvalidArgument, "cell." + r + ".mount"});
       cases.push_back({"CreateSession session." + r + "_mount = '" + mount + "'",
                        [this, robot, mount] {
                          v1::Session session;
@@ -274,7 +274,7 @@ TEST_F(HostileTest, NonFiniteAndHugeToolOffsetsAndTilts) {
                          if (robot == 2) session.set_robot2_mount(mount);
                          return client_->CreateSession("cells/c1", session).status();
                        },
-                       StatusCode::INVALID_ARGUMENT, "session." + r + "_mount"});
+                       StatusCode::kInvalidArgument, "session." + r + "_mount"});
     }
   }
   CheckAll(cases);
@@ -298,13 +298,13 @@ TEST_F(HostileTest, NonFiniteAndHugeSolveAndCompareOptions) {
     cases.push_back(
         {"SolveSession options.tilt_deg_override = " + label,
          solve([value = value](v1::SolveOptions* o) { o->set_tilt_deg_override(value); }),
-         StatusCode::INVALID_ARGUMENT, "tilt_deg_override"});
+         StatusCode::kInvalidArgument, "tilt_deg_override"});
     cases.push_back({"SolveSession options.prior_sigma_mm = " + label,
                      solve([value = value](v1::SolveOptions* o) { o->set_prior_sigma_mm(value); }),
-                     StatusCode::INVALID_ARGUMENT, "prior_sigma_mm"});
+                     StatusCode::kInvalidArgument, "prior_sigma_mm"});
     cases.push_back({"SolveSession options.tilt_sigma_deg = " + label,
                      solve([value = value](v1::SolveOptions* o) { o->set_tilt_sigma_deg(value); }),
-                     StatusCode::INVALID_ARGUMENT, "tilt_sigma_deg"});
+                     StatusCode::kInvalidArgument, "tilt_sigma_deg"});
     cases.push_back({"CompareCalibrations workspace_radius_mm = " + label,
                      [this, value = value] {
                        v1::CompareCalibrationsRequest r;
@@ -313,7 +313,7 @@ TEST_F(HostileTest, NonFiniteAndHugeSolveAndCompareOptions) {
                        r.set_workspace_radius_mm(value);
                        return client_->CompareCalibrations(r).status();
                      },
-                     StatusCode::INVALID_ARGUMENT, "workspace_radius_mm"});
+                     StatusCode::kInvalidArgument, "workspace_radius_mm"});
   }
   CheckAll(cases);
 }
@@ -341,7 +341,7 @@ TEST_F(HostileTest, OutOfRangeTimesPageSizesSequencesAndTokens) {
                        r.mutable_since_time()->set_nanos(t.nanos);
                        return client_->ListCalibrations(r).status();
                      },
-                     StatusCode::INVALID_ARGUMENT, "since_time"});
+                     StatusCode::kInvalidArgument, "since_time"});
     cases.push_back({"ListCalibrations until_time " + t.label,
                      [this, t] {
                        v1::ListCalibrationsRequest r;
@@ -350,7 +350,7 @@ TEST_F(HostileTest, OutOfRangeTimesPageSizesSequencesAndTokens) {
                        r.mutable_until_time()->set_nanos(t.nanos);
                        return client_->ListCalibrations(r).status();
                      },
-                     StatusCode::INVALID_ARGUMENT, "until_time"});
+                     StatusCode::kInvalidArgument, "until_time"});
     cases.push_back({"GetCalibration active_time " + t.label,
                      [this, t] {
                        v1::GetCalibrationRequest r;
@@ -359,12 +359,12 @@ TEST_F(HostileTest, OutOfRangeTimesPageSizesSequencesAndTokens) {
                        r.mutable_active_time()->set_nanos(t.nanos);
                        return client_->GetCalibration(r).status();
                      },
-                     StatusCode::INVALID_ARGUMENT, "active_time"});
+                     StatusCode::kInvalidArgument, "active_time"});
   }
   // page_size < 0 is refused, > 1000 clamped (OK).
   for (const int32_t size :
        {-1, std::numeric_limits<int32_t>::min(), 1001, std::numeric_limits<int32_t>::max()}) {
-    const StatusCode code = size < 0 ? StatusCode::INVALID_ARGUMENT : StatusCode::OK;
+    const StatusCode code = size < 0 ? StatusCode::kInvalidArgument : StatusCode::kOk;
     const std::string label = " page_size = " + std::to_string(size);
     cases.push_back({"ListCells" + label,
                      [this, size] {
@@ -414,7 +414,7 @@ TEST_F(HostileTest, OutOfRangeTimesPageSizesSequencesAndTokens) {
                        r.set_after_sequence(sequence);
                        return Watch(r);
                      },
-                     StatusCode::INVALID_ARGUMENT, "after_sequence"});
+                     StatusCode::kInvalidArgument, "after_sequence"});
   }
   // Page tokens: garbage, and real tokens replayed on another list.
   v1::ListSessionsRequest c1_sessions;
@@ -432,7 +432,7 @@ TEST_F(HostileTest, OutOfRangeTimesPageSizesSequencesAndTokens) {
                        r.set_page_token(token);
                        return client_->ListSessions(r).status();
                      },
-                     StatusCode::INVALID_ARGUMENT, "page_token"});
+                     StatusCode::kInvalidArgument, "page_token"});
   }
   cases.push_back({"ListSessions of c2 with a page_token of c1's list",
                    [this, c1_token] {
@@ -441,7 +441,7 @@ TEST_F(HostileTest, OutOfRangeTimesPageSizesSequencesAndTokens) {
                      r.set_page_token(c1_token);
                      return client_->ListSessions(r).status();
                    },
-                   StatusCode::INVALID_ARGUMENT, "page_token"});
+                   StatusCode::kInvalidArgument, "page_token"});
   cases.push_back({"ListCalibrations with a ListSessions page_token",
                    [this, c1_token] {
                      v1::ListCalibrationsRequest r;
@@ -449,7 +449,7 @@ TEST_F(HostileTest, OutOfRangeTimesPageSizesSequencesAndTokens) {
                      r.set_page_token(c1_token);
                      return client_->ListCalibrations(r).status();
                    },
-                   StatusCode::INVALID_ARGUMENT, "page_token"});
+                   StatusCode::kInvalidArgument, "page_token"});
   CheckAll(cases);
 }
 

@@ -27,13 +27,13 @@ TEST_F(HostileTest, UnknownEnumValues) {
     // A second occurrence of a message field merges into the first.
     cases.push_back(RawCase("SolveSession options.estimator = " + v, "SolveSession",
                             solve.SerializeAsString() + LenField(2, EnumField(1, value)),
-                            StatusCode::INVALID_ARGUMENT, "estimator"));
+                            StatusCode::kInvalidArgument, "estimator"));
     cases.push_back(RawCase("ListCalibrations state = " + v, "ListCalibrations",
                             list.SerializeAsString() + EnumField(6, value),
-                            StatusCode::INVALID_ARGUMENT, "state"));
+                            StatusCode::kInvalidArgument, "state"));
     cases.push_back(RawCase("ListCalibrations view = " + v, "ListCalibrations",
                             list.SerializeAsString() + EnumField(7, value),
-                            StatusCode::INVALID_ARGUMENT, "view"));
+                            StatusCode::kInvalidArgument, "view"));
   }
   CheckAll(cases);
 }
@@ -48,7 +48,7 @@ TEST_F(HostileTest, UnknownFieldsAreIgnored) {
   auto same_cell = [this, reference = *reference](const std::string& bytes) {
     return [this, reference, bytes] {
       std::string reply;
-      grpc::Status status = Raw("GetCell", bytes, &reply);
+      Status status = Raw("GetCell", bytes, &reply);
       v1::Cell cell;
       if (status.ok()) {
         EXPECT_TRUE(cell.ParseFromString(reply));
@@ -59,24 +59,24 @@ TEST_F(HostileTest, UnknownFieldsAreIgnored) {
   };
   std::vector<Case> cases = {
       {"GetCell + unknown varint field 1000", same_cell(base + Tag(1000, 0) + Varint(1)),
-       StatusCode::OK, ""},
+       StatusCode::kOk, ""},
       {"GetCell + unknown fixed64 and fixed32 fields",
        same_cell(base + Tag(77, 1) + std::string(8, '\x01') + Tag(78, 5) + std::string(4, '\x02')),
-       StatusCode::OK, ""},
+       StatusCode::kOk, ""},
       {"GetCell + unknown 1 MB length-delimited field",
-       same_cell(base + LenField(4242, std::string(kOneMiB, 'u'))), StatusCode::OK, ""},
+       same_cell(base + LenField(4242, std::string(kOneMiB, 'u'))), StatusCode::kOk, ""},
       {"GetCell + unknown field before the name", same_cell(Tag(9, 0) + Varint(7) + base),
-       StatusCode::OK, ""},
+       StatusCode::kOk, ""},
       // A string field with the wrong wire type is an unknown field too; the
       // name that counts is the valid one.
-      {"GetCell + field 1 as a varint", same_cell(base + Tag(1, 0) + Varint(5)), StatusCode::OK,
+      {"GetCell + field 1 as a varint", same_cell(base + Tag(1, 0) + Varint(5)), StatusCode::kOk,
        ""},
       // proto3: the last occurrence of a field wins, so a proxy that checks
       // the first one is fooled -- the server must check the one it uses.
       {"GetCell name twice, the valid one last", same_cell(LenField(1, "cells/../../etc") + base),
-       StatusCode::OK, ""},
+       StatusCode::kOk, ""},
       RawCase("GetCell name twice, the bad one last", "GetCell", base + LenField(1, "cells/../c2"),
-              StatusCode::INVALID_ARGUMENT, "name"),
+              StatusCode::kInvalidArgument, "name"),
   };
   // Inside nested messages, and validate_only still stores nothing.
   v1::SolveSessionRequest solve;
@@ -84,12 +84,12 @@ TEST_F(HostileTest, UnknownFieldsAreIgnored) {
   solve.set_validate_only(true);
   cases.push_back(RawCase("SolveSession validate_only + unknown fields in options", "SolveSession",
                           solve.SerializeAsString() + LenField(2, Tag(99, 0) + Varint(1)),
-                          StatusCode::OK, ""));
+                          StatusCode::kOk, ""));
   v1::ListCalibrationsRequest list;
   list.set_parent("cells/c1");
   list.set_view(v1::FULL);
   cases.push_back(RawCase("ListCalibrations + unknown field 15", "ListCalibrations",
-                          list.SerializeAsString() + Tag(15, 0) + Varint(3), StatusCode::OK, ""));
+                          list.SerializeAsString() + Tag(15, 0) + Varint(3), StatusCode::kOk, ""));
   CheckAll(cases);
 }
 
@@ -120,22 +120,22 @@ TEST_F(HostileTest, TruncatedAndGarbageMessages) {
                                      "ActivateCalibration", "WatchCalibrations"}) {
       // A parse failure cannot name a field; it must say the request is bad.
       cases.push_back(
-          RawCase(method + " " + label, method, bytes, StatusCode::INVALID_ARGUMENT, "request"));
+          RawCase(method + " " + label, method, bytes, StatusCode::kInvalidArgument, "request"));
     }
   }
   // Valid messages with a bad tail or a cut-short nested message.
   cases.push_back(RawCase("GetCell valid + 0xff", "GetCell", valid_get + "\xff",
-                          StatusCode::INVALID_ARGUMENT, "request"));
+                          StatusCode::kInvalidArgument, "request"));
   cases.push_back(RawCase("AddPoints valid, cut in the middle of a point", "AddPoints",
-                          valid_add.substr(0, valid_add.size() - 5), StatusCode::INVALID_ARGUMENT,
+                          valid_add.substr(0, valid_add.size() - 5), StatusCode::kInvalidArgument,
                           "request"));
   cases.push_back(RawCase("AddPoints valid + a point whose length runs past the end", "AddPoints",
                           valid_add + Tag(2, 2) + Varint(40) + std::string(10, '\x09'),
-                          StatusCode::INVALID_ARGUMENT, "request"));
+                          StatusCode::kInvalidArgument, "request"));
   cases.push_back(
       RawCase("ActivateCalibration valid, last byte cut", "ActivateCalibration",
               valid_activate.substr(0, valid_activate.size() - 1) + Tag(2, 2) + Varint(9),
-              StatusCode::INVALID_ARGUMENT, "request"));
+              StatusCode::kInvalidArgument, "request"));
   CheckAll(cases);
 }
 

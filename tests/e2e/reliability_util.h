@@ -43,8 +43,8 @@ inline std::unique_ptr<client::Client> MakeQuickReconnectClient(const std::strin
 }
 
 // Every point of a session, in id order, or the status of the failed page.
-inline grpc::Status ListAllPoints(client::Client& client, const std::string& session,
-                                  std::vector<client::v1::Point>* points) {
+inline handclasp::Status ListAllPoints(client::Client& client, const std::string& session,
+                                       std::vector<client::v1::Point>* points) {
   points->clear();
   std::string token;
   do {
@@ -57,12 +57,12 @@ inline grpc::Status ListAllPoints(client::Client& client, const std::string& ses
     for (const auto& p : page->points()) points->push_back(p);
     token = page->next_page_token();
   } while (!token.empty());
-  return grpc::Status::OK;
+  return handclasp::OkStatus();
 }
 
 // Every calibration of a cell (FULL view), newest first.
-inline grpc::Status ListAllCalibrations(client::Client& client, const std::string& cell,
-                                        std::vector<client::v1::Calibration>* calibrations) {
+inline handclasp::Status ListAllCalibrations(client::Client& client, const std::string& cell,
+                                             std::vector<client::v1::Calibration>* calibrations) {
   calibrations->clear();
   std::string token;
   do {
@@ -76,7 +76,7 @@ inline grpc::Status ListAllCalibrations(client::Client& client, const std::strin
     for (const auto& c : page->calibrations()) calibrations->push_back(c);
     token = page->next_page_token();
   } while (!token.empty());
-  return grpc::Status::OK;
+  return handclasp::OkStatus();
 }
 
 // PRAGMA integrity_check and foreign_key_check on the file (with no server

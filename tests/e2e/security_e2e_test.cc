@@ -24,7 +24,7 @@ namespace {
 
 using client::Client;
 using client::ConnectionOptions;
-using grpc::StatusCode;
+using handclasp::StatusCode;
 using testing::ServerProcess;
 
 bool Shell(const std::string& command) { return std::system(command.c_str()) == 0; }
@@ -188,7 +188,7 @@ TEST_F(SecurityTest, PlaintextClientToTlsServerFailsCleanly) {
   Client plaintext(Options());
   auto got = plaintext.ListCells(v1::ListCellsRequest());
   ASSERT_FALSE(got.ok());
-  EXPECT_EQ(got.code(), StatusCode::UNAVAILABLE) << got.status().message();
+  EXPECT_EQ(got.status().code(), StatusCode::kUnavailable) << got.status().message();
   // The server is still there and serves a TLS client.
   Client tls(Options({certs_->ca, "", ""}));
   EXPECT_TRUE(tls.ListCells(v1::ListCellsRequest()).ok());
@@ -203,7 +203,7 @@ TEST_F(SecurityTest, TlsClientThatDoesNotTrustTheServerFails) {
   Client client(Options({certs_->dir + "/rogue-ca.pem", "", ""}));
   auto got = client.ListCells(v1::ListCellsRequest());
   ASSERT_FALSE(got.ok());
-  EXPECT_EQ(got.code(), StatusCode::UNAVAILABLE) << got.status().message();
+  EXPECT_EQ(got.status().code(), StatusCode::kUnavailable) << got.status().message();
 }
 
 TEST_F(SecurityTest, MutualTlsAcceptsOnlyClientsWithATrustedCertificate) {
@@ -217,12 +217,12 @@ TEST_F(SecurityTest, MutualTlsAcceptsOnlyClientsWithATrustedCertificate) {
   Client no_cert(Options({certs_->ca, "", ""}));
   auto denied = no_cert.GetCell("cells/c1");
   ASSERT_FALSE(denied.ok());
-  EXPECT_EQ(denied.code(), StatusCode::UNAVAILABLE) << denied.status().message();
+  EXPECT_EQ(denied.status().code(), StatusCode::kUnavailable) << denied.status().message();
 
   Client rogue(Options({certs_->ca, certs_->rogue_cert, certs_->rogue_key}));
   auto rogue_got = rogue.GetCell("cells/c1");
   ASSERT_FALSE(rogue_got.ok());
-  EXPECT_EQ(rogue_got.code(), StatusCode::UNAVAILABLE) << rogue_got.status().message();
+  EXPECT_EQ(rogue_got.status().code(), StatusCode::kUnavailable) << rogue_got.status().message();
 
   // No crash: the server still serves the good client.
   EXPECT_TRUE(good.GetCell("cells/c1").ok());
@@ -234,7 +234,7 @@ TEST_F(SecurityTest, ClientWithUnreadableTlsFilesFailsWithInvalidArgument) {
   Client client(Options({dir_ + "/no-such-ca.pem", "", ""}));
   auto got = client.ListCells(v1::ListCellsRequest());
   ASSERT_FALSE(got.ok());
-  EXPECT_EQ(got.code(), StatusCode::INVALID_ARGUMENT);
+  EXPECT_EQ(got.status().code(), StatusCode::kInvalidArgument);
   EXPECT_NE(got.status().message().find("--ca"), std::string::npos);
 }
 
@@ -376,7 +376,7 @@ TEST_F(TokensTest, MissingOrWrongTokenIsUnauthenticated) {
     Client client(Options({}, token));
     auto got = client.GetCell("cells/c1");
     ASSERT_FALSE(got.ok()) << "token '" << token << "'";
-    EXPECT_EQ(got.code(), StatusCode::UNAUTHENTICATED) << got.status().message();
+    EXPECT_EQ(got.status().code(), StatusCode::kUnauthenticated) << got.status().message();
   }
   // Another scheme than Bearer.
   auto channel = grpc::CreateChannel(server_->target(), grpc::InsecureChannelCredentials());
@@ -386,7 +386,8 @@ TEST_F(TokensTest, MissingOrWrongTokenIsUnauthenticated) {
   v1::GetCellRequest request;
   request.set_name("cells/c1");
   v1::Cell cell;
-  EXPECT_EQ(stub->GetCell(&context, request, &cell).error_code(), StatusCode::UNAUTHENTICATED);
+  EXPECT_EQ(client::FromGrpcStatus(stub->GetCell(&context, request, &cell)).code(),
+            StatusCode::kUnauthenticated);
 }
 
 struct Case {
@@ -394,13 +395,13 @@ struct Case {
   const char* what;
   StatusCode expected;
   // Prepares as admin (through the fixture) and acts with `as`.
-  std::function<grpc::Status(TokensTest&, Client& as)> act;
+  std::function<handclasp::Status(TokensTest&, Client& as)> act;
 };
 
 TEST_F(TokensTest, EachRoleIsAllowedAndDeniedAsSpecified) {
   using TT = TokensTest;
-  const StatusCode kOk = StatusCode::OK;
-  const StatusCode kDenied = StatusCode::PERMISSION_DENIED;
+  const StatusCode kOk = StatusCode::kOk;
+  const StatusCode kDenied = StatusCode::kPermissionDenied;
   int serial = 0;
   const auto create_cell = [&serial](TT&, Client& as) {
     return as.CreateCell("x" + std::to_string(++serial), TestCell()).status();
@@ -461,9 +462,9 @@ TEST_F(TokensTest, EachRoleIsAllowedAndDeniedAsSpecified) {
       v1::ActivationEvent event;
       while (stream->Next(&event)) {
       }
-      const grpc::Status s = stream->Finish();
+      const handclasp::Status s = stream->Finish();
       // A stream allowed to run ends by its deadline.
-      return s.error_code() == StatusCode::DEADLINE_EXCEEDED ? grpc::Status::OK : s;
+      return s.code() == StatusCode::kDeadlineExceeded ? handclasp::OkStatus() : s;
     };
   };
 
@@ -530,9 +531,8 @@ TEST_F(TokensTest, EachRoleIsAllowedAndDeniedAsSpecified) {
   };
   for (const Case& c : cases) {
     Client as(Options({}, c.token));
-    const grpc::Status status = c.act(*this, as);
-    EXPECT_EQ(status.error_code(), c.expected)
-        << c.token << " " << c.what << ": " << status.error_message();
+    const handclasp::Status status = c.act(*this, as);
+    EXPECT_EQ(status.code(), c.expected) << c.token << " " << c.what << ": " << status.message();
   }
   // The tokens themselves never reach the log.
   const std::string log = server_->stderr_text();
@@ -595,7 +595,8 @@ TEST_F(TokensTest, TlsAndTokensTogether) {
   ConnectionOptions options = Options({certs_->ca, certs_->client_cert, certs_->client_key});
   options.target = tls.target();
   Client anonymous(options);
-  EXPECT_EQ(anonymous.ListCells(v1::ListCellsRequest()).code(), StatusCode::UNAUTHENTICATED);
+  EXPECT_EQ(anonymous.ListCells(v1::ListCellsRequest()).status().code(),
+            StatusCode::kUnauthenticated);
   options.token = kEngineer;
   Client engineer(options);
   EXPECT_TRUE(engineer.ListCells(v1::ListCellsRequest()).ok());
