@@ -12,6 +12,7 @@ packages=(
   libcli11-dev nlohmann-json3-dev
   openssl libssl-dev
   clang-14 libclang-rt-14-dev
+  clang-format-14 clang-tidy-14
 )
 
 missing=()

@@ -7,6 +7,13 @@ build="${HANDCLASP_BUILD_DIR:-$root/build}"
 
 "$root/deploy/build.sh"
 
+# Lints the project's own code before the tests: clang-format always;
+# clang-tidy (.clang-tidy) only with HANDCLASP_TIDY=1, see deploy/lint.sh.
+# HANDCLASP_LINT=0 skips both.
+if [ "${HANDCLASP_LINT:-1}" != 0 ]; then
+  HANDCLASP_TIDY="${HANDCLASP_TIDY:-0}" "$root/deploy/lint.sh" "$build"
+fi
+
 (cd "$build" && ctest --output-on-failure -j"${HANDCLASP_JOBS:-2}" --timeout 600 "$@")
 
 # Then every fuzzer for HANDCLASP_FUZZ_SECONDS (default 60; 0 skips), in its

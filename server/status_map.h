@@ -14,11 +14,11 @@ namespace handclasp::server {
 
 grpc::Status ToGrpcStatus(const handclasp::Status& status);
 
-inline grpc::Status InvalidArgumentError(std::string message) {
-  return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, std::move(message));
+inline grpc::Status InvalidArgumentError(const std::string& message) {
+  return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, message);
 }
-inline grpc::Status FailedPreconditionError(std::string message) {
-  return grpc::Status(grpc::StatusCode::FAILED_PRECONDITION, std::move(message));
+inline grpc::Status FailedPreconditionError(const std::string& message) {
+  return grpc::Status(grpc::StatusCode::FAILED_PRECONDITION, message);
 }
 
 }  // namespace handclasp::server
