@@ -28,6 +28,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
@@ -63,6 +64,13 @@ struct SolveOptions {
 // Checks the options (finite, positive) before anything is solved.
 Status ValidateOptions(const SolveOptions& options);
 
+// Lets the caller stop a solve that is no longer wanted (its deadline passed,
+// the RPC was cancelled, the server shuts down). The core polls it between the
+// steps of a solve, often enough that a solve stops within tens of
+// milliseconds of the answer turning non-OK, and returns that status
+// (CANCELLED or DEADLINE_EXCEEDED) instead of a solution. Empty: never stops.
+using StopCheck = std::function<Status()>;
+
 struct Problem {
   Problem() = default;
   Problem(PointPairs points_in, Model model_in, SolveOptions options_in = {})
@@ -71,6 +79,7 @@ struct Problem {
   PointPairs points;
   Model model;
   SolveOptions options;
+  StopCheck stop;  // not part of the problem's content; see StopCheck
 };
 
 struct SolverSummary {
