@@ -11,6 +11,8 @@ add_library(handclasp_db
   sqlite_cells.cc
   sqlite_points.cc
   sqlite_calibrations.cc
+  sqlite_backup.cc
+  verify.cc
 )
 target_include_directories(handclasp_db PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(handclasp_db PUBLIC handclasp_common SQLite::SQLite3 Threads::Threads)

@@ -10,6 +10,7 @@ packages=(
   libsqlite3-dev sqlite3 libspdlog-dev
   libgtest-dev libgmock-dev
   libcli11-dev nlohmann-json3-dev
+  prometheus-cpp-dev
   openssl libssl-dev
   clang-14 libclang-rt-14-dev
   clang-format-14 clang-tidy-14

@@ -1,6 +1,7 @@
 # The gRPC service: a library with the handlers (for tests) and the
 # `handclaspd` program.
 find_package(OpenSSL REQUIRED)
+find_package(prometheus-cpp CONFIG REQUIRED)  # Debian's prometheus-cpp-dev
 
 add_library(handclasp_server
   auth.cc
@@ -19,11 +20,16 @@ add_library(handclasp_server
   watch_service.cc
   audit_service.cc
   parse_error_interceptor.cc
+  log_format.cc
+  metrics.cc
+  metered_store.cc
+  backup.cc
 )
 target_include_directories(handclasp_server PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(handclasp_server
   PUBLIC handclasp_proto handclasp_core handclasp_db gRPC::grpc++
-  PRIVATE spdlog::spdlog nlohmann_json::nlohmann_json OpenSSL::Crypto)
+  PRIVATE spdlog::spdlog nlohmann_json::nlohmann_json OpenSSL::Crypto CLI11::CLI11
+          prometheus-cpp::core prometheus-cpp::pull)
 handclasp_warnings(handclasp_server)
 
 add_executable(handclaspd main.cc)

@@ -9,6 +9,7 @@
 #include "server/compare.h"
 #include "server/convert.h"
 #include "server/handler.h"
+#include "server/metrics.h"
 #include "server/service.h"
 #include "server/solve.h"
 #include "server/status_map.h"
@@ -38,7 +39,7 @@ grpc::Status HandclaspServiceImpl::SolveSession(ServerContext* context,
         MakeSolveInput(cell_id, session_id, *all_points, model, request->options(), kind);
     if (context->IsCancelled()) return Cancelled();
 
-    auto solution = Solve(input.problem, input.kind);
+    auto solution = MeteredSolve(input.problem, input.kind);
     if (!solution.ok()) return SolveFailure(solution, input);
     db::Calibration record =
         CalibrationRecord(cell_id, session_id, request->options(), input, *solution);

@@ -9,6 +9,7 @@
 
 #include "core/status.h"
 #include "server/auth.h"
+#include "server/log_format.h"
 #include "server/validate.h"
 
 namespace handclasp::server {
@@ -69,24 +70,27 @@ grpc::Status RunHandler(const char* method, ServerContext* context, const TokenS
   const double ms =
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
   const StatusCode code = status.error_code();
-  // The token's name only (never the token): "-" without tokens or before
-  // authentication.
-  const std::string who = principal != nullptr ? principal->name : "-";
   const bool server_fault =
       code == StatusCode::INTERNAL || code == StatusCode::DATA_LOSS || code == StatusCode::UNKNOWN;
   const auto level = server_fault                      ? spdlog::level::err
                      : status.ok()                     ? spdlog::level::info
                      : code == StatusCode::UNAVAILABLE ? spdlog::level::warn
                                                        : spdlog::level::info;
-  if (status.ok()) {
-    spdlog::log(level, "{} cell={} code=OK duration_ms={:.2f} peer={} token={}", method,
-                cell.empty() ? "-" : cell, ms, context->peer(), who);
-  } else {
-    spdlog::log(level, "{} cell={} code={} duration_ms={:.2f} peer={} token={} msg=\"{}\"", method,
-                cell.empty() ? "-" : cell,
-                handclasp::StatusCodeName(static_cast<handclasp::StatusCode>(code)), ms,
-                context->peer(), who, status.error_message());
-  }
+  // The token's name only (never the token); without tokens the actor is the
+  // unauthenticated x-handclasp-actor (Actor() outside the principal scope).
+  const std::string token_name = principal != nullptr ? principal->name : "";
+  const std::string actor = principal != nullptr ? principal->name : Actor(context);
+  const std::string peer = context->peer();
+  CallRecord record;
+  record.method = method;
+  record.cell = cell;
+  record.code = handclasp::StatusCodeName(static_cast<handclasp::StatusCode>(code));
+  record.duration_ms = ms;
+  record.actor = actor;
+  record.token_name = token_name;
+  record.peer = peer;
+  record.message = status.ok() ? std::string_view() : std::string_view(status.error_message());
+  LogCall(level, record);
   return status;
 }
 

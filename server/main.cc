@@ -3,7 +3,9 @@
 //   handclaspd --listen 127.0.0.1:50051 --db ./var/handclasp.db [--log-level info]
 //              [--tls-cert FILE --tls-key FILE [--tls-client-ca FILE]]
 //              [--tokens FILE] [--allow-insecure]
+//              [--metrics-listen HOST:PORT] [--log-format text|json]
 //   handclaspd hash-token < token.txt     (prints the SHA-256 for --tokens)
+//   handclaspd backup --db FILE --to OUT.db | verify-store --db FILE  (backup.h)
 //
 // Security: --tls-cert/--tls-key serve TLS; --tls-client-ca also requires and
 // verifies a client certificate (mutual TLS). --tokens FILE (server/auth.h)
@@ -12,7 +14,8 @@
 // a warning); the refusal happens before anything is bound (exit 2).
 //
 // Prints "listening on HOST:PORT" on stdout once it serves (with the port the
-// OS chose for --listen HOST:0). Logs go to stderr. SIGTERM / SIGINT: health
+// OS chose for --listen HOST:0), after "metrics at http://HOST:PORT/metrics"
+// with --metrics-listen (metrics.h). Logs go to stderr (log_format.h). SIGTERM / SIGINT: health
 // NOT_SERVING, then a graceful Shutdown with a grace period; exit 0.
 // Exit 1 when the database cannot be opened or the address cannot be bound.
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
@@ -36,6 +39,10 @@
 
 #include "db/store.h"
 #include "server/auth.h"
+#include "server/backup.h"
+#include "server/log_format.h"
+#include "server/metered_store.h"
+#include "server/metrics.h"
 #include "server/parse_error_interceptor.h"
 #include "server/service.h"
 #include "server/sha256.h"
@@ -77,6 +84,12 @@ int HashToken() {
 
 int main(int argc, char** argv) {
   if (argc >= 2 && std::string(argv[1]) == "hash-token") return HashToken();
+  if (argc >= 2 && std::string(argv[1]) == "backup") {
+    return handclasp::server::RunBackupCommand(argc, argv);
+  }
+  if (argc >= 2 && std::string(argv[1]) == "verify-store") {
+    return handclasp::server::RunVerifyStoreCommand(argc, argv);
+  }
   CLI::App app{"handclaspd: the handclasp calibration service"};
   std::string listen = "127.0.0.1:50051";
   std::string db_path = "./var/handclasp.db";
@@ -121,14 +134,18 @@ int main(int argc, char** argv) {
   app.add_option("--max-threads", max_threads, "most calls served at once (watch streams count)")
       ->capture_default_str()
       ->check(CLI::Range(4, 100000));
+  std::string metrics_listen, log_format = "text";
+  app.add_option("--metrics-listen", metrics_listen,
+                 "serve Prometheus metrics on HOST:PORT (/metrics); off when not given");
+  app.add_option("--log-format", log_format, "text|json (json: one object per line)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"text", "json"}));
   app.add_flag("--allow-insecure", allow_insecure,
                "allow a non-loopback address without TLS or without --tokens (warned)");
   CLI11_PARSE(app, argc, argv);
 
-  auto logger = spdlog::stderr_color_mt("handclaspd");
-  spdlog::set_default_logger(logger);
-  spdlog::set_level(spdlog::level::from_str(log_level));
-  spdlog::flush_on(spdlog::level::info);
+  handclasp::server::SetUpLogging(*handclasp::server::ParseLogFormat(log_format),
+                                  spdlog::level::from_str(log_level));
 
   // Refuse an insecure non-loopback address before opening or binding anything.
   const bool tls = !tls_cert.empty();
@@ -207,11 +224,29 @@ int main(int argc, char** argv) {
     return 1;
   }
   spdlog::info("store: {}", (*store)->Describe());
+  // With metrics, the service writes through a store that times its commits.
+  handclasp::db::Store* served_store = store->get();
+  std::unique_ptr<handclasp::server::MeteredStore> metered_store;
+  std::unique_ptr<handclasp::server::Metrics> metrics;
+  if (!metrics_listen.empty()) {
+    metered_store = std::make_unique<handclasp::server::MeteredStore>(store->get());
+    served_store = metered_store.get();
+    auto started = handclasp::server::Metrics::Start(metrics_listen, store->get(), db_path);
+    if (!started.ok()) {
+      spdlog::critical("{}", started.status().message());
+      return 1;
+    }
+    metrics = std::move(*started);
+    handclasp::server::InstallMetrics(metrics.get());
+    const std::string metrics_at = HostOf(metrics_listen) + ":" + std::to_string(metrics->port());
+    spdlog::info("metrics at http://{}/metrics", metrics_at);
+    std::printf("metrics at http://%s/metrics\n", metrics_at.c_str());
+  }
 
   handclasp::server::ServiceOptions service_options;
   service_options.tokens = tokens ? &*tokens : nullptr;
   service_options.max_watches = max_threads / 4;
-  handclasp::server::HandclaspServiceImpl service(store->get(), service_options);
+  handclasp::server::HandclaspServiceImpl service(served_store, service_options);
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
@@ -227,6 +262,9 @@ int main(int argc, char** argv) {
   builder.RegisterService(&service);
   std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> interceptors;
   interceptors.push_back(std::make_unique<handclasp::server::ParseErrorInterceptorFactory>());
+  if (metrics != nullptr) {
+    interceptors.push_back(std::make_unique<handclasp::server::MetricsInterceptorFactory>());
+  }
   builder.experimental().SetInterceptorCreators(std::move(interceptors));
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
   if (server == nullptr || selected_port == 0) {
@@ -257,6 +295,8 @@ int main(int argc, char** argv) {
                         std::chrono::milliseconds(static_cast<int64_t>(grace_s * 1000.0));
   server->Shutdown(deadline);
   server->Wait();
+  server.reset();
+  handclasp::server::InstallMetrics(nullptr);
   spdlog::info("stopped");
   return 0;
 }

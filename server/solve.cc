@@ -19,23 +19,6 @@ v1::Estimator Normalized(v1::Estimator e) {
   return e == v1::ESTIMATOR_UNSPECIFIED ? v1::OPTIMAL : e;
 }
 
-// The content hashed into PointSet.sha256 (see handclasp.proto).
-std::string PointSetContent(const std::vector<std::string>& names, const PointPairs& pairs) {
-  std::string content;
-  char buf[64];
-  for (size_t i = 0; i < names.size(); ++i) {
-    content += names[i];
-    content += '\n';
-    const double values[6] = {pairs[i].b1_p_mm.x(), pairs[i].b1_p_mm.y(), pairs[i].b1_p_mm.z(),
-                              pairs[i].b2_p_mm.x(), pairs[i].b2_p_mm.y(), pairs[i].b2_p_mm.z()};
-    for (double v : values) {
-      std::snprintf(buf, sizeof(buf), "%.17g\n", v);
-      content += buf;
-    }
-  }
-  return content;
-}
-
 // p1 - (R p2 + t) of every solved point, by name.
 google::protobuf::RepeatedPtrField<v1::PointResidual> Residuals(
     const std::vector<std::string>& names, const PointPairs& pairs, const Solution& sol) {
@@ -67,6 +50,22 @@ std::string SolverSummaryJson(const Solution& sol) {
 }
 
 }  // namespace
+
+std::string PointSetContent(const std::vector<std::string>& names, const PointPairs& pairs) {
+  std::string content;
+  char buf[64];
+  for (size_t i = 0; i < names.size(); ++i) {
+    content += names[i];
+    content += '\n';
+    const double values[6] = {pairs[i].b1_p_mm.x(), pairs[i].b1_p_mm.y(), pairs[i].b1_p_mm.z(),
+                              pairs[i].b2_p_mm.x(), pairs[i].b2_p_mm.y(), pairs[i].b2_p_mm.z()};
+    for (double v : values) {
+      std::snprintf(buf, sizeof(buf), "%.17g\n", v);
+      content += buf;
+    }
+  }
+  return content;
+}
 
 grpc::Status SessionModel(const db::Session& session, const v1::SolveOptions& options, Model* out) {
   std::optional<double> tilt_override;

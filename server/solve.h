@@ -42,6 +42,12 @@ SolveInput MakeSolveInput(const std::string& cell_id, int64_t session_id,
 // core names a row; FAILED_PRECONDITION when there were no points to solve.
 grpc::Status SolveFailure(const StatusOr<Solution>& solution, const SolveInput& input);
 
+// The text hashed into Calibration.point_set_sha256 (see handclasp.proto):
+// for each point in order its resource name, then its six coordinates
+// (b1_p_mm x y z, b2_p_mm x y z) printed %.17g, each followed by a newline.
+// verify-store (backup.cc) recomputes stored hashes with it.
+std::string PointSetContent(const std::vector<std::string>& names, const PointPairs& pairs);
+
 // The record to store for a solution: pose, model, estimator, options, point
 // set, residuals, uncertainty, diagnostics and solver summary; the caller
 // adds the label and the author.
