@@ -5,6 +5,8 @@ add_library(handclasp_cli_lib STATIC
   commands.cc
   offline_solve.cc
   report_html.cc
+  report_all_html.cc
+  robot_formats.cc
   solution_json.cc
   solve_command.cc
 )
@@ -24,14 +26,17 @@ endif()
 # The field-workflow commands (export, pose input, recalibrate; field_commands.h).
 if(TARGET handclasp_client)
   target_sources(handclasp_cli_lib PRIVATE field_commands.cc export_command.cc pose_input.cc
-    recalibrate_command.cc)
+    recalibrate_command.cc bundle_commands.cc)
+  find_package(OpenSSL REQUIRED)  # SHA-256 of a bundle's point set
+  target_link_libraries(handclasp_cli_lib PUBLIC OpenSSL::Crypto)
+  target_compile_definitions(handclasp_cli_lib PRIVATE HANDCLASP_VERSION="${PROJECT_VERSION}")
 else()
-  target_sources(handclasp_cli_lib PRIVATE field_commands_stub.cc)
+  target_sources(handclasp_cli_lib PRIVATE field_commands_stub.cc bundle_commands_stub.cc)
 endif()
 
 # `report` (report_command.h; the HTML itself is report_html.cc, always built).
 if(TARGET handclasp_client)
-  target_sources(handclasp_cli_lib PRIVATE report_command.cc)
+  target_sources(handclasp_cli_lib PRIVATE report_command.cc report_all.cc)
 else()
   target_sources(handclasp_cli_lib PRIVATE report_command_stub.cc)
 endif()

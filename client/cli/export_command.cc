@@ -1,12 +1,15 @@
 // `handclasp export`: the base frame of robot 2 in robot 1's frame (b1_T_b2
 // of a stored calibration) in a controller's convention, in the order and
-// units of its base-frame screen, so that it can be keyed in.
+// units of its base-frame screen, so that it can be keyed in; or in a format
+// robot software reads (ros2, urdf, yaml: robot_formats.h).
 #include <cmath>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "client/cli/field_commands.h"
+#include "client/cli/robot_formats.h"
 #include "client/cli/service_status.h"
 #include "client/cli/service_util.h"
 #include "client/cli/text_format.h"
@@ -17,6 +20,7 @@ namespace {
 
 struct ExportFlags {
   std::string cell, convention;
+  std::string parent_frame = "robot1_base", child_frame = "robot2_base";
   int64_t version = 0;
   bool active = false;
   CLI::Option* version_option = nullptr;
@@ -45,10 +49,19 @@ int RunExport(const ExportFlags& f, const GlobalOptions& global) {
     PrintError("export needs exactly one of --version N and --active");
     return kExitInvalidArgument;
   }
-  auto convention = ParseConvention(f.convention);
+  const std::optional<RobotFormat> robot_format = ParseRobotFormat(f.convention);
+  auto convention = ParseConvention(robot_format ? "abb" : f.convention);
   if (!convention.ok()) {
-    PrintError("--convention: " + convention.status().message());
+    PrintError("--convention: " + convention.status().message() +
+               " (or one of the robot-software formats ros2, urdf, yaml)");
     return kExitInvalidArgument;
+  }
+  for (const Status& s : {CheckFrameName(f.parent_frame, "--parent-frame"),
+                          CheckFrameName(f.child_frame, "--child-frame")}) {
+    if (!s.ok()) {
+      PrintError(s.message());
+      return kExitInvalidArgument;
+    }
   }
   const std::string name =
       CalibrationName(f.cell, by_version ? std::to_string(f.version) : "active");
@@ -67,6 +80,20 @@ int RunExport(const ExportFlags& f, const GlobalOptions& global) {
   }
   const auto& t = calibration->b1_t_b2_mm();
   pose.position_mm = Eigen::Vector3d(t.x(), t.y(), t.z());
+  if (robot_format) {
+    FrameTransform transform;
+    transform.parent_R_child = pose.rotation;
+    transform.parent_t_child_mm = pose.position_mm;
+    transform.parent_frame = f.parent_frame;
+    transform.child_frame = f.child_frame;
+    transform.source = calibration->name() + " (" + StateName(calibration->state()) +
+                       "), b1_T_b2: robot 2's base in robot 1's base";
+    RobotExport out = RenderRobotFormat(*robot_format, transform);
+    out.json["version"] = calibration->version();
+    out.json["name"] = calibration->name();
+    out.json["state"] = StateName(calibration->state());
+    return Emit(global, out.json, out.text);
+  }
   const std::vector<double> values = ControllerFromPose(*convention, pose);
   const std::vector<std::string> names = ConventionValueNames(*convention);
 
@@ -105,8 +132,17 @@ void AddExportCommand(CLI::App& app, GlobalOptions& global, int& exit_code) {
   command
       ->add_option("--convention", f->convention,
                    "abb (x y z q1..q4), kuka (X Y Z A B C), fanuc (X Y Z W P R), "
-                   "yaskawa (X Y Z Rx Ry Rz) or zyz (X Y Z phi theta psi)")
+                   "yaskawa (X Y Z Rx Ry Rz), zyz (X Y Z phi theta psi); or for robot software: "
+                   "ros2 (static_transform_publisher command line), urdf (fixed <joint>), yaml")
       ->required();
+  command
+      ->add_option("--parent-frame", f->parent_frame,
+                   "ros2/urdf/yaml: the parent frame's name (robot 1's base)")
+      ->capture_default_str();
+  command
+      ->add_option("--child-frame", f->child_frame,
+                   "ros2/urdf/yaml: the child frame's name (robot 2's base)")
+      ->capture_default_str();
   command->callback([f, &global, &exit_code] { exit_code = RunExport(*f, global); });
 }
 

@@ -8,6 +8,7 @@
 #include <iostream>
 #include <string>
 
+#include "client/cli/bundle_commands.h"
 #include "client/cli/commands.h"
 #include "client/cli/exit_codes.h"
 #include "client/cli/field_commands.h"
@@ -36,6 +37,7 @@ int main(int argc, char** argv) {
   AddServiceCommands(app, global, exit_code);
   AddFieldCommands(app, global, exit_code);
   AddReportCommand(app, global, exit_code);
+  AddBundleCommand(app, global, exit_code);
 
   try {
     app.parse(argc, argv);

@@ -14,6 +14,7 @@
 #include <thread>
 #include <vector>
 
+#include "client/cli/report_all.h"
 #include "client/cli/report_html.h"
 #include "client/cli/service_status.h"
 #include "client/cli/service_util.h"
@@ -27,6 +28,9 @@ using Clock = std::chrono::steady_clock;
 struct ReportFlags {
   std::string cell, output;
   double events_idle_s = 0.5;
+  bool all = false;              // the plant view (report_all.cc)
+  bool no_cell_reports = false;  // with --all: only the overview
+  bool quiet = false;            // write the file, print nothing (for --all)
 };
 
 double Seconds(const google::protobuf::Timestamp& ts) {
@@ -285,6 +289,7 @@ int RunReport(const ReportFlags& f, const GlobalOptions& global) {
       return kExitOther;
     }
   }
+  if (f.quiet) return kExitOk;
   nlohmann::json json = {{"output", f.output},
                          {"cell", d.cell},
                          {"versions", d.versions.size()},
@@ -297,6 +302,16 @@ int RunReport(const ReportFlags& f, const GlobalOptions& global) {
 
 }  // namespace
 
+int WriteCellReport(const std::string& cell, const std::string& output, double events_idle_s,
+                    const GlobalOptions& global) {
+  ReportFlags f;
+  f.cell = cell;
+  f.output = output;
+  f.events_idle_s = events_idle_s;
+  f.quiet = true;
+  return RunReport(f, global);
+}
+
 void AddReportCommand(CLI::App& app, GlobalOptions& global, int& exit_code) {
   auto f = std::make_shared<ReportFlags>();
   CLI::App* report = NewCommand(
@@ -304,14 +319,34 @@ void AddReportCommand(CLI::App& app, GlobalOptions& global, int& exit_code) {
       "Write one self-contained HTML file (inline SVG, no network): the cell's history as a "
       "timeline of change against the active calibration with the activation events, the latest "
       "version's residuals and 95% bounds, and its point layout (top and side views).");
-  report->add_option("--cell", f->cell, "cell id")->required();
+  auto* cell_option = report->add_option("--cell", f->cell, "cell id");
+  auto* all_option = report->add_flag(
+      "--all", f->all,
+      "the plant view: one page over every cell the caller may read, most urgent first, each "
+      "linking to its own report FILE.<cell>.html");
+  cell_option->excludes(all_option);
+  report
+      ->add_flag("--no-cell-reports", f->no_cell_reports,
+                 "with --all: write only the overview, not the per-cell reports it links to")
+      ->needs(all_option);
   report->add_option("-o,--output", f->output, "the HTML file to write")->required();
   report
       ->add_option("--events-idle", f->events_idle_s,
                    "seconds of quiet after which the replayed activation log is complete")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
-  report->callback([f, &global, &exit_code] { exit_code = RunReport(*f, global); });
+  report->callback([f, &global, &exit_code] {
+    if (f->all) {
+      exit_code = RunPlantReport(f->output, f->events_idle_s, !f->no_cell_reports, global);
+      return;
+    }
+    if (f->cell.empty()) {
+      PrintError("report needs --cell ID (one cell) or --all (every cell)");
+      exit_code = kExitInvalidArgument;
+      return;
+    }
+    exit_code = RunReport(*f, global);
+  });
 }
 
 }  // namespace handclasp::cli

@@ -7,6 +7,7 @@
 #include <memory>
 #include <sstream>
 
+#include "client/cli/bundle_commands.h"
 #include "client/cli/commands.h"
 #include "client/cli/exit_codes.h"
 #include "client/cli/offline_solve.h"
@@ -24,6 +25,8 @@ struct SolveFlags {
   // The server form (service_commands.h).
   std::string cell, session, label;
   bool validate_only = false;
+  // Replay of a bundle (bundle_commands.h).
+  std::string bundle;
 };
 
 ServiceSolveArgs ServiceSolveArgsFrom(const SolveFlags& flags) {
@@ -244,8 +247,15 @@ void AddSolveCommand(CLI::App& app, GlobalOptions& global, int& exit_code) {
   command->add_flag("--validate-only", flags->validate_only,
                     "with --cell/--session: solve but store nothing");
   command->add_option("--label", flags->label, "with --cell/--session: short note stored");
+  command->add_option("--bundle", flags->bundle,
+                      "replay a bundle (handclasp bundle export) offline and say whether it "
+                      "reproduces the stored result");
 
   command->callback([flags, &global, &exit_code] {
+    if (!flags->bundle.empty()) {
+      exit_code = RunBundleReplay(flags->bundle, global);
+      return;
+    }
     if (flags->offline.points_option->count() > 0) {
       exit_code = RunOfflineSolveCommand(*flags, global);
       return;

@@ -38,3 +38,9 @@ add_executable(cli_report_html_test report_html_test.cc)
 target_link_libraries(cli_report_html_test PRIVATE handclasp_cli_lib GTest::gtest_main)
 handclasp_warnings(cli_report_html_test)
 gtest_discover_tests(cli_report_html_test TEST_PREFIX "cli.")
+
+# The robot-software export formats (client/cli/robot_formats.h), in process.
+add_executable(cli_robot_formats_test robot_formats_test.cc)
+target_link_libraries(cli_robot_formats_test PRIVATE handclasp_cli_lib GTest::gtest_main)
+handclasp_warnings(cli_robot_formats_test)
+gtest_discover_tests(cli_robot_formats_test TEST_PREFIX "cli.")
