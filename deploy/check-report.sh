@@ -4,17 +4,28 @@
 # (chromium is a big package); run it by hand after changing the report.
 #
 #   deploy/check-report.sh [REPORT.html] [OUT.png]
+#   deploy/check-report.sh --all [OUT.png]
 #
 # Without REPORT.html it first makes a demo: builds handclaspd and handclasp
 # if needed, starts handclaspd on loopback (a free port, a fresh SQLite file in
 # a temporary folder), records a small history in a cell (three sessions,
 # four versions a few seconds apart, two activations, one rejection, one
 # point knocked by 25 mm and solved robustly) and writes its report next to
-# OUT.png. OUT.png defaults to ./report.png. Installs chromium with apt-get
+# OUT.png. OUT.png defaults to ./report.png. With --all it records a demo
+# plant instead (four cells: calibrated, a candidate waiting, a rejected
+# recalibration, never calibrated), writes `handclasp report --all` next to
+# OUT.png, checks the page's order (most urgent first) and its links, and
+# renders it. Installs chromium with apt-get
 # when it is missing (idempotent; needs root or sudo). Works from any folder.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="${HANDCLASP_BUILD_DIR:-$root/build}"
+all=0
+if [ "${1:-}" = "--all" ]; then
+  all=1
+  shift
+  set -- "" "$@"
+fi
 report="${1:-}"
 png="$(realpath -m "${2:-report.png}")"
 
@@ -59,6 +70,42 @@ if [ -z "$report" ]; then
   for _ in $(seq 1 100); do hc --timeout 1 cell list >/dev/null 2>&1 && break; sleep 0.1; done
 
   example="$root/deploy/examples/floor_wall_12.csv"
+  session() { hc --format json session open --cell "$1" | json_field session; }
+  if [ "$all" = 1 ]; then
+    for c in ok-line-1 waiting-line-2 rejected-line-4 new-line-5; do
+      hc cell create --cell "$c" --mount1 floor --mount2 wall --display-name "Cell <$c>" >/dev/null
+    done
+    s="$(session ok-line-1)"
+    hc point import --cell ok-line-1 --session "$s" "$example" >/dev/null
+    hc solve --cell ok-line-1 --session "$s" --method optimal >/dev/null
+    hc activate --cell ok-line-1 --version 1 --reason commissioning >/dev/null
+    hc solve --cell ok-line-1 --session "$s" --method paper >/dev/null
+    hc activate --cell ok-line-1 --version 2 --reason "paper check" >/dev/null
+    s="$(session waiting-line-2)"
+    hc point import --cell waiting-line-2 --session "$s" "$example" >/dev/null
+    hc solve --cell waiting-line-2 --session "$s" >/dev/null
+    s="$(session rejected-line-4)"
+    hc point import --cell rejected-line-4 --session "$s" "$example" >/dev/null
+    hc solve --cell rejected-line-4 --session "$s" >/dev/null
+    hc activate --cell rejected-line-4 --version 1 --reason commissioning >/dev/null
+    hc solve --cell rejected-line-4 --session "$s" --method paper >/dev/null
+    hc reject --cell rejected-line-4 --version 2 --reason "drift beyond 0.5 mm <limit>" >/dev/null
+    report="$(dirname "$png")/$(basename "$png" .png).html"
+    hc report --all -o "$report" >/dev/null
+    # Most urgent first: a candidate with nothing active, the rejected
+    # recalibration, the new cell, then the calibrated one.
+    order="$(grep -o 'data-cell="[^"]*"' "$report" | sed 's/data-cell="\(.*\)"/\1/' | tr '\n' ' ')"
+    expected="waiting-line-2 rejected-line-4 new-line-5 ok-line-1 "
+    [ "$order" = "$expected" ] || { echo "order: '$order', expected '$expected'" >&2; exit 1; }
+    for c in ok-line-1 waiting-line-2 rejected-line-4 new-line-5; do
+      f="$(dirname "$report")/$(basename "$report" .html).$c.html"
+      grep -q "href=\"$(basename "$f")\"" "$report" || { echo "no link to $f" >&2; exit 1; }
+      [ -s "$f" ] || { echo "no cell report $f" >&2; exit 1; }
+    done
+    grep -q 'Cell &lt;ok-line-1&gt;' "$report" || { echo "display name not escaped" >&2; exit 1; }
+  fi
+fi
+if [ -z "$report" ]; then
   hc cell create --cell demo-line-3 --mount1 floor --mount2 wall --model1 "IRB 6700" \
     --model2 "IRB 4600" --name1 "R1 floor" --name2 "R2 wall" \
     --display-name "Line 3 <welding>" >/dev/null
