@@ -8,6 +8,7 @@
 #include <cmath>
 #include <random>
 #include <string>
+#include <vector>
 
 namespace handclasp::cli {
 namespace {
@@ -62,7 +63,8 @@ TEST(RobotFormats, ShortestDoubleReadsBackExactly) {
 TEST(RobotFormats, FrameNames) {
   EXPECT_TRUE(CheckFrameName("robot1_base", "--parent-frame").ok());
   EXPECT_TRUE(CheckFrameName("cell-3/r2.base", "--parent-frame").ok());
-  for (const std::string bad : {"", "a b", "-x", "a\"b", "<x>", std::string(129, 'a')}) {
+  for (const std::string& bad :
+       std::vector<std::string>{"", "a b", "-x", "a\"b", "<x>", std::string(129, 'a')}) {
     const Status s = CheckFrameName(bad, "--child-frame");
     EXPECT_EQ(s.code(), StatusCode::kInvalidArgument) << bad;
     EXPECT_NE(s.message().find("--child-frame"), std::string::npos) << s.message();

@@ -87,7 +87,9 @@ class PlantCliE2e : public ::testing::Test {
     ASSERT_TRUE(server_->WaitServing());
   }
   void TearDown() override {
-    if (server_ && server_->running()) EXPECT_EQ(server_->Terminate(), 0);
+    if (server_ && server_->running()) {
+      EXPECT_EQ(server_->Terminate(), 0);
+    }
     server_.reset();
     if (!HasFailure()) testing::RemoveDir(dir_);
   }
