@@ -212,5 +212,16 @@ TEST_F(MetricsE2eTest, JsonLogHasOneObjectPerLineWithTheCallFields) {
   EXPECT_GT(parsed, calls);  // the start-up and shutdown lines are JSON too
 }
 
+TEST_F(MetricsE2eTest, AMetricsPortInUseStopsTheStartNamingTheFlag) {
+  ServerProcess second(dir_, dir_ + "/second.db");
+  second.set_extra_args({"--metrics-listen", "127.0.0.1:" + std::to_string(metrics_port_)});
+  std::string error;
+  EXPECT_FALSE(second.Start(&error));
+  EXPECT_NE(error.find("--metrics-listen 127.0.0.1:" + std::to_string(metrics_port_)),
+            std::string::npos)
+      << error;
+  EXPECT_NE(error.find("status 1"), std::string::npos) << error;
+}
+
 }  // namespace
 }  // namespace handclasp
