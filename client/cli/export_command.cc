@@ -88,11 +88,12 @@ int RunExport(const ExportFlags& f, const GlobalOptions& global) {
     transform.child_frame = f.child_frame;
     transform.source = calibration->name() + " (" + StateName(calibration->state()) +
                        "), b1_T_b2: robot 2's base in robot 1's base";
-    RobotExport out = RenderRobotFormat(*robot_format, transform);
-    out.json["version"] = calibration->version();
-    out.json["name"] = calibration->name();
-    out.json["state"] = StateName(calibration->state());
-    return Emit(global, out.json, out.text);
+    nlohmann::json fields;
+    const std::string text = RenderRobotFormat(*robot_format, transform, &fields);
+    fields["version"] = calibration->version();
+    fields["name"] = calibration->name();
+    fields["state"] = StateName(calibration->state());
+    return Emit(global, fields, text);
   }
   const std::vector<double> values = ControllerFromPose(*convention, pose);
   const std::vector<std::string> names = ConventionValueNames(*convention);

@@ -79,7 +79,7 @@ std::string ShortestDouble(double value) {
   return std::string(buf, result.ptr);
 }
 
-RobotExport RenderRobotFormat(RobotFormat format, const FrameTransform& t) {
+std::string RenderRobotFormat(RobotFormat format, const FrameTransform& t, nlohmann::json* fields) {
   const Eigen::Vector3d t_m = t.parent_t_child_mm / 1000.0;
   const Eigen::Vector4d q_wxyz = QuaternionWxyzFromMatrix(t.parent_R_child);
   const Eigen::Vector3d rpy = UrdfRpyFromMatrix(t.parent_R_child);
@@ -90,22 +90,22 @@ RobotExport RenderRobotFormat(RobotFormat format, const FrameTransform& t) {
   const std::string roll = ShortestDouble(rpy[0]), pitch = ShortestDouble(rpy[1]),
                     yaw = ShortestDouble(rpy[2]);
   const std::string direction = Direction(t);
-  RobotExport out;
-  out.json = {{"convention", std::string(RobotFormatName(format))},
-              {"parent_frame", t.parent_frame},
-              {"child_frame", t.child_frame},
-              {"direction", direction},
-              {"translation_m", {t_m.x(), t_m.y(), t_m.z()}},
-              {"quaternion_xyzw", {q_wxyz[1], q_wxyz[2], q_wxyz[3], q_wxyz[0]}},
-              {"rpy_rad", {rpy[0], rpy[1], rpy[2]}}};
+  std::string text;
+  nlohmann::json& json = *fields;
+  json = {{"convention", std::string(RobotFormatName(format))},
+          {"parent_frame", t.parent_frame},
+          {"child_frame", t.child_frame},
+          {"direction", direction},
+          {"translation_m", {t_m.x(), t_m.y(), t_m.z()}},
+          {"quaternion_xyzw", {q_wxyz[1], q_wxyz[2], q_wxyz[3], q_wxyz[0]}},
+          {"rpy_rad", {rpy[0], rpy[1], rpy[2]}}};
   switch (format) {
     case RobotFormat::kRos2: {
-      out.text = "ros2 run tf2_ros static_transform_publisher --x " + x + " --y " + y + " --z " +
-                 z + " --qx " + qx + " --qy " + qy + " --qz " + qz + " --qw " + qw +
-                 " --frame-id " + t.parent_frame + " --child-frame-id " + t.child_frame;
-      out.json["command"] = out.text;
-      out.text =
-          "# " + t.source + "; " + direction + "; metres, unit quaternion\n" + out.text + "\n";
+      text = "ros2 run tf2_ros static_transform_publisher --x " + x + " --y " + y + " --z " + z +
+             " --qx " + qx + " --qy " + qy + " --qz " + qz + " --qw " + qw + " --frame-id " +
+             t.parent_frame + " --child-frame-id " + t.child_frame;
+      json["command"] = text;
+      text = "# " + t.source + "; " + direction + "; metres, unit quaternion\n" + text + "\n";
       break;
     }
     case RobotFormat::kUrdf: {
@@ -114,11 +114,11 @@ RobotExport RenderRobotFormat(RobotFormat format, const FrameTransform& t) {
                         t.parent_frame + "\"/>\n  <child link=\"" + t.child_frame +
                         "\"/>\n  <origin xyz=\"" + x + " " + y + " " + z + "\" rpy=\"" + roll +
                         " " + pitch + " " + yaw + "\"/>\n</joint>\n";
-      out.json["joint"] = xml;
-      out.text = "<!-- " + t.source + "; " + direction +
-                 "; xyz in metres, rpy in radians, fixed axes: R = Rz(yaw) Ry(pitch) Rx(roll) "
-                 "-->\n" +
-                 xml;
+      json["joint"] = xml;
+      text = "<!-- " + t.source + "; " + direction +
+             "; xyz in metres, rpy in radians, fixed axes: R = Rz(yaw) Ry(pitch) Rx(roll) "
+             "-->\n" +
+             xml;
       break;
     }
     case RobotFormat::kYaml: {
@@ -135,12 +135,12 @@ RobotExport RenderRobotFormat(RobotFormat format, const FrameTransform& t) {
       yaml += "rotation_rpy_rad: {roll: " + roll + ", pitch: " + pitch + ", yaw: " + yaw +
               "}  # R = Rz(yaw) Ry(pitch) Rx(roll)\n";
       yaml += "rotation_matrix_row_major: [" + m + "]\n";
-      out.json["yaml"] = yaml;
-      out.text = yaml;
+      json["yaml"] = yaml;
+      text = yaml;
       break;
     }
   }
-  return out;
+  return text;
 }
 
 }  // namespace handclasp::cli

@@ -55,10 +55,9 @@ Eigen::Vector3d UrdfRpyFromMatrix(const Eigen::Matrix3d& r);
 // The shortest decimal text that reads back to exactly `value`.
 std::string ShortestDouble(double value);
 
-struct RobotExport {
-  std::string text;     // what the table format prints
-  nlohmann::json json;  // the same as fields (--format json)
-};
-RobotExport RenderRobotFormat(RobotFormat format, const FrameTransform& transform);
+// What the table format prints; `fields` gets the same as JSON fields
+// (--format json).
+std::string RenderRobotFormat(RobotFormat format, const FrameTransform& transform,
+                              nlohmann::json* fields);
 
 }  // namespace handclasp::cli
