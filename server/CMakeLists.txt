@@ -26,8 +26,19 @@ target_link_libraries(handclasp_server
   PRIVATE spdlog::spdlog nlohmann_json::nlohmann_json OpenSSL::Crypto)
 handclasp_warnings(handclasp_server)
 
+# What only the program needs: the config file and its reload (CLI11), and
+# the systemd notify protocol (Debian's libsystemd-dev). Its own library so
+# that tests link it.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(SYSTEMD REQUIRED IMPORTED_TARGET libsystemd)
+add_library(handclasp_daemon config.cc systemd.cc)
+target_link_libraries(handclasp_daemon
+  PUBLIC handclasp_server CLI11::CLI11
+  PRIVATE spdlog::spdlog PkgConfig::SYSTEMD)
+handclasp_warnings(handclasp_daemon)
+
 add_executable(handclaspd main.cc)
-target_link_libraries(handclaspd PRIVATE handclasp_server gRPC::grpc++_reflection
-                      spdlog::spdlog CLI11::CLI11 Threads::Threads)
+target_link_libraries(handclaspd PRIVATE handclasp_server handclasp_daemon
+                      gRPC::grpc++_reflection spdlog::spdlog CLI11::CLI11 Threads::Threads)
 handclasp_warnings(handclaspd)
-install(TARGETS handclaspd RUNTIME DESTINATION bin)
+install(TARGETS handclaspd RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR} COMPONENT server)

@@ -112,7 +112,7 @@ std::optional<Role> ParseRole(std::string_view text) {
 }
 
 std::optional<TokenStore> TokenStore::Parse(std::string_view text, std::string* error) {
-  TokenStore store;
+  Entries entries;
   int line_no = 0;
   for (std::string line : Split(text, '\n')) {
     ++line_no;
@@ -175,14 +175,16 @@ std::optional<TokenStore> TokenStore::Parse(std::string_view text, std::string* 
     if (entry.principal.name.empty()) {
       entry.principal.name = "token-" + entry.sha256_hex.substr(0, 8);
     }
-    for (const TokenEntry& other : store.entries_) {
+    for (const TokenEntry& other : entries) {
       if (other.sha256_hex == entry.sha256_hex) {
         *error = where + "the same token hash appears twice";
         return std::nullopt;
       }
     }
-    store.entries_.push_back(std::move(entry));
+    entries.push_back(std::move(entry));
   }
+  TokenStore store;
+  store.entries_ = std::make_shared<const Entries>(std::move(entries));
   return store;
 }
 
@@ -199,12 +201,27 @@ std::optional<TokenStore> TokenStore::Load(const std::string& path, std::string*
   return store;
 }
 
+std::shared_ptr<const TokenStore::Entries> TokenStore::Current() const {
+  return std::atomic_load(&entries_);
+}
+
+size_t TokenStore::size() const { return Current()->size(); }
+
+std::vector<TokenEntry> TokenStore::entries() const { return *Current(); }
+
+void TokenStore::Replace(TokenStore&& other) {
+  retired_.push_back(Current());
+  std::atomic_store(&entries_, other.Current());
+}
+
 const Principal* TokenStore::Find(std::string_view token) const {
   if (token.empty() || token.size() > kMaxTokenSize) return nullptr;
   const std::string hash = Sha256Hex(token);
   const Principal* found = nullptr;
-  // Every entry is compared (no early exit), each in constant time.
-  for (const TokenEntry& entry : entries_) {
+  // Every entry is compared (no early exit), each in constant time. The
+  // entries outlive the call: Replace() retires them, never frees them.
+  const std::shared_ptr<const Entries> entries = Current();
+  for (const TokenEntry& entry : *entries) {
     if (CRYPTO_memcmp(entry.sha256_hex.data(), hash.data(), kHashHexSize) == 0) {
       found = &entry.principal;
     }

@@ -21,6 +21,7 @@
 
 #include <grpcpp/grpcpp.h>
 
+#include <memory>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -52,12 +53,28 @@ class TokenStore {
   static std::optional<TokenStore> Load(const std::string& path, std::string* error);
 
   // The principal of `token`, or nullptr. Constant time in the token's
-  // content (every entry is compared, with CRYPTO_memcmp).
+  // content (every entry is compared, with CRYPTO_memcmp). Thread-safe, also
+  // against Replace().
   const Principal* Find(std::string_view token) const;
-  size_t size() const { return entries_.size(); }
+  size_t size() const;
+  // A copy of the entries, in file order (handclaspd's reload log compares
+  // them; it never logs the hashes).
+  std::vector<TokenEntry> entries() const;
+
+  // Serves the entries of `other` from now on (handclaspd re-reads its tokens
+  // file on SIGHUP), while calls run. Calls that authenticated earlier keep
+  // their Principal: every earlier set of entries stays allocated for the
+  // life of this store (a reload adds one tokens file's worth). Not to be
+  // called from two threads at once.
+  void Replace(TokenStore&& other);
 
  private:
-  std::vector<TokenEntry> entries_;
+  using Entries = std::vector<TokenEntry>;
+  std::shared_ptr<const Entries> Current() const;
+
+  // Read with std::atomic_load, written with std::atomic_store (Replace).
+  std::shared_ptr<const Entries> entries_ = std::make_shared<const Entries>();
+  std::vector<std::shared_ptr<const Entries>> retired_;  // only Replace touches it
 };
 
 // Whether `principal` may call `method` (the gRPC method's short name) on

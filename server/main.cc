@@ -2,7 +2,7 @@
 //
 //   handclaspd --listen 127.0.0.1:50051 --db ./var/handclasp.db [--log-level info]
 //              [--tls-cert FILE --tls-key FILE [--tls-client-ca FILE]]
-//              [--tokens FILE] [--allow-insecure]
+//              [--tokens FILE] [--allow-insecure] [--config FILE]
 //   handclaspd hash-token < token.txt     (prints the SHA-256 for --tokens)
 //
 // Security: --tls-cert/--tls-key serve TLS; --tls-client-ca also requires and
@@ -15,6 +15,11 @@
 // OS chose for --listen HOST:0). Logs go to stderr. SIGTERM / SIGINT: health
 // NOT_SERVING, then a graceful Shutdown with a grace period; exit 0.
 // Exit 1 when the database cannot be opened or the address cannot be bound.
+//
+// --config FILE sets any of the flags from a TOML file, flags win; SIGHUP
+// re-reads it and the tokens file (server/config.h). Under systemd
+// (Type=notify) it reports READY=1 once it serves, RELOADING=1, STOPPING=1,
+// and pings the watchdog (server/systemd.h).
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/health_check_service_interface.h>
@@ -36,9 +41,11 @@
 
 #include "db/store.h"
 #include "server/auth.h"
+#include "server/config.h"
 #include "server/parse_error_interceptor.h"
 #include "server/service.h"
 #include "server/sha256.h"
+#include "server/systemd.h"
 
 namespace {
 
@@ -123,12 +130,14 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(4, 100000));
   app.add_flag("--allow-insecure", allow_insecure,
                "allow a non-loopback address without TLS or without --tokens (warned)");
-  CLI11_PARSE(app, argc, argv);
+  handclasp::server::DaemonConfig config;
+  if (const auto exit_code = config.Parse(app, argc, argv)) return *exit_code;
 
   auto logger = spdlog::stderr_color_mt("handclaspd");
   spdlog::set_default_logger(logger);
   spdlog::set_level(spdlog::level::from_str(log_level));
   spdlog::flush_on(spdlog::level::info);
+  if (!config.path().empty()) spdlog::info("{}", config.Summary());
 
   // Refuse an insecure non-loopback address before opening or binding anything.
   const bool tls = !tls_cert.empty();
@@ -184,12 +193,14 @@ int main(int argc, char** argv) {
     spdlog::info("TLS off: plaintext{}", loopback ? " on loopback" : "");
   }
 
-  // Block the termination signals in every thread (gRPC's threads inherit
-  // this mask); the main thread takes them synchronously with sigwait().
+  // Block the termination signals and SIGHUP (reload) in every thread
+  // (gRPC's threads inherit this mask); the main thread takes them
+  // synchronously with sigwait().
   sigset_t signals;
   sigemptyset(&signals);
   sigaddset(&signals, SIGTERM);
   sigaddset(&signals, SIGINT);
+  sigaddset(&signals, SIGHUP);
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
 
   std::error_code ec;
@@ -245,10 +256,19 @@ int main(int argc, char** argv) {
   spdlog::info("listening on {} (db {})", bound, db_path);
   std::printf("listening on %s\n", bound.c_str());
   std::fflush(stdout);
+  handclasp::server::NotifyReady("serving on " + bound);
+  handclasp::server::Watchdog watchdog;
 
+  handclasp::server::ReloadableSettings settings{log_level, tokens_path};
   int sig = 0;
-  while (sigwait(&signals, &sig) != 0) {
+  for (;;) {
+    if (sigwait(&signals, &sig) != 0) continue;
+    if (sig != SIGHUP) break;
+    handclasp::server::NotifyReloading();
+    handclasp::server::ApplyReload(config, &settings, tokens ? &*tokens : nullptr);
+    handclasp::server::NotifyReady("serving on " + bound);
   }
+  handclasp::server::NotifyStopping("shutting down");
   spdlog::info("received {}; shutting down (grace {} s)", sig == SIGTERM ? "SIGTERM" : "SIGINT",
                grace_s);
   if (health != nullptr) health->SetServingStatus(false);

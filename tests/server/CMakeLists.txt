@@ -6,3 +6,11 @@ if(TARGET handclasp_server)
   handclasp_warnings(server_test)
   gtest_discover_tests(server_test PROPERTIES TIMEOUT 60)
 endif()
+
+# handclaspd's config file and its reload (server/config.h).
+if(TARGET handclasp_daemon)
+  add_executable(config_test config_test.cc)
+  target_link_libraries(config_test PRIVATE handclasp_daemon handclasp_server GTest::gtest_main)
+  handclasp_warnings(config_test)
+  gtest_discover_tests(config_test PROPERTIES TIMEOUT 60)
+endif()
