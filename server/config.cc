@@ -434,7 +434,11 @@ bool ApplyReload(const DaemonConfig& config, ReloadableSettings* current, TokenS
   const spdlog::level::level_enum old_level = spdlog::get_level();
   const spdlog::level::level_enum new_level = spdlog::level::from_str(next->log_level);
   spdlog::set_level(std::min(old_level, new_level));
-  spdlog::info("SIGHUP: re-read {}", config.path().empty() ? "the tokens file" : config.path());
+  if (config.path().empty() && tokens == nullptr) {
+    spdlog::info("SIGHUP: nothing to re-read (no --config, no --tokens)");
+  } else {
+    spdlog::info("SIGHUP: re-read {}", config.path().empty() ? next->tokens_path : config.path());
+  }
   if (new_level != old_level) {
     spdlog::info("SIGHUP: log-level {} -> {}", current->log_level, next->log_level);
   }

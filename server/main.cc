@@ -84,6 +84,17 @@ int HashToken() {
 
 int main(int argc, char** argv) {
   if (argc >= 2 && std::string(argv[1]) == "hash-token") return HashToken();
+  // Block the termination signals and SIGHUP (reload) in every thread; the
+  // main thread takes them synchronously with sigwait(). First thing, before
+  // any thread exists: threads inherit the mask, and gRPC starts its own as
+  // soon as credentials are made; a signal delivered to one that does not
+  // block it would end the process at once (SIGHUP's default action).
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGTERM);
+  sigaddset(&signals, SIGINT);
+  sigaddset(&signals, SIGHUP);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
   CLI::App app{"handclaspd: the handclasp calibration service"};
   std::string listen = "127.0.0.1:50051";
   std::string db_path = "./var/handclasp.db";
@@ -192,16 +203,6 @@ int main(int argc, char** argv) {
   } else {
     spdlog::info("TLS off: plaintext{}", loopback ? " on loopback" : "");
   }
-
-  // Block the termination signals and SIGHUP (reload) in every thread
-  // (gRPC's threads inherit this mask); the main thread takes them
-  // synchronously with sigwait().
-  sigset_t signals;
-  sigemptyset(&signals);
-  sigaddset(&signals, SIGTERM);
-  sigaddset(&signals, SIGINT);
-  sigaddset(&signals, SIGHUP);
-  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
 
   std::error_code ec;
   const auto db_dir = std::filesystem::path(db_path).parent_path();

@@ -69,8 +69,8 @@ bool ServerProcess::Start(std::string* error, const std::string& listen,
   }
   port_ = 0;
   // The argument vector is built before fork (no allocation in the child).
-  std::vector<std::string> args = {HANDCLASPD_PATH, "--listen",    listen, "--db",
-                                   db_path_,        "--log-level", "info"};
+  std::vector<std::string> args = {HANDCLASPD_PATH, "--listen", listen, "--db", db_path_};
+  if (!log_level_.empty()) args.insert(args.end(), {"--log-level", log_level_});
   args.insert(args.end(), extra_args_.begin(), extra_args_.end());
   std::vector<char*> argv;
   for (std::string& a : args) argv.push_back(a.data());

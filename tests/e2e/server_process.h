@@ -27,6 +27,9 @@ class ServerProcess {
 
   // Extra handclaspd flags for the next Start (e.g. --tls-cert F --tokens F).
   void set_extra_args(std::vector<std::string> args) { extra_args_ = std::move(args); }
+  // The --log-level of the next Start (default "info"); "" passes none, so
+  // that a --config file's log-level counts.
+  void set_log_level(std::string level) { log_level_ = std::move(level); }
   // Credentials WaitServing uses (default: plaintext).
   void set_credentials(std::shared_ptr<grpc::ChannelCredentials> credentials) {
     credentials_ = std::move(credentials);
@@ -78,6 +81,7 @@ class ServerProcess {
   std::string out_path_;
   std::string err_path_;
   std::vector<std::string> extra_args_;
+  std::string log_level_ = "info";
   std::shared_ptr<grpc::ChannelCredentials> credentials_;
 };
 
