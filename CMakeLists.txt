@@ -18,6 +18,7 @@ set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
 set(CMAKE_CXX_EXTENSIONS OFF)
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+include(GNUInstallDirs)
 
 find_program(CCACHE_PROGRAM ccache)
 if(CCACHE_PROGRAM)
@@ -78,4 +79,11 @@ endif()
 add_subdirectory(client)
 if(HANDCLASP_BUILD_TESTS)
   add_subdirectory(tests)
+endif()
+
+# Install rules, the CMake package `handclasp` and the Debian packages
+# (`cpack` in the build folder): deploy/packaging/.
+if(HANDCLASP_BUILD_SERVICE AND NOT HANDCLASP_FUZZ)
+  include(deploy/packaging/install.cmake)
+  include(deploy/packaging/cpack.cmake)
 endif()

@@ -6,3 +6,8 @@ foreach(dir io lib cli)
     add_subdirectory(${dir})
   endif()
 endforeach()
+
+# The CLI in the client package (deploy/packaging/install.cmake).
+if(TARGET handclasp)
+  install(TARGETS handclasp RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR} COMPONENT client)
+endif()

@@ -2,7 +2,7 @@
 # one error type (status.h) and the API's resource names (resource_names.h).
 # Its own target so that db/ and client/ use it without linking Ceres.
 add_library(handclasp_common status.cc resource_names.cc)
-target_include_directories(handclasp_common PUBLIC ${PROJECT_SOURCE_DIR})
+target_include_directories(handclasp_common PUBLIC $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}>)
 handclasp_warnings(handclasp_common)
 
 # The calibration mathematics: Eigen and Ceres only, no I/O.

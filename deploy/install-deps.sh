@@ -13,6 +13,8 @@ packages=(
   openssl libssl-dev
   clang-14 libclang-rt-14-dev
   clang-format-14 clang-tidy-14
+  libsystemd-dev systemd
+  dpkg-dev file adduser
 )
 
 missing=()

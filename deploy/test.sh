@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The test command: installs what is missing, builds, runs every test through
-# CTest and prints the output of the failures, then fuzzes (deploy/fuzz.sh).
+# CTest and prints the output of the failures, tests the Debian packages
+# (deploy/package_test.sh), then fuzzes (deploy/fuzz.sh).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="${HANDCLASP_BUILD_DIR:-$root/build}"
@@ -15,6 +16,13 @@ if [ "${HANDCLASP_LINT:-1}" != 0 ]; then
 fi
 
 (cd "$build" && ctest --output-on-failure -j"${HANDCLASP_JOBS:-2}" --timeout 600 "$@")
+
+# The Debian packages on this machine: build, install, run, a consumer
+# build, purge (deploy/package_test.sh; root or sudo). HANDCLASP_PACKAGE_TEST=0
+# skips it.
+if [ "${HANDCLASP_PACKAGE_TEST:-1}" != 0 ]; then
+  "$root/deploy/package_test.sh"
+fi
 
 # Then every fuzzer for HANDCLASP_FUZZ_SECONDS (default 60; 0 skips), in its
 # own clang build (README, "Fuzzing").

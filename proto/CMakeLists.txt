@@ -23,7 +23,7 @@ protobuf_generate(TARGET handclasp_proto
   PROTOC_OUT_DIR ${HANDCLASP_PROTO_OUT})
 
 # Generated code: SYSTEM so that project warning flags never apply to it.
-target_include_directories(handclasp_proto SYSTEM PUBLIC ${HANDCLASP_PROTO_OUT})
+target_include_directories(handclasp_proto SYSTEM PUBLIC $<BUILD_INTERFACE:${HANDCLASP_PROTO_OUT}>)
 target_link_libraries(handclasp_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
 # Let dependents (the server, for reflection) find the .proto files.
 set(HANDCLASP_PROTO_DIR ${CMAKE_CURRENT_SOURCE_DIR} PARENT_SCOPE)
