@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# The main demo. Builds handclaspd and handclasp if needed, then:
+# The finite demo (deploy/run.sh --demo runs it; it stops by itself, so CI
+# and scripts may use it). Builds handclaspd and handclasp if needed, then:
 #   1. an offline solve of a shipped example (robot 1 on the floor, robot 2 on
 #      a wall; 12 handclasp points with 0.5 mm noise from the paper's pose);
 #   2. starts handclaspd on loopback (a free port) with a fresh SQLite file
@@ -8,7 +9,8 @@
 #      nothing), solves, activates the result and prints the history and the audit log;
 #   3. stops the server (SIGTERM; it must exit 0), also on errors.
 # Works from any directory.
-# Usage: deploy/run.sh [EXAMPLE.csv [MODEL]]    (MODEL default floor:wall)
+# Usage: deploy/run.sh --demo [EXAMPLE.csv [MODEL]]    (MODEL default floor:wall)
+#        deploy/demo.sh [EXAMPLE.csv [MODEL]]
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="${HANDCLASP_BUILD_DIR:-$root/build}"
