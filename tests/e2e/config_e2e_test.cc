@@ -2,7 +2,9 @@
 // notify protocol: the real server on loopback with a real SQLite file,
 // driven by the client library. The notify socket is the test's own
 // AF_UNIX datagram socket, passed as $NOTIFY_SOCKET like systemd does.
+#include <arpa/inet.h>
 #include <gtest/gtest.h>
+#include <netinet/in.h>
 #include <poll.h>
 #include <signal.h>
 #include <sys/socket.h>
@@ -242,6 +244,22 @@ class NotifySocket {
   bool ok_ = false;
 };
 
+// A loopback port free now (bound and released).
+int FreePort() {
+  const int fd = socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
+  sockaddr_in address{};
+  address.sin_family = AF_INET;
+  address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  socklen_t size = sizeof(address);
+  int port = 0;
+  if (bind(fd, reinterpret_cast<sockaddr*>(&address), sizeof(address)) == 0 &&
+      getsockname(fd, reinterpret_cast<sockaddr*>(&address), &size) == 0) {
+    port = ntohs(address.sin_port);
+  }
+  close(fd);
+  return port;
+}
+
 bool HealthServing(const std::string& target) {
   auto stub = grpc::health::v1::Health::NewStub(
       grpc::CreateChannel(target, grpc::InsecureChannelCredentials()));
@@ -263,19 +281,31 @@ TEST_F(ConfigE2eTest, NotifiesReadyWhenServingPingsTheWatchdogAndSaysStopping) {
   WriteTokens(kOldToken, "ops");
   WriteConfig("info");
   server_->set_extra_args({"--config", config_path_});
+  // READY must come only once the server serves: a thread waits for it
+  // from before the start and asks health at once. (Start() itself returns
+  // only after "listening on", too late to see an early READY.) So the
+  // address is fixed beforehand.
+  const std::string target = "127.0.0.1:" + std::to_string(FreePort());
+  bool ready = false, serving_at_ready = false;
+  std::string ready_message;
+  std::thread reader([&] {
+    std::vector<std::string> seen;
+    ready = notify.WaitFor("READY=1", std::chrono::seconds(20), &seen);
+    if (ready) {
+      serving_at_ready = HealthServing(target);
+      ready_message = seen.back();
+    }
+  });
   std::string error;
-  const bool started = server_->Start(&error);
+  const bool started = server_->Start(&error, target);
   unsetenv("NOTIFY_SOCKET");
   unsetenv("WATCHDOG_USEC");
+  reader.join();
   ASSERT_TRUE(started) << error;
-
+  ASSERT_TRUE(ready) << server_->stderr_text();
+  EXPECT_TRUE(serving_at_ready);
+  EXPECT_NE(ready_message.find("STATUS=serving on " + target), std::string::npos) << ready_message;
   std::vector<std::string> seen;
-  ASSERT_TRUE(notify.WaitFor("READY=1", std::chrono::seconds(10), &seen)) << server_->stderr_text();
-  // READY comes only once the server serves: at once, health says SERVING
-  // and the address is printed.
-  EXPECT_TRUE(HealthServing(server_->target()));
-  EXPECT_NE(server_->stdout_text().find("listening on"), std::string::npos);
-  EXPECT_NE(seen.back().find("STATUS=serving on 127.0.0.1:"), std::string::npos) << seen.back();
 
   // Watchdog pings every 200 ms (half of WATCHDOG_USEC): over 1.2 s, about 6.
   int pings = 0;
