@@ -38,7 +38,7 @@ int main(int argc, char** argv) {
               << ", expected floor:wall\n";
     return 1;
   }
-  std::cout << "consumer: created and read back " << read->name() << " ("
-            << read->robot1().mount() << ":" << read->robot2().mount() << ")\n";
+  std::cout << "consumer: created and read back " << read->name() << " (" << read->robot1().mount()
+            << ":" << read->robot2().mount() << ")\n";
   return 0;
 }
