@@ -129,6 +129,7 @@ class DaemonConfigTest : public ::testing::Test {
             std::string* err = nullptr) {
     args.insert(args.begin(), "handclaspd");
     std::vector<const char*> argv;
+    argv.reserve(args.size());
     for (const std::string& a : args) argv.push_back(a.c_str());
     ::testing::internal::CaptureStderr();
     const auto code = config->Parse(*flags->app, static_cast<int>(argv.size()), argv.data());
