@@ -1,22 +1,38 @@
 #!/usr/bin/env bash
-# The main demo. Builds handclaspd and handclasp if needed, then:
-#   1. an offline solve of a shipped example (robot 1 on the floor, robot 2 on
-#      a wall; 12 handclasp points with 0.5 mm noise from the paper's pose);
-#   2. starts handclaspd on loopback (a free port) with a fresh SQLite file
-#      under ./var, creates a demo cell, opens a session, pushes the example
-#      through the CLI (twice: the second import is a replay that stores
-#      nothing), solves, activates the result and prints the history and the audit log;
-#   3. stops the server (SIGTERM; it must exit 0), also on errors.
-# Works from any directory.
-# Usage: deploy/run.sh [EXAMPLE.csv [MODEL]]    (MODEL default floor:wall)
+# The main job, run the way it runs in a plant: builds handclaspd and
+# handclasp if needed, starts handclaspd with the packaged config
+# (deploy/packaging/handclaspd.toml) on the embedded SQLite file
+# ./var/handclasp.db, loads a demo cell on the first start (the example
+# points through the CLI, solved and activated), prints the CLI commands to
+# try and keeps serving until Ctrl-C, which stops it cleanly (SIGTERM: calls
+# drain, exit 0). The database stays in ./var for the next start.
+#
+# Usage: deploy/run.sh [--listen HOST:PORT]     serve (default 127.0.0.1:50051)
+#        deploy/run.sh --demo [EXAMPLE.csv [MODEL]]
+#                                               the finite demo (deploy/demo.sh):
+#                                               a fresh database, stops by itself
+# Works from any directory. The server's log: ./var/handclaspd.log.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+if [ "${1:-}" = --demo ]; then
+  shift
+  exec "$root/deploy/demo.sh" "$@"
+fi
+listen="127.0.0.1:50051"
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --listen)
+      [ $# -ge 2 ] || { echo "run.sh: --listen needs HOST:PORT" >&2; exit 2; }
+      listen="$2"
+      shift 2
+      ;;
+    *)
+      echo "usage: deploy/run.sh [--listen HOST:PORT] | --demo [EXAMPLE.csv [MODEL]]" >&2
+      exit 2
+      ;;
+  esac
+done
 build="${HANDCLASP_BUILD_DIR:-$root/build}"
-points_arg="${1:-$root/deploy/examples/floor_wall_12.csv}"
-points="$(cd "$(dirname "$points_arg")" && pwd)/$(basename "$points_arg")"
-model="${2:-floor:wall}"
-mount1="${model%%:*}"
-mount2="${model#*:}"
 
 # The service targets need HANDCLASP_BUILD_SERVICE=ON (the default); a build
 # folder configured without it is switched on once.
@@ -27,103 +43,112 @@ fi
 "$root/deploy/build.sh" handclaspd handclasp
 handclaspd="$build/server/handclaspd"
 handclasp="$build/client/cli/handclasp"
+config="$root/deploy/packaging/handclaspd.toml"
 
-section() {
-  printf '\n==== %s ====\n' "$1"
-}
-# Prints and runs one CLI command against the demo server.
-hc() {
-  printf '\n$ handclasp %s\n' "$*"
-  "$handclasp" --server "$server" "$@"
-}
-
-echo "Example: $points (model $model)"
-grep '^# True pose' "$points" | sed 's/^# /  /' || true
-
-section "1. offline solve (no server)"
-printf '$ handclasp solve --points %s --mount %s --method optimal\n\n' "$points" "$model"
-"$handclasp" solve --points "$points" --mount "$model" --method optimal
-
-section "2. the service: handclaspd with an embedded SQLite file"
 var="$root/var"
+db="$var/handclasp.db"
+log="$var/handclaspd.log"
+out="$var/handclaspd.out"
 mkdir -p "$var"
-rm -f "$var"/demo-*.db "$var"/demo-*.db-wal "$var"/demo-*.db-shm "$var"/demo-*.log
-stamp="$(date +%Y%m%d-%H%M%S)"
-db="$var/demo-$stamp.db"
-log="$var/demo-$stamp.log"
-out="$var/demo-$stamp.out"
+first_start=0
+[ -e "$db" ] || first_start=1
 
 server_pid=""
-stop_server() {
+tail_pid=""
+stop() {
   local status=$?
+  trap - EXIT INT TERM
+  [ -n "$tail_pid" ] && kill "$tail_pid" 2>/dev/null
   if [ -n "$server_pid" ] && kill -0 "$server_pid" 2>/dev/null; then
+    echo
+    echo "stopping handclaspd (SIGTERM) ..."
     kill -TERM "$server_pid"
     local code=0
     wait "$server_pid" || code=$?
-    server_pid=""
     if [ "$code" -ne 0 ]; then
       echo "handclaspd exited with status $code (log: $log)" >&2
       [ "$status" -eq 0 ] && status=1
     else
-      echo "handclaspd stopped (SIGTERM, exit 0)"
+      echo "handclaspd stopped (exit 0); the database stays in $db"
     fi
   fi
   rm -f "$out"
   exit "$status"
 }
-trap stop_server EXIT
-trap 'exit 130' INT
+trap stop EXIT
+# Ctrl-C: a clean stop, exit 0.
+trap 'exit 0' INT
 trap 'exit 143' TERM
 
-"$handclaspd" --listen 127.0.0.1:0 --db "$db" >"$out" 2>"$log" &
+# The packaged config; the flags put the database and the address here
+# (flags win over the file). `kill -HUP PID` re-reads it.
+"$handclaspd" --config "$config" --db "$db" --listen "$listen" >"$out" 2>>"$log" &
 server_pid=$!
 server=""
 for _ in $(seq 1 300); do
   server="$(sed -n 's/^listening on \(.*\)$/\1/p' "$out" | head -n 1)"
   [ -n "$server" ] && break
   if ! kill -0 "$server_pid" 2>/dev/null; then
-    echo "handclaspd did not start:" >&2
-    cat "$log" >&2
     server_pid=""
+    echo "handclaspd did not start; the end of $log:" >&2
+    tail -n 5 "$log" >&2
     exit 1
   fi
   sleep 0.1
 done
-if [ -z "$server" ]; then
-  echo "handclaspd did not print its address within 30 s (log: $log)" >&2
-  exit 1
-fi
-echo "handclaspd (pid $server_pid) listening on $server, database $db"
-export HANDCLASP_ACTOR="${HANDCLASP_ACTOR:-demo}"
-
-# Wait until it answers.
+[ -n "$server" ] || { echo "handclaspd printed no address within 30 s (log: $log)" >&2; exit 1; }
+export HANDCLASP_ACTOR="${HANDCLASP_ACTOR:-plant-operator}"
+hc() { "$handclasp" --server "$server" "$@"; }
 for _ in $(seq 1 100); do
-  "$handclasp" --server "$server" --timeout 1 cell list >/dev/null 2>&1 && break
+  hc --timeout 1 cell list >/dev/null 2>&1 && break
   sleep 0.1
 done
 
-hc cell create --cell demo --mount1 "$mount1" --mount2 "$mount2" \
-  --model1 "robot 1" --model2 "robot 2"
-printf '\n$ handclasp session open --cell demo --format json\n'
-session_json="$("$handclasp" --server "$server" session open --cell demo --format json)"
-echo "$session_json"
-session="$(printf '%s\n' "$session_json" | sed -n 's/^  "session": "\([^"]*\)",\{0,1\}$/\1/p')"
-[ -n "$session" ] || { echo "no session id in the answer" >&2; exit 1; }
+if [ "$first_start" = 1 ]; then
+  echo "First start: loading the demo cell (deploy/examples/floor_wall_12.csv) ..."
+  hc cell create --cell demo --mount1 floor --mount2 wall --model1 "robot 1" --model2 "robot 2" \
+    >/dev/null
+  session="$(hc session open --cell demo --format json |
+    sed -n 's/^  "session": "\([^"]*\)",\{0,1\}$/\1/p')"
+  [ -n "$session" ] || { echo "no session id in the answer" >&2; exit 1; }
+  hc point import --cell demo --session "$session" "$root/deploy/examples/floor_wall_12.csv" \
+    >/dev/null
+  version="$(hc solve --cell demo --session "$session" --method optimal --format json |
+    sed -n 's/^  "version": \([0-9]*\),\{0,1\}$/\1/p')"
+  [ -n "$version" ] || { echo "no version in the solve's answer" >&2; exit 1; }
+  hc activate --cell demo --version "$version" --reason "demo: first calibration" >/dev/null
+  echo "  cell demo, session $session, calibration version $version active"
+else
+  session="$(hc session list --cell demo --format json 2>/dev/null |
+    sed -n 's/^ *"session": "\([^"]*\)",\{0,1\}$/\1/p' | head -n 1)" || true
+fi
+session="${session:-SESSION}"
 
-hc point import --cell demo --session "$session" "$points"
-hc point import --cell demo --session "$session" "$points" | sed -n 1,3p
+cli="$handclasp --server $server"
+[ "$handclasp" = "$root/build/client/cli/handclasp" ] && cli="build/client/cli/handclasp --server $server"
+cat <<EOF
 
-printf '\n$ handclasp solve --cell demo --session %s --method optimal --format json\n' "$session"
-solve_json="$("$handclasp" --server "$server" solve --cell demo --session "$session" \
-  --method optimal --format json)"
-version="$(printf '%s\n' "$solve_json" | sed -n 's/^  "version": \([0-9]*\),\{0,1\}$/\1/p')"
-state="$(printf '%s\n' "$solve_json" | sed -n 's/^  "state": "\([A-Z]*\)",\{0,1\}$/\1/p')"
-[ -n "$version" ] || { echo "no version in the answer" >&2; exit 1; }
-echo "stored calibration version $version ($state)"
+handclaspd (pid $server_pid) serves on $server, database $db.
+Try, in another terminal (from $root):
 
-hc show --cell demo --version "$version"
-hc activate --cell demo --version "$version" --reason "demo: first calibration"
-hc history --cell demo
-hc audit --cell demo
+  $cli cell list
+  $cli history --cell demo
+  $cli show --cell demo --active
+  $cli export --cell demo --active --convention kuka
+  $cli solve --cell demo --session $session --method robust
+  $cli compare --cell demo --from 1 --to 2
+  $cli audit --cell demo
+  $cli report --cell demo -o var/demo.html
+  $cli watch --cell demo          (then activate a version elsewhere)
 
-section "3. stop the server"
+Re-read the config (log level, tokens): kill -HUP $server_pid
+Stop: Ctrl-C. The server's log follows ($log):
+
+EOF
+tail -n 0 -f --pid="$server_pid" "$log" &
+tail_pid=$!
+code=0
+wait "$server_pid" || code=$?
+server_pid=""
+echo "handclaspd exited by itself with status $code (log: $log)" >&2
+exit 1
