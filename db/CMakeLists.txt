@@ -5,6 +5,7 @@ add_library(handclasp_db
   sqlite_connection.cc
   migrations.cc
   audit.cc
+  request_log.cc
   store_contract.cc
   sqlite_rows.cc
   sqlite_store.cc

@@ -80,4 +80,8 @@ Status AppendAudit(Connection& c, const AuditRecord& r) {
   return OkStatus();
 }
 
+void AddRequestId(JsonObject& details, const RequestKey& request) {
+  if (!request.request_id.empty()) details.Add("request_id", request.request_id);
+}
+
 }  // namespace handclasp::db::internal

@@ -9,6 +9,7 @@
 
 #include "core/status.h"
 #include "db/sqlite_connection.h"
+#include "db/store.h"
 
 namespace handclasp::db::internal {
 
@@ -37,5 +38,8 @@ struct AuditRecord {
 };
 
 Status AppendAudit(Connection& c, const AuditRecord& record);
+
+// Adds "request_id" to an event's details when the change carried one.
+void AddRequestId(JsonObject& details, const RequestKey& request);
 
 }  // namespace handclasp::db::internal

@@ -357,7 +357,41 @@ SELECT cell_id, t, actor, peer, action, resource, details FROM (
 ) ORDER BY t, k;
 )sql";
 
-constexpr const char* kMigrations[] = {kMigration1, kMigration2, kMigration3, kMigration4};
+// The request log: the exactly-once record of the writes a job may retry
+// besides AddPoints (point_requests). One row per request id per cell,
+// written in the transaction of the write it guards, so a retry after a
+// crash between commit and answer finds it. `content_sha256` is the
+// caller's hash of the request without its id; `content_fields` (a JSON
+// object of per-field digests) only names what differs when an id is reused;
+// `resource` and `result_key` say what the first call made or acted on.
+// Append-only like the history.
+constexpr const char* kMigration5 = R"sql(
+CREATE TABLE request_log (
+  cell_id        TEXT    NOT NULL REFERENCES cells (id),
+  request_id     TEXT    NOT NULL
+                   CHECK (request_id <> '' AND length(request_id) <= 128),
+  method         TEXT    NOT NULL
+                   CHECK (method IN ('CreateSession', 'CloseSession',
+                                     'ExcludePoint', 'SolveSession',
+                                     'ActivateCalibration',
+                                     'RejectCalibration')),
+  content_sha256 TEXT    NOT NULL CHECK (length(content_sha256) = 64),
+  content_fields TEXT    NOT NULL CHECK (json_valid(content_fields)),
+  resource       TEXT    NOT NULL,
+  result_key     INTEGER NOT NULL CHECK (result_key >= 1),
+  create_time    INTEGER NOT NULL,
+  PRIMARY KEY (cell_id, request_id)
+) STRICT, WITHOUT ROWID;
+CREATE TRIGGER request_log_no_update BEFORE UPDATE ON request_log BEGIN
+  SELECT RAISE(ABORT, 'the request log is append-only');
+END;
+CREATE TRIGGER request_log_no_delete BEFORE DELETE ON request_log BEGIN
+  SELECT RAISE(ABORT, 'the request log is append-only');
+END;
+)sql";
+
+constexpr const char* kMigrations[] = {kMigration1, kMigration2, kMigration3, kMigration4,
+                                       kMigration5};
 static_assert(sizeof(kMigrations) / sizeof(kMigrations[0]) == kLatestSchemaVersion);
 
 StatusOr<int64_t> QueryInt(sqlite3* db, const char* sql) {

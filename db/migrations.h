@@ -13,7 +13,8 @@ namespace handclasp::db::internal {
 // 2: indexes for history and "active at T" queries
 // 3: calibrations.label and sessions.description
 // 4: the append-only audit_events table, back-filled from the history
-inline constexpr int kLatestSchemaVersion = 4;
+// 5: the append-only request_log (exactly-once of the retryable writes)
+inline constexpr int kLatestSchemaVersion = 5;
 
 // PRAGMA application_id of a handclasp file ("HCLP").
 inline constexpr int kApplicationId = 0x48434C50;

@@ -17,4 +17,22 @@ const char* CalibrationStateName(CalibrationState state) {
   return "UNKNOWN";
 }
 
+const char* RequestMethodName(RequestMethod method) {
+  switch (method) {
+    case RequestMethod::kCreateSession:
+      return "CreateSession";
+    case RequestMethod::kCloseSession:
+      return "CloseSession";
+    case RequestMethod::kExcludePoint:
+      return "ExcludePoint";
+    case RequestMethod::kSolveSession:
+      return "SolveSession";
+    case RequestMethod::kActivateCalibration:
+      return "ActivateCalibration";
+    case RequestMethod::kRejectCalibration:
+      return "RejectCalibration";
+  }
+  return "UNKNOWN";
+}
+
 }  // namespace handclasp::db

@@ -1,6 +1,7 @@
 // SqliteStore: calibrations, activations, rejections and the audit log.
 #include "core/resource_names.h"
 #include "db/audit.h"
+#include "db/request_log.h"
 #include "db/sqlite_queries.h"
 #include "db/sqlite_rows.h"
 #include "db/sqlite_store.h"
@@ -9,11 +10,21 @@
 namespace handclasp::db::internal {
 
 StatusOr<Calibration> SqliteStore::InsertCalibration(const Calibration& record,
-                                                     const std::string& peer) {
+                                                     const std::string& peer,
+                                                     const RequestKey& request) {
   Status valid = ValidateCalibration(record);
   if (!valid.ok()) return valid;
+  Status key = CheckRequestKey(request);
+  if (!key.ok()) return key;
   return Write<Calibration>([&](Connection& c) -> StatusOr<Calibration> {
     const Calibration& r = record;
+    Status cell = RequireCell(c, r.cell_id);
+    if (!cell.ok()) return cell;
+    // A concurrent retry of the same solve may have stored it meanwhile.
+    StatusOr<std::optional<LoggedRequest>> earlier =
+        FindLoggedRequest(c, r.cell_id, RequestMethod::kSolveSession, request);
+    if (!earlier.ok()) return earlier.status();
+    if (earlier->has_value()) return SelectCalibration(c, r.cell_id, (*earlier)->result_key);
     const std::pair<const std::string*, const char*> json_fields[] = {
         {&r.options_json, "options_json"},
         {&r.residuals_json, "residuals_json"},
@@ -24,8 +35,6 @@ StatusOr<Calibration> SqliteStore::InsertCalibration(const Calibration& record,
       Status json = CheckJson(c, *text, field);
       if (!json.ok()) return json;
     }
-    Status cell = RequireCell(c, r.cell_id);
-    if (!cell.ok()) return cell;
     const std::string ids_json = PointIdsJson(r.point_ids);
     if (r.session_id.has_value()) {
       StatusOr<Session> s = SelectSession(c, r.cell_id, *r.session_id);
@@ -73,17 +82,20 @@ StatusOr<Calibration> SqliteStore::InsertCalibration(const Calibration& record,
     if (!run.ok()) {
       return run.Annotated(CalibrationName(r.cell_id, version));
     }
+    JsonObject details = JsonObject()
+                             .Add("version", version)
+                             .Add("session", r.session_id)
+                             .Add("estimator", r.estimator)
+                             .Add("model", r.model)
+                             .Add("points", static_cast<int64_t>(r.point_ids.size()))
+                             .Add("label", r.label);
+    AddRequestId(details, request);
     Status audit = AppendAudit(c, {r.cell_id, now, r.author, peer, "CreateCalibration",
-                                   CalibrationName(r.cell_id, version),
-                                   JsonObject()
-                                       .Add("version", version)
-                                       .Add("session", r.session_id)
-                                       .Add("estimator", r.estimator)
-                                       .Add("model", r.model)
-                                       .Add("points", static_cast<int64_t>(r.point_ids.size()))
-                                       .Add("label", r.label)
-                                       .str()});
+                                   CalibrationName(r.cell_id, version), details.str()});
     if (!audit.ok()) return audit;
+    Status logged = LogRequest(c, r.cell_id, RequestMethod::kSolveSession, request,
+                               CalibrationName(r.cell_id, version), version, now);
+    if (!logged.ok()) return logged;
     return SelectCalibration(c, r.cell_id, version);
   });
 }
@@ -182,10 +194,17 @@ StatusOr<Page<Calibration>> SqliteStore::ListCalibrations(const std::string& cel
 
 StatusOr<ActivationEvent> SqliteStore::Activate(const std::string& cell_id, int64_t version,
                                                 const std::string& actor, const std::string& reason,
-                                                const std::string& peer) {
+                                                const std::string& peer,
+                                                const RequestKey& request) {
+  Status key = CheckRequestKey(request);
+  if (!key.ok()) return key;
   return Write<ActivationEvent>([&](Connection& c) -> StatusOr<ActivationEvent> {
     StatusOr<Calibration> target = SelectCalibration(c, cell_id, version);
     if (!target.ok()) return target.status();
+    StatusOr<std::optional<LoggedRequest>> earlier =
+        FindLoggedRequest(c, cell_id, RequestMethod::kActivateCalibration, request);
+    if (!earlier.ok()) return earlier.status();
+    if (earlier->has_value()) return SelectActivation(c, cell_id, (*earlier)->result_key);
     if (target->state == CalibrationState::kRejected) {
       return FailedPreconditionError(CalibrationName(cell_id, version) +
                                      " was rejected and cannot be activated");
@@ -219,25 +238,41 @@ StatusOr<ActivationEvent> SqliteStore::Activate(const std::string& cell_id, int6
     if (!run.ok()) {
       return run.Annotated("activate " + CalibrationName(cell_id, version));
     }
+    JsonObject details = JsonObject()
+                             .Add("version", version)
+                             .Add("previous_version", e.previous_version)
+                             .Add("sequence", e.seq)
+                             .Add("reason", reason);
+    AddRequestId(details, request);
     Status audit = AppendAudit(c, {cell_id, e.activated_time_us, actor, peer, "ActivateCalibration",
-                                   CalibrationName(cell_id, version),
-                                   JsonObject()
-                                       .Add("version", version)
-                                       .Add("previous_version", e.previous_version)
-                                       .Add("sequence", e.seq)
-                                       .Add("reason", reason)
-                                       .str()});
+                                   CalibrationName(cell_id, version), details.str()});
     if (!audit.ok()) return audit;
+    Status logged = LogRequest(c, cell_id, RequestMethod::kActivateCalibration, request,
+                               CalibrationName(cell_id, version), e.seq, e.activated_time_us);
+    if (!logged.ok()) return logged;
     return e;
   });
 }
 
 StatusOr<Rejection> SqliteStore::Reject(const std::string& cell_id, int64_t version,
                                         const std::string& actor, const std::string& reason,
-                                        const std::string& peer) {
+                                        const std::string& peer, const RequestKey& request) {
+  Status key = CheckRequestKey(request);
+  if (!key.ok()) return key;
   return Write<Rejection>([&](Connection& c) -> StatusOr<Rejection> {
     StatusOr<Calibration> target = SelectCalibration(c, cell_id, version);
     if (!target.ok()) return target.status();
+    // The same content means the same version: a replay returns its rejection.
+    StatusOr<std::optional<LoggedRequest>> earlier =
+        FindLoggedRequest(c, cell_id, RequestMethod::kRejectCalibration, request);
+    if (!earlier.ok()) return earlier.status();
+    if (earlier->has_value()) {
+      if (!target->rejection.has_value()) {
+        return DataLossError("request_id '" + request.request_id + "' rejected " +
+                             CalibrationName(cell_id, version) + " but its rejection is missing");
+      }
+      return *target->rejection;
+    }
     if (target->state == CalibrationState::kRejected) {
       return Status(StatusCode::kAlreadyExists,
                     CalibrationName(cell_id, version) + " is already rejected");
@@ -257,11 +292,14 @@ StatusOr<Rejection> SqliteStore::Reject(const std::string& cell_id, int64_t vers
     if (!run.ok()) {
       return run.Annotated("reject " + CalibrationName(cell_id, version));
     }
-    Status audit =
-        AppendAudit(c, {cell_id, r.reject_time_us, actor, peer, "RejectCalibration",
-                        CalibrationName(cell_id, version),
-                        JsonObject().Add("version", version).Add("reason", reason).str()});
+    JsonObject details = JsonObject().Add("version", version).Add("reason", reason);
+    AddRequestId(details, request);
+    Status audit = AppendAudit(c, {cell_id, r.reject_time_us, actor, peer, "RejectCalibration",
+                                   CalibrationName(cell_id, version), details.str()});
     if (!audit.ok()) return audit;
+    Status logged = LogRequest(c, cell_id, RequestMethod::kRejectCalibration, request,
+                               CalibrationName(cell_id, version), version, r.reject_time_us);
+    if (!logged.ok()) return logged;
     return r;
   });
 }
@@ -335,6 +373,20 @@ StatusOr<Page<AuditEvent>> SqliteStore::ListAuditEvents(const std::string& cell_
           return MakePageToken(fingerprint, std::to_string(last.seq));
         });
   });
+}
+
+StatusOr<std::optional<LoggedRequest>> SqliteStore::FindRequest(const std::string& cell_id,
+                                                                RequestMethod method,
+                                                                const RequestKey& request) {
+  Status key = CheckRequestKey(request);
+  if (!key.ok()) return key;
+  if (request.request_id.empty()) return std::optional<LoggedRequest>();
+  return Read<std::optional<LoggedRequest>>(
+      [&](Connection& c) -> StatusOr<std::optional<LoggedRequest>> {
+        Status cell = RequireCell(c, cell_id);
+        if (!cell.ok()) return cell;
+        return FindLoggedRequest(c, cell_id, method, request);
+      });
 }
 
 }  // namespace handclasp::db::internal

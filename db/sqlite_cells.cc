@@ -1,6 +1,7 @@
 // SqliteStore: cells and sessions.
 #include "core/resource_names.h"
 #include "db/audit.h"
+#include "db/request_log.h"
 #include "db/sqlite_queries.h"
 #include "db/sqlite_rows.h"
 #include "db/sqlite_store.h"
@@ -79,15 +80,22 @@ StatusOr<Page<Cell>> SqliteStore::ListCells(int page_size, const std::string& pa
   });
 }
 
-StatusOr<Session> SqliteStore::CreateSession(const Session& session, const std::string& peer) {
+StatusOr<Session> SqliteStore::CreateSession(const Session& session, const std::string& peer,
+                                             const RequestKey& request) {
   Status finite = CheckFinite(session.tool_offset1_mm, "tool_offset1_mm");
   if (finite.ok()) {
     finite = CheckFinite(session.tool_offset2_mm, "tool_offset2_mm");
   }
   if (!finite.ok()) return finite;
+  Status key = CheckRequestKey(request);
+  if (!key.ok()) return key;
   return Write<Session>([&](Connection& c) -> StatusOr<Session> {
     StatusOr<Cell> cell = SelectCell(c, session.cell_id);
     if (!cell.ok()) return cell.status();
+    StatusOr<std::optional<LoggedRequest>> earlier =
+        FindLoggedRequest(c, session.cell_id, RequestMethod::kCreateSession, request);
+    if (!earlier.ok()) return earlier.status();
+    if (earlier->has_value()) return SelectSession(c, session.cell_id, (*earlier)->result_key);
     Session s = session;
     if (s.mount1.empty()) {
       s.mount1 = cell->robot1.mount;
@@ -121,11 +129,14 @@ StatusOr<Session> SqliteStore::CreateSession(const Session& session, const std::
     if (!run.ok()) return run.Annotated(SessionName(s.cell_id, id));
     StatusOr<Session> created = SelectSession(c, s.cell_id, id);
     if (!created.ok()) return created;
-    Status audit =
-        AppendAudit(c, {s.cell_id, created->open_time_us, s.opened_by, peer, "CreateSession",
-                        SessionName(s.cell_id, id),
-                        JsonObject().Add("mount1", s.mount1).Add("mount2", s.mount2).str()});
+    JsonObject details = JsonObject().Add("mount1", s.mount1).Add("mount2", s.mount2);
+    AddRequestId(details, request);
+    Status audit = AppendAudit(c, {s.cell_id, created->open_time_us, s.opened_by, peer,
+                                   "CreateSession", SessionName(s.cell_id, id), details.str()});
     if (!audit.ok()) return audit;
+    Status logged = LogRequest(c, s.cell_id, RequestMethod::kCreateSession, request,
+                               SessionName(s.cell_id, id), id, created->open_time_us);
+    if (!logged.ok()) return logged;
     return created;
   });
 }
@@ -164,10 +175,18 @@ StatusOr<Page<Session>> SqliteStore::ListSessions(const std::string& cell_id, in
 }
 
 StatusOr<Session> SqliteStore::CloseSession(const std::string& cell_id, int64_t session_id,
-                                            const std::string& actor, const std::string& peer) {
+                                            const std::string& actor, const std::string& peer,
+                                            const RequestKey& request) {
+  Status key = CheckRequestKey(request);
+  if (!key.ok()) return key;
   return Write<Session>([&](Connection& c) -> StatusOr<Session> {
     StatusOr<Session> s = SelectSession(c, cell_id, session_id);
     if (!s.ok()) return s.status();
+    // The same content means the same session: a replay returns it as it is.
+    StatusOr<std::optional<LoggedRequest>> earlier =
+        FindLoggedRequest(c, cell_id, RequestMethod::kCloseSession, request);
+    if (!earlier.ok()) return earlier.status();
+    if (earlier->has_value()) return s;
     if (s->state == SessionState::kClosed) {
       return FailedPreconditionError(SessionName(cell_id, session_id) + " is already closed");
     }
@@ -187,10 +206,16 @@ StatusOr<Session> SqliteStore::CloseSession(const std::string& cell_id, int64_t 
     }
     StatusOr<Session> closed = SelectSession(c, cell_id, session_id);
     if (!closed.ok()) return closed;
-    Status audit = AppendAudit(c, {cell_id, closed->close_time_us.value_or(0), actor, peer,
-                                   "CloseSession", SessionName(cell_id, session_id),
-                                   JsonObject().Add("points", closed->point_count).str()});
+    JsonObject details = JsonObject().Add("points", closed->point_count);
+    AddRequestId(details, request);
+    Status audit =
+        AppendAudit(c, {cell_id, closed->close_time_us.value_or(0), actor, peer, "CloseSession",
+                        SessionName(cell_id, session_id), details.str()});
     if (!audit.ok()) return audit;
+    Status logged =
+        LogRequest(c, cell_id, RequestMethod::kCloseSession, request,
+                   SessionName(cell_id, session_id), session_id, closed->close_time_us.value_or(0));
+    if (!logged.ok()) return logged;
     return closed;
   });
 }

@@ -1,6 +1,7 @@
 // SqliteStore: points (exactly-once AddPoints on request_id, exclusion).
 #include "core/resource_names.h"
 #include "db/audit.h"
+#include "db/request_log.h"
 #include "db/sqlite_queries.h"
 #include "db/sqlite_rows.h"
 #include "db/sqlite_store.h"
@@ -109,10 +110,18 @@ StatusOr<std::vector<Point>> SqliteStore::GetAllPoints(const std::string& cell_i
 
 StatusOr<Point> SqliteStore::ExcludePoint(const std::string& cell_id, int64_t session_id,
                                           int64_t point_id, const std::string& reason,
-                                          const std::string& actor, const std::string& peer) {
+                                          const std::string& actor, const std::string& peer,
+                                          const RequestKey& request) {
+  Status key = CheckRequestKey(request);
+  if (!key.ok()) return key;
   return Write<Point>([&](Connection& c) -> StatusOr<Point> {
     StatusOr<Point> p = SelectPoint(c, cell_id, session_id, point_id);
     if (!p.ok()) return p.status();
+    // The same content means the same point: a replay returns it as it is.
+    StatusOr<std::optional<LoggedRequest>> earlier =
+        FindLoggedRequest(c, cell_id, RequestMethod::kExcludePoint, request);
+    if (!earlier.ok()) return earlier.status();
+    if (earlier->has_value()) return p;
     if (p->excluded) {
       return Status(StatusCode::kAlreadyExists,
                     PointName(cell_id, session_id, point_id) + " is already excluded");
@@ -130,10 +139,16 @@ StatusOr<Point> SqliteStore::ExcludePoint(const std::string& cell_id, int64_t se
     }
     StatusOr<Point> excluded = SelectPoint(c, cell_id, session_id, point_id);
     if (!excluded.ok()) return excluded;
-    Status audit = AppendAudit(
-        c, {cell_id, excluded->exclusion_time_us, actor, peer, "ExcludePoint",
-            PointName(cell_id, session_id, point_id), JsonObject().Add("reason", reason).str()});
+    JsonObject details = JsonObject().Add("reason", reason);
+    AddRequestId(details, request);
+    Status audit =
+        AppendAudit(c, {cell_id, excluded->exclusion_time_us, actor, peer, "ExcludePoint",
+                        PointName(cell_id, session_id, point_id), details.str()});
     if (!audit.ok()) return audit;
+    Status logged =
+        LogRequest(c, cell_id, RequestMethod::kExcludePoint, request,
+                   PointName(cell_id, session_id, point_id), point_id, excluded->exclusion_time_us);
+    if (!logged.ok()) return logged;
     return excluded;
   });
 }

@@ -225,6 +225,24 @@ StatusOr<std::optional<ActivationEvent>> LatestActivation(Connection& c, const s
   return std::optional<ActivationEvent>(std::move(e));
 }
 
+StatusOr<ActivationEvent> SelectActivation(Connection& c, const std::string& cell, int64_t seq) {
+  StatusOr<StatementRef> st = c.Prepare("SELECT " HC_ACTIVATION_COLUMNS
+                                        " FROM activations WHERE cell_id = ?1 AND seq = ?2");
+  if (!st.ok()) return st.status();
+  Status bound = (*st)->BindAll(cell, seq);
+  if (!bound.ok()) return bound;
+  StatusOr<bool> row = (*st)->Step();
+  if (!row.ok()) return row.status();
+  if (!*row) {
+    return NotFoundError("activation event " + std::to_string(seq) + " of " + CellName(cell) +
+                         " does not exist");
+  }
+  ActivationEvent e = ReadActivation(**st);
+  Status columns = (*st)->CheckColumns();
+  if (!columns.ok()) return columns;
+  return e;
+}
+
 StatusOr<std::optional<int64_t>> ActiveVersion(Connection& c, const std::string& cell) {
   StatusOr<std::optional<ActivationEvent>> latest = LatestActivation(c, cell);
   if (!latest.ok()) return latest.status();

@@ -36,6 +36,9 @@ StatusOr<Point> SelectPoint(Connection& c, const std::string& cell, int64_t sess
 // The cell's latest activation event, or nullopt.
 StatusOr<std::optional<ActivationEvent>> LatestActivation(Connection& c, const std::string& cell);
 
+// The cell's activation event `seq`; kNotFound when there is none.
+StatusOr<ActivationEvent> SelectActivation(Connection& c, const std::string& cell, int64_t seq);
+
 StatusOr<std::optional<int64_t>> ActiveVersion(Connection& c, const std::string& cell);
 
 StatusOr<Calibration> SelectCalibration(Connection& c, const std::string& cell, int64_t version);

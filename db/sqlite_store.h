@@ -40,7 +40,8 @@ class SqliteStore final : public Store {
   StatusOr<Page<Cell>> ListCells(int page_size, const std::string& page_token) override;
   // --- sessions ------------------------------------------------------------
 
-  StatusOr<Session> CreateSession(const Session& session, const std::string& peer) override;
+  StatusOr<Session> CreateSession(const Session& session, const std::string& peer,
+                                  const RequestKey& request) override;
 
   StatusOr<Session> GetSession(const std::string& cell_id, int64_t session_id) override;
 
@@ -48,7 +49,8 @@ class SqliteStore final : public Store {
                                        const std::string& page_token) override;
 
   StatusOr<Session> CloseSession(const std::string& cell_id, int64_t session_id,
-                                 const std::string& actor, const std::string& peer) override;
+                                 const std::string& actor, const std::string& peer,
+                                 const RequestKey& request) override;
   // --- points --------------------------------------------------------------
 
   StatusOr<AddPointsResult> AddPoints(const std::string& cell_id, int64_t session_id,
@@ -64,11 +66,11 @@ class SqliteStore final : public Store {
 
   StatusOr<Point> ExcludePoint(const std::string& cell_id, int64_t session_id, int64_t point_id,
                                const std::string& reason, const std::string& actor,
-                               const std::string& peer) override;
+                               const std::string& peer, const RequestKey& request) override;
   // --- calibrations --------------------------------------------------------
 
-  StatusOr<Calibration> InsertCalibration(const Calibration& record,
-                                          const std::string& peer) override;
+  StatusOr<Calibration> InsertCalibration(const Calibration& record, const std::string& peer,
+                                          const RequestKey& request) override;
 
   StatusOr<Calibration> GetCalibration(const std::string& cell_id, int64_t version) override;
 
@@ -81,10 +83,11 @@ class SqliteStore final : public Store {
 
   StatusOr<ActivationEvent> Activate(const std::string& cell_id, int64_t version,
                                      const std::string& actor, const std::string& reason,
-                                     const std::string& peer) override;
+                                     const std::string& peer, const RequestKey& request) override;
 
   StatusOr<Rejection> Reject(const std::string& cell_id, int64_t version, const std::string& actor,
-                             const std::string& reason, const std::string& peer) override;
+                             const std::string& reason, const std::string& peer,
+                             const RequestKey& request) override;
 
   StatusOr<std::vector<ActivationEvent>> ListActivations(const std::string& cell_id,
                                                          int64_t after_seq, int limit) override;
@@ -92,6 +95,11 @@ class SqliteStore final : public Store {
 
   StatusOr<Page<AuditEvent>> ListAuditEvents(const std::string& cell_id, int page_size,
                                              const std::string& page_token) override;
+  // --- request log -----------------------------------------------------------
+
+  StatusOr<std::optional<LoggedRequest>> FindRequest(const std::string& cell_id,
+                                                     RequestMethod method,
+                                                     const RequestKey& request) override;
 
  private:
   // --- transactions on leased connections ----------------------------------

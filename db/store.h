@@ -49,6 +49,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "core/status.h"
@@ -241,8 +242,56 @@ inline constexpr int kMaxPointsPerBatch = 10000;
 // A session holds at most this many points (excluded ones included): it
 // bounds the work of one solve. Beyond: kResourceExhausted.
 inline constexpr int64_t kMaxPointsPerSession = 100000;
-// A request_id (AddPoints' exactly-once key) is at most this long.
+// A request_id (the exactly-once key of AddPoints and the writes below) is
+// at most this long.
 inline constexpr size_t kMaxRequestIdLength = 128;
+
+// --- exactly once ------------------------------------------------------------
+// Besides AddPoints (which keeps its own record per session, point_requests),
+// six writes a job may retry take a request id. A retry with the same id in
+// the same cell and the same content writes nothing and returns the FIRST
+// call's resource (the same session, point, version, activation event or
+// rejection, read as it is now); the same id with another method or other
+// content is kInvalidArgument naming the id and what differs. An empty id
+// keeps the write un-deduplicated. The id, the content hash and the result's
+// key go to the request log in the transaction of the write they guard.
+
+// The API method a logged request served.
+enum class RequestMethod {
+  kCreateSession = 1,
+  kCloseSession = 2,
+  kExcludePoint = 3,
+  kSolveSession = 4,  // InsertCalibration
+  kActivateCalibration = 5,
+  kRejectCalibration = 6,
+};
+const char* RequestMethodName(RequestMethod method);  // "SolveSession"...
+
+struct RequestKey {
+  std::string request_id;  // empty: no dedup; at most kMaxRequestIdLength
+  // With a request_id: SHA-256, 64 lowercase hex digits, of the request's
+  // canonical content without the request_id, computed by the caller (the
+  // server hashes the API fields). Equal hashes = the same request.
+  std::string content_sha256;
+  // The same content field by field, (API field name, a digest of its
+  // value): only to name the fields that differ when an id is reused.
+  std::vector<std::pair<std::string, std::string>> field_digests;
+};
+
+// A request as the log keeps it. Output only.
+struct LoggedRequest {
+  std::string cell_id;
+  std::string request_id;
+  RequestMethod method = RequestMethod::kCreateSession;
+  std::string content_sha256;
+  // The resource it acted on or created ("cells/c1/calibrations/7") and
+  // that resource's key in the cell: the session id (CreateSession,
+  // CloseSession), point id (ExcludePoint), version (SolveSession,
+  // RejectCalibration) or activation seq (ActivateCalibration).
+  std::string resource;
+  int64_t result_key = 0;
+  int64_t create_time_us = 0;
+};
 
 struct SqliteOptions {
   // Wait this long for another writer's lock before kUnavailable.
@@ -269,7 +318,7 @@ class Store {
   static StatusOr<std::unique_ptr<Store>> OpenSqlite(const std::string& path,
                                                      const SqliteOptions& options = {});
 
-  // "sqlite 3.40.1, schema 4, /var/lib/handclasp/handclasp.db"
+  // "sqlite 3.40.1, schema 5, /var/lib/handclasp/handclasp.db"
   virtual std::string Describe() const = 0;
   // A trivial read; for the health service.
   virtual Status Ping() = 0;
@@ -284,16 +333,19 @@ class Store {
   virtual StatusOr<Page<Cell>> ListCells(int page_size, const std::string& page_token) = 0;
 
   // --- sessions ----------------------------------------------------------
-  // kNotFound: no such cell. Returns the session with its new id.
-  virtual StatusOr<Session> CreateSession(const Session& session, const std::string& peer = {}) = 0;
+  // kNotFound: no such cell. Returns the session with its new id; a replay
+  // of `request` returns the first call's session as it is now.
+  virtual StatusOr<Session> CreateSession(const Session& session, const std::string& peer = {},
+                                          const RequestKey& request = {}) = 0;
   virtual StatusOr<Session> GetSession(const std::string& cell_id, int64_t session_id) = 0;
   // Newest first.
   virtual StatusOr<Page<Session>> ListSessions(const std::string& cell_id, int page_size,
                                                const std::string& page_token) = 0;
-  // kFailedPrecondition: already closed.
+  // kFailedPrecondition: already closed (but a replay of `request` returns
+  // the session it closed).
   virtual StatusOr<Session> CloseSession(const std::string& cell_id, int64_t session_id,
-                                         const std::string& actor,
-                                         const std::string& peer = {}) = 0;
+                                         const std::string& actor, const std::string& peer = {},
+                                         const RequestKey& request = {}) = 0;
 
   // --- points ------------------------------------------------------------
   // Exactly once per (cell, session, request_id): a repeat with the same
@@ -319,19 +371,24 @@ class Store {
   virtual StatusOr<std::vector<Point>> GetAllPoints(const std::string& cell_id,
                                                     int64_t session_id) = 0;
   // One-way. Allowed in open and closed sessions. kAlreadyExists: already
-  // excluded. Returns the point with its exclusion.
+  // excluded (a replay of `request` returns the point instead). Returns the
+  // point with its exclusion.
   virtual StatusOr<Point> ExcludePoint(const std::string& cell_id, int64_t session_id,
                                        int64_t point_id, const std::string& reason,
-                                       const std::string& actor, const std::string& peer = {}) = 0;
+                                       const std::string& actor, const std::string& peer = {},
+                                       const RequestKey& request = {}) = 0;
 
   // --- calibrations (immutable) ------------------------------------------
   // Stores a new CANDIDATE version (the next number for the cell) and
   // returns it as stored. kNotFound: no such cell or session.
   // kFailedPrecondition: a point id not in the session. kInvalidArgument:
   // non-finite numbers, bad hash, bad JSON, duplicate point ids.
-  // There is deliberately no update and no delete.
+  // There is deliberately no update and no delete. A replay of `request`
+  // (a SolveSession) stores nothing and returns the version the first call
+  // stored, as it is now.
   virtual StatusOr<Calibration> InsertCalibration(const Calibration& record,
-                                                  const std::string& peer = {}) = 0;
+                                                  const std::string& peer = {},
+                                                  const RequestKey& request = {}) = 0;
   virtual StatusOr<Calibration> GetCalibration(const std::string& cell_id, int64_t version) = 0;
   // at_time_us = nullopt: the active one now. kNotFound when no version was
   // active at that time (before the first activation) or no such cell.
@@ -345,15 +402,19 @@ class Store {
 
   // Appends an activation event making `version` active (also an older
   // one: rollback). kNotFound: no such version. kFailedPrecondition: the
-  // version is REJECTED. kAlreadyExists: it is already the active one.
+  // version is REJECTED. kAlreadyExists: it is already the active one. A
+  // replay of `request` appends nothing and returns the first call's event.
   virtual StatusOr<ActivationEvent> Activate(const std::string& cell_id, int64_t version,
                                              const std::string& actor, const std::string& reason,
-                                             const std::string& peer = {}) = 0;
+                                             const std::string& peer = {},
+                                             const RequestKey& request = {}) = 0;
   // Records a rejection. kNotFound: no such version. kFailedPrecondition:
-  // it is the active one. kAlreadyExists: already rejected.
+  // it is the active one. kAlreadyExists: already rejected (a replay of
+  // `request` returns the first call's rejection instead).
   virtual StatusOr<Rejection> Reject(const std::string& cell_id, int64_t version,
                                      const std::string& actor, const std::string& reason,
-                                     const std::string& peer = {}) = 0;
+                                     const std::string& peer = {},
+                                     const RequestKey& request = {}) = 0;
   // Events with seq > after_seq, oldest first, at most `limit` (0 = 1000).
   // For WatchCalibrations: poll with the last seq seen.
   virtual StatusOr<std::vector<ActivationEvent>> ListActivations(const std::string& cell_id,
@@ -363,6 +424,16 @@ class Store {
   // The cell's audit events, newest first. kNotFound: no such cell.
   virtual StatusOr<Page<AuditEvent>> ListAuditEvents(const std::string& cell_id, int page_size,
                                                      const std::string& page_token) = 0;
+
+  // --- request log -----------------------------------------------------------
+  // The earlier request under request.request_id in the cell, nullopt when
+  // the id is new (or empty). kInvalidArgument when it served another method
+  // or other content, as in the writes. For SolveSession, which checks the
+  // log before the expensive solve (InsertCalibration checks again inside
+  // its transaction). A read: it writes nothing.
+  virtual StatusOr<std::optional<LoggedRequest>> FindRequest(const std::string& cell_id,
+                                                             RequestMethod method,
+                                                             const RequestKey& request) = 0;
 };
 
 }  // namespace handclasp::db

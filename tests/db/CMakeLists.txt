@@ -5,6 +5,7 @@ add_executable(db_store_test
   store_history_test.cc
   durability_test.cc
   audit_test.cc
+  request_log_test.cc
 )
 target_link_libraries(db_store_test PRIVATE handclasp_db GTest::gtest_main)
 handclasp_warnings(db_store_test)

@@ -59,8 +59,9 @@ TEST(Migrations, FromEmptyCreatesLatestSchemaInWalMode) {
   EXPECT_EQ(raw.Int("PRAGMA user_version"), kLatestSchemaVersion);
   EXPECT_EQ(raw.Int("PRAGMA application_id"), internal::kApplicationId);
   EXPECT_EQ(raw.Column("PRAGMA journal_mode"), std::vector<std::string>{"wal"});
-  for (const char* table : {"cells", "sessions", "points", "point_requests", "point_exclusions",
-                            "calibrations", "activations", "rejections", "audit_events"}) {
+  for (const char* table :
+       {"cells", "sessions", "points", "point_requests", "point_exclusions", "calibrations",
+        "activations", "rejections", "audit_events", "request_log"}) {
     EXPECT_EQ(raw.Int(std::string("SELECT count(*) FROM sqlite_schema WHERE "
                                   "type = 'table' AND name = '") +
                       table + "'"),
@@ -136,25 +137,34 @@ TEST(Migrations, FromEachEarlierVersionKeepsData) {
     EXPECT_EQ(active->activation.activated_time_us, 500);
 
     // Migration 4 recorded the old changes in the audit log, in time order,
-    // with the actors and times the old tables kept.
+    // with the actors and times the old tables kept. (A file already at
+    // schema 4 or later has no back-fill: its store wrote the events, and the
+    // rows this test writes behind its back have none.)
     StatusOr<Page<AuditEvent>> audit = store.ListAuditEvents("old", 0, "");
     ASSERT_TRUE(audit.ok()) << audit.status().ToString();
-    std::vector<std::string> actions;
-    std::vector<int64_t> times_us;
-    for (const AuditEvent& e : audit->items) {
-      actions.push_back(e.action);
-      times_us.push_back(e.time_us);
-      EXPECT_EQ(e.actor, "carol");
+    if (from >= 4) {
+      EXPECT_TRUE(audit->items.empty());
+      // Migration 5 starts an empty request log.
+      RawDb raw(path);
+      EXPECT_EQ(raw.Int("SELECT count(*) FROM request_log"), 0);
+    } else {
+      std::vector<std::string> actions;
+      std::vector<int64_t> times_us;
+      for (const AuditEvent& e : audit->items) {
+        actions.push_back(e.action);
+        times_us.push_back(e.time_us);
+        EXPECT_EQ(e.actor, "carol");
+      }
+      EXPECT_EQ(actions, (std::vector<std::string>{"ActivateCalibration", "CreateCalibration",
+                                                   "AddPoints", "CreateSession", "CreateCell"}));
+      EXPECT_EQ(times_us, (std::vector<int64_t>{500, 400, 300, 200, 100}));
+      ASSERT_EQ(audit->items.size(), 5u);
+      EXPECT_EQ(audit->items[2].peer, "ipv4:10.0.0.1");  // the points' source
+      EXPECT_EQ(audit->items[2].resource, "cells/old/sessions/1");
+      EXPECT_NE(audit->items[2].details_json.find(R"("points":2)"), std::string::npos)
+          << audit->items[2].details_json;
+      EXPECT_EQ(audit->items[0].peer, "unknown (before schema 4)");
     }
-    EXPECT_EQ(actions, (std::vector<std::string>{"ActivateCalibration", "CreateCalibration",
-                                                 "AddPoints", "CreateSession", "CreateCell"}));
-    EXPECT_EQ(times_us, (std::vector<int64_t>{500, 400, 300, 200, 100}));
-    ASSERT_EQ(audit->items.size(), 5u);
-    EXPECT_EQ(audit->items[2].peer, "ipv4:10.0.0.1");  // the points' source
-    EXPECT_EQ(audit->items[2].resource, "cells/old/sessions/1");
-    EXPECT_NE(audit->items[2].details_json.find(R"("points":2)"), std::string::npos)
-        << audit->items[2].details_json;
-    EXPECT_EQ(audit->items[0].peer, "unknown (before schema 4)");
 
     // And the migrated file takes new versions.
     Calibration next = testing::MakeCalibration("old", 1, {2});
