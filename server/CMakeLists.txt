@@ -9,6 +9,7 @@ add_library(handclasp_server
   status_map.cc
   convert.cc
   validate.cc
+  request_identity.cc
   solve.cc
   handler.cc
   service.cc

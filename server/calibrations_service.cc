@@ -9,6 +9,7 @@
 #include "server/compare.h"
 #include "server/convert.h"
 #include "server/handler.h"
+#include "server/request_identity.h"
 #include "server/service.h"
 #include "server/solve.h"
 #include "server/status_map.h"
@@ -28,6 +29,20 @@ grpc::Status HandclaspServiceImpl::SolveSession(ServerContext* context,
     }
     EstimatorKind kind = EstimatorKind::kOptimal;
     if (auto s = CheckSolveSession(*request, &kind); !s.ok()) return s;
+    // Exactly once: a retry of a stored solve is answered from the request
+    // log without solving again (InsertCalibration checks again, inside its
+    // transaction, for a retry that raced this one).
+    const db::RequestKey request_key = SolveSessionKey(*request, cell_id, session_id);
+    if (!request_key.request_id.empty()) {
+      auto earlier = store_->FindRequest(cell_id, db::RequestMethod::kSolveSession, request_key);
+      if (!earlier.ok()) return ToGrpcStatus(earlier.status());
+      if (earlier->has_value()) {
+        auto first = store_->GetCalibration(cell_id, (*earlier)->result_key);
+        if (!first.ok()) return ToGrpcStatus(first.status());
+        *response = ToProto(*first);
+        return grpc::Status::OK;
+      }
+    }
     auto session = store_->GetSession(cell_id, session_id);
     if (!session.ok()) return ToGrpcStatus(session.status());
     Model model;
@@ -54,7 +69,7 @@ grpc::Status HandclaspServiceImpl::SolveSession(ServerContext* context,
       return grpc::Status::OK;
     }
     if (context->IsCancelled()) return Cancelled();
-    auto stored = store_->InsertCalibration(record, context->peer());
+    auto stored = store_->InsertCalibration(record, context->peer(), request_key);
     if (!stored.ok()) return ToGrpcStatus(stored.status());
     *response = ToProto(*stored);
     return grpc::Status::OK;
@@ -150,9 +165,11 @@ grpc::Status HandclaspServiceImpl::ActivateCalibration(
     if (auto s = CheckText(request->reason(), "reason", kMaxReason); !s.ok()) {
       return s;
     }
+    if (auto s = CheckRequestId(request->request_id()); !s.ok()) return s;
     if (context->IsCancelled()) return Cancelled();
-    auto event = store_->Activate(ref.cell, *ref.version, Actor(context), request->reason(),
-                                  context->peer());
+    auto event =
+        store_->Activate(ref.cell, *ref.version, Actor(context), request->reason(), context->peer(),
+                         ActivateCalibrationKey(*request, ref.cell, *ref.version));
     if (!event.ok()) return ToGrpcStatus(event.status());
     NotifyWatchers();
     auto c = store_->GetCalibration(ref.cell, *ref.version);
@@ -180,9 +197,11 @@ grpc::Status HandclaspServiceImpl::RejectCalibration(ServerContext* context,
     if (auto s = CheckText(request->reason(), "reason", kMaxReason); !s.ok()) {
       return s;
     }
+    if (auto s = CheckRequestId(request->request_id()); !s.ok()) return s;
     if (context->IsCancelled()) return Cancelled();
     auto rejection =
-        store_->Reject(ref.cell, *ref.version, Actor(context), request->reason(), context->peer());
+        store_->Reject(ref.cell, *ref.version, Actor(context), request->reason(), context->peer(),
+                       RejectCalibrationKey(*request, ref.cell, *ref.version));
     if (!rejection.ok()) return ToGrpcStatus(rejection.status());
     auto c = store_->GetCalibration(ref.cell, *ref.version);
     if (!c.ok()) return ToGrpcStatus(c.status());

@@ -6,6 +6,7 @@
 #include "core/resource_names.h"
 #include "server/convert.h"
 #include "server/handler.h"
+#include "server/request_identity.h"
 #include "server/service.h"
 #include "server/status_map.h"
 #include "server/validate.h"
@@ -70,9 +71,11 @@ grpc::Status HandclaspServiceImpl::ExcludePoint(ServerContext* context,
     if (auto s = CheckText(request->reason(), "reason", kMaxReason); !s.ok()) {
       return s;
     }
+    if (auto s = CheckRequestId(request->request_id()); !s.ok()) return s;
     if (context->IsCancelled()) return Cancelled();
     auto point = store_->ExcludePoint(cell_id, session_id, point_id, request->reason(),
-                                      Actor(context), context->peer());
+                                      Actor(context), context->peer(),
+                                      ExcludePointKey(*request, cell_id, session_id, point_id));
     if (!point.ok()) return ToGrpcStatus(point.status());
     *response = ToProto(*point);
     return grpc::Status::OK;

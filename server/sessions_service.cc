@@ -5,6 +5,7 @@
 #include "core/resource_names.h"
 #include "server/convert.h"
 #include "server/handler.h"
+#include "server/request_identity.h"
 #include "server/service.h"
 #include "server/status_map.h"
 #include "server/validate.h"
@@ -24,9 +25,11 @@ grpc::Status HandclaspServiceImpl::CreateSession(ServerContext* context,
     db::Session session;
     session.cell_id = cell_id;
     if (auto s = CheckNewSession(in, &session); !s.ok()) return s;
+    if (auto s = CheckRequestId(request->request_id()); !s.ok()) return s;
     session.opened_by = Actor(context);
     if (context->IsCancelled()) return Cancelled();
-    auto created = store_->CreateSession(session, context->peer());
+    auto created = store_->CreateSession(session, context->peer(),
+                                         CreateSessionKey(*request, cell_id, session));
     if (!created.ok()) return ToGrpcStatus(created.status());
     *response = ToProto(*created);
     return grpc::Status::OK;
@@ -72,8 +75,10 @@ grpc::Status HandclaspServiceImpl::CloseSession(ServerContext* context,
     if (auto err = ParseSessionName(request->name(), &cell_id, &session_id); !err.empty()) {
       return InvalidArgumentError("name: " + err);
     }
+    if (auto s = CheckRequestId(request->request_id()); !s.ok()) return s;
     if (context->IsCancelled()) return Cancelled();
-    auto session = store_->CloseSession(cell_id, session_id, Actor(context), context->peer());
+    auto session = store_->CloseSession(cell_id, session_id, Actor(context), context->peer(),
+                                        CloseSessionKey(*request, cell_id, session_id));
     if (!session.ok()) return ToGrpcStatus(session.status());
     *response = ToProto(*session);
     return grpc::Status::OK;

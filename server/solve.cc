@@ -11,12 +11,13 @@
 #include "server/convert.h"
 #include "server/sha256.h"
 #include "server/status_map.h"
+#include "server/validate.h"
 
 namespace handclasp::server {
 namespace {
 
 v1::Estimator Normalized(v1::Estimator e) {
-  return e == v1::ESTIMATOR_UNSPECIFIED ? v1::OPTIMAL : e;
+  return e == v1::ESTIMATOR_UNSPECIFIED ? kDefaultEstimator : e;
 }
 
 // The content hashed into PointSet.sha256 (see handclasp.proto).

@@ -55,6 +55,10 @@ grpc::Status CheckPageSize(int32_t page_size) {
   return grpc::Status::OK;
 }
 
+grpc::Status CheckRequestId(const std::string& request_id) {
+  return CheckText(request_id, "request_id", db::kMaxRequestIdLength);
+}
+
 grpc::Status CheckRobot(const v1::Robot& robot, const std::string& what, db::Robot* out) {
   if (auto s = CheckText(robot.display_name(), (what + ".display_name").c_str(), kMaxShortText);
       !s.ok()) {
@@ -157,9 +161,7 @@ grpc::Status CheckAddPoints(const v1::AddPointsRequest& request, std::vector<db:
     return InvalidArgumentError("too many points in one batch: " + std::to_string(n) + " > " +
                                 std::to_string(db::kMaxPointsPerBatch) + "; split the batch");
   }
-  if (auto s = CheckText(request.request_id(), "request_id", db::kMaxRequestIdLength); !s.ok()) {
-    return s;
-  }
+  if (auto s = CheckRequestId(request.request_id()); !s.ok()) return s;
   if (auto s = CheckText(request.source(), "source", kMaxShortText); !s.ok()) {
     return s;
   }
@@ -197,9 +199,10 @@ grpc::Status CheckAddPoints(const v1::AddPointsRequest& request, std::vector<db:
 
 grpc::Status CheckSolveSession(const v1::SolveSessionRequest& request, EstimatorKind* out) {
   const v1::SolveOptions& options = request.options();
-  EstimatorKind kind = EstimatorKind::kOptimal;
-  switch (options.estimator()) {
-    case v1::ESTIMATOR_UNSPECIFIED:
+  EstimatorKind kind = EstimatorKind::kAuto;
+  const v1::Estimator estimator =
+      options.estimator() == v1::ESTIMATOR_UNSPECIFIED ? kDefaultEstimator : options.estimator();
+  switch (estimator) {
     case v1::OPTIMAL:
       kind = EstimatorKind::kOptimal;
       break;
@@ -236,6 +239,7 @@ grpc::Status CheckSolveSession(const v1::SolveSessionRequest& request, Estimator
   if (auto s = CheckText(request.label(), "label", kMaxShortText); !s.ok()) {
     return s;
   }
+  if (auto s = CheckRequestId(request.request_id()); !s.ok()) return s;
   *out = kind;
   return grpc::Status::OK;
 }

@@ -27,6 +27,9 @@ inline constexpr double kMaxToolOffset_mm = 10'000.0;
 inline constexpr double kDefaultWorkspaceRadius_mm = 2000.0;
 inline constexpr double kMaxWorkspaceRadius_mm = 1e6;
 inline constexpr size_t kMaxMount = 64;  // "tilted:<deg>" is far shorter
+// What ESTIMATOR_UNSPECIFIED runs: the CLI's default too (`--method auto`):
+// ROBUST when the points leave room to find outliers, else OPTIMAL.
+inline constexpr v1::Estimator kDefaultEstimator = v1::AUTO;
 
 // --- fields -------------------------------------------------------------------
 
@@ -37,6 +40,9 @@ grpc::Status CheckVector(const v1::Vector3& v, const std::string& what, double l
 grpc::Status CanonicalMount(const std::string& text, const std::string& what,
                             std::string* canonical);
 grpc::Status CheckPageSize(int32_t page_size);
+// The exactly-once key of AddPoints and the six retryable writes: at most
+// db::kMaxRequestIdLength characters (empty: no dedup).
+grpc::Status CheckRequestId(const std::string& request_id);
 grpc::Status CheckRobot(const v1::Robot& robot, const std::string& what, db::Robot* out);
 // A raw controller pose; `json` is what the store keeps of it.
 grpc::Status CheckPose(const v1::Pose& pose, const std::string& what, std::string* json);
