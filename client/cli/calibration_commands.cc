@@ -41,7 +41,7 @@ std::string HistoryTable(const std::vector<v1::Calibration>& calibrations) {
 }
 
 struct CalibrationFlags {
-  std::string cell, since, until, state, at, reason, from, to;
+  std::string cell, since, until, state, at, reason, from, to, request_id;
   int64_t version = 0;
   bool active = false;
   double radius_mm = 0;
@@ -115,8 +115,8 @@ int RunShow(const CalibrationFlags& f, const GlobalOptions& global) {
 int RunActivateOrReject(const CalibrationFlags& f, const GlobalOptions& global, bool activate) {
   const std::string name = CalibrationName(f.cell, std::to_string(f.version));
   client::Client client(Connection(global));
-  auto calibration = activate ? client.ActivateCalibration(name, f.reason)
-                              : client.RejectCalibration(name, f.reason);
+  auto calibration = activate ? client.ActivateCalibration(name, f.reason, f.request_id)
+                              : client.RejectCalibration(name, f.reason, f.request_id);
   if (!calibration.ok()) {
     return ReportServiceError(std::string(activate ? "activate " : "reject ") + name,
                               calibration.status(), global);
@@ -187,6 +187,7 @@ void AddCalibrationCommands(CLI::App& app, GlobalOptions& global, int& exit_code
     command->add_option("--cell", f->cell, "cell id")->required();
     command->add_option("--version", f->version, "version number")->required();
     command->add_option("--reason", f->reason, "why, recorded in the log")->required();
+    AddRequestIdOption(command, &f->request_id);
     command->callback([f, &global, &exit_code, activate] {
       exit_code = RunActivateOrReject(*f, global, activate);
     });

@@ -25,22 +25,6 @@
 namespace handclasp::cli {
 namespace {
 
-// Two FNV-1a 64-bit hashes with different offsets: 32 hex digits. Used for
-// content-derived request ids (not a security measure).
-std::string ContentHash(const std::string& content) {
-  uint64_t h1 = 14695981039346656037ull;
-  uint64_t h2 = 0x84222325cbf29ce4ull;
-  for (unsigned char c : content) {
-    h1 = (h1 ^ c) * 1099511628211ull;
-    h2 = (h2 ^ c) * 0x100000001b3ull;
-    h2 ^= h2 >> 29;
-  }
-  char text[40];
-  std::snprintf(text, sizeof(text), "%016llx%016llx", static_cast<unsigned long long>(h1),
-                static_cast<unsigned long long>(h2));
-  return text;
-}
-
 std::string PointTable(const std::vector<v1::Point>& points) {
   std::vector<std::vector<std::string>> rows;
   for (const auto& p : points) {
@@ -272,7 +256,7 @@ int RunPointExclude(const PointFlags& f, const GlobalOptions& global) {
     name = SessionName(f.cell, f.session) + "/points/" + f.point;
   }
   client::Client client(Connection(global));
-  auto point = client.ExcludePoint(name, f.reason);
+  auto point = client.ExcludePoint(name, f.reason, f.request_id);
   if (!point.ok()) return ReportServiceError("point exclude " + name, point.status(), global);
   return Emit(global, PointToJson(*point),
               "excluded " + point->name() + "\n\n" + PointTable({*point}));
@@ -293,8 +277,7 @@ void AddPointCommands(CLI::App& app, GlobalOptions& global, int& exit_code) {
   add->add_option("--p2", f->p2,
                   "the same position in robot 2's base frame, X,Y,Z mm (or --pose2)");
   AddPointPoseOptions(add, &f->poses);
-  add->add_option("--request-id", f->request_id,
-                  "idempotency key: a retry with the same id stores nothing new (default: random)");
+  AddRequestIdOption(add, &f->request_id);
   add->add_option("--source", f->source, "where the point comes from (default: peer address)");
   add->callback([f, &global, &exit_code] { exit_code = RunPointAdd(*f, global); });
 
@@ -330,6 +313,7 @@ exclude
 exclude->add_option("--cell", f->cell, "cell id (with a point id)");
 exclude->add_option("--session", f->session, "session id (with a point id)");
 exclude->add_option("--reason", f->reason, "why, recorded with the point")->required();
+AddRequestIdOption(exclude, &f->request_id);
 exclude->callback([f, &global, &exit_code] { exit_code = RunPointExclude(*f, global); });
 }  // namespace handclasp::cli
 

@@ -17,9 +17,20 @@
 // Each failed limit is printed on stderr, one line each ("handclasp: limit
 // failed: ..."). Errors (solve impossible, server down, ...) exit as every
 // other command (exit_codes.h) and change nothing beyond what was done.
-// JSON: {verdict, exit_code, calibration, version, state, active_before,
-// activated, limits: [{name, flag, value, threshold, unit, ok,
+// JSON: {verdict, exit_code, job_id, calibration, version, state,
+// active_before, activated, limits: [{name, flag, value, threshold, unit, ok,
 // exceeded_2x, note}], failed: [flag...], reason}.
+//
+// Exactly once: the solve, the activation and the rejection carry request
+// ids derived from the job id, so a job re-run after a lost answer (or a
+// crash of the job) gets the same version back instead of a second one and
+// appends no second activation. The job id is --job-id, or else derived from
+// what the job does: the session, its point and exclusion counts, the method,
+// the label, the limits and --activate (so the same command on unchanged data
+// is the same job, and new points make a new one). The drift is measured
+// against the version that was active when the new version was stored
+// (GetCalibration active at its create time), so a re-run computes the same
+// limits and the same reason even after its first run activated.
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -37,8 +48,12 @@
 namespace handclasp::cli {
 namespace {
 
+// A --job-id leaves room in the 128-character request ids for the step
+// suffixes ("-activate-v<version>").
+constexpr size_t kMaxJobIdLength = 96;
+
 struct RecalibrateFlags {
-  std::string cell, session, method = "auto", label;
+  std::string cell, session, method = "auto", label, job_id;
   // The limits, given when their option's count() > 0.
   double max_rms_mm = 0, max_ci_mm = 0, max_drift_mm = 0, max_drift_deg = 0;
   CLI::Option *rms_option = nullptr, *ci_option = nullptr, *drift_mm_option = nullptr,
@@ -65,6 +80,27 @@ std::string Number(double value) {
   char text[32];
   std::snprintf(text, sizeof(text), "%.6g", value);
   return text;
+}
+
+// The job id when --job-id is not given: what the job does, on which data.
+std::string DerivedJobId(const v1::Session& session, const std::string& method,
+                         const std::string& label, const RecalibrateFlags& f) {
+  std::string content = session.name() + "\n" + std::to_string(session.point_count()) + "\n" +
+                        std::to_string(session.excluded_count()) + "\n" + method + "\n" + label +
+                        "\n" + (f.activate ? "activate" : "keep") + "\n";
+  const std::pair<const char*, const CLI::Option*> limits[] = {
+      {"--max-rms-mm", f.rms_option},
+      {"--max-ci-mm", f.ci_option},
+      {"--max-drift-mm", f.drift_mm_option},
+      {"--max-drift-deg", f.drift_deg_option}};
+  const double values[] = {f.max_rms_mm, f.max_ci_mm, f.max_drift_mm, f.max_drift_deg};
+  for (size_t i = 0; i < 4; ++i) {
+    if (limits[i].second->count() == 0) continue;
+    char text[40];
+    std::snprintf(text, sizeof(text), "%.17g", values[i]);
+    content += std::string(limits[i].first) + "=" + text + "\n";
+  }
+  return "recalibrate-" + ContentHash(content);
 }
 
 std::string Describe(const Limit& l) {
@@ -99,33 +135,54 @@ int RunRecalibrate(const RecalibrateFlags& f, const GlobalOptions& global) {
     return kExitInvalidArgument;
   }
 
+  if (f.job_id.size() > kMaxJobIdLength) {
+    PrintError("--job-id is longer than " + std::to_string(kMaxJobIdLength) + " characters");
+    return kExitInvalidArgument;
+  }
+
   client::Client client(Connection(global));
   const std::string session = SessionName(f.cell, f.session);
   const std::string cell = StartsWith(session, "cells/")
                                ? session.substr(0, session.find("/sessions/"))
                                : CellName(f.cell);
+  const std::string label = f.label.empty() ? "recalibrate" : f.label;
 
-  // 1. The active calibration (none is fine: a cell's first calibration).
-  std::optional<v1::Calibration> active;
-  {
-    auto got = client.GetCalibration(cell + "/calibrations/active");
-    if (got.ok()) {
-      active = *got;
-    } else if (got.status().code() != handclasp::StatusCode::kNotFound) {
-      return ReportServiceError("recalibrate: get the active calibration of " + cell, got.status(),
-                                global);
-    }
+  // 1. The job id, the base of every request id of this run.
+  std::string job_id = f.job_id;
+  if (job_id.empty()) {
+    auto got = client.GetSession(session);
+    if (!got.ok()) return ReportServiceError("recalibrate: get " + session, got.status(), global);
+    job_id = DerivedJobId(*got, upper, label, f);
   }
 
-  // 2. Solve: a new CANDIDATE version.
+  // 2. Solve: a new CANDIDATE version (a re-run of the job gets the same one).
   v1::SolveSessionRequest solve;
   solve.set_name(session);
   solve.mutable_options()->set_estimator(estimator);
-  solve.set_label(f.label.empty() ? "recalibrate" : f.label);
+  solve.set_label(label);
+  solve.set_request_id(job_id + "-solve");
   auto solved = client.SolveSession(solve);
   if (!solved.ok())
     return ReportServiceError("recalibrate: solve " + session, solved.status(), global);
   const v1::Calibration& calibration = *solved;
+  const std::string step_suffix = "-v" + std::to_string(calibration.version());
+
+  // The version active when this one was stored (none is fine: a cell's
+  // first calibration).
+  std::optional<v1::Calibration> active;
+  {
+    v1::GetCalibrationRequest at;
+    at.set_name(cell + "/calibrations/active");
+    *at.mutable_active_time() = calibration.create_time();
+    auto got = client.GetCalibration(at);
+    if (got.ok()) {
+      active = *got;
+    } else if (got.status().code() != handclasp::StatusCode::kNotFound) {
+      return ReportServiceError("recalibrate: get the calibration of " + cell + " active when " +
+                                    calibration.name() + " was stored",
+                                got.status(), global);
+    }
+  }
 
   // 3. Drift against the active calibration.
   std::optional<v1::CompareCalibrationsResponse> drift;
@@ -195,7 +252,8 @@ int RunRecalibrate(const RecalibrateFlags& f, const GlobalOptions& global) {
     if (f.activate) {
       reason = "recalibrate: every limit holds";
       for (const auto& l : limits) reason += "; " + Describe(l);
-      auto activated = client.ActivateCalibration(calibration.name(), reason);
+      auto activated = client.ActivateCalibration(calibration.name(), reason,
+                                                  job_id + "-activate" + step_suffix);
       if (!activated.ok()) {
         return ReportServiceError("recalibrate: activate " + calibration.name(), activated.status(),
                                   global);
@@ -211,7 +269,8 @@ int RunRecalibrate(const RecalibrateFlags& f, const GlobalOptions& global) {
       reason += (i > 0 ? "; " : "") + Describe(*failed[i]);
     }
     if (reject) {
-      auto rejected = client.RejectCalibration(calibration.name(), reason);
+      auto rejected =
+          client.RejectCalibration(calibration.name(), reason, job_id + "-reject" + step_suffix);
       if (!rejected.ok()) {
         return ReportServiceError("recalibrate: reject " + calibration.name(), rejected.status(),
                                   global);
@@ -242,6 +301,7 @@ int RunRecalibrate(const RecalibrateFlags& f, const GlobalOptions& global) {
   nlohmann::json json = {
       {"verdict", verdict},
       {"exit_code", exit_code},
+      {"job_id", job_id},
       {"calibration", calibration.name()},
       {"version", calibration.version()},
       {"state", StateName(state)},
@@ -254,8 +314,9 @@ int RunRecalibrate(const RecalibrateFlags& f, const GlobalOptions& global) {
       {"points_used", calibration.points_used()}};
   std::string table = "recalibrate " + session + ": " + calibration.name() + " is " +
                       StateName(state) + " (verdict " + verdict + ")\n";
-  table += active ? "compared with the active " + active->name() + "\n"
+  table += active ? "compared with " + active->name() + ", active when it was stored\n"
                   : std::string("no active calibration to compare with\n");
+  table += "job id " + job_id + "\n";
   if (!limits.empty()) {
     table += "\n" + FormatTable({"limit", "value", "threshold", "unit", "result", "note"}, rows,
                                 {false, true, true, false, false, false});
@@ -293,6 +354,11 @@ void AddRecalibrateCommand(CLI::App& app, GlobalOptions& global, int& exit_code)
       command->add_option("--max-drift-deg", f->max_drift_deg,
                           "limit on the rotation change from the active calibration, deg");
   command->add_flag("--activate", f->activate, "activate the new version when every limit holds");
+  command->add_option("--job-id", f->job_id,
+                      "the job's id (at most 96 characters): a re-run with the same id after a "
+                      "lost answer or a crash stores no second version and no second activation "
+                      "(default: derived from the session's points, the method, label and "
+                      "limits)");
   command->callback([f, &global, &exit_code] { exit_code = RunRecalibrate(*f, global); });
 }
 

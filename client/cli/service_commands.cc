@@ -28,6 +28,7 @@ int RunServiceSolve(const ServiceSolveArgs& args, const GlobalOptions& global) {
   request.set_name(SessionName(args.cell, args.session));
   request.set_validate_only(args.validate_only);
   request.set_label(args.label);
+  request.set_request_id(args.request_id);
   v1::Estimator estimator;
   std::string upper;
   for (char c : args.method)

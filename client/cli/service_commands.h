@@ -4,12 +4,14 @@
 //   cell get --cell ID | cell list                              (cell_commands.cc)
 //   session open --cell ID | session list --cell ID
 //   session get|close --cell ID --session SID                   (session_commands.cc)
+//   (session open|close, point exclude, activate and reject take --request-id R too:
+//   repeating a command with the same id writes nothing new and prints the first result)
 //   point add --cell ID --session SID --p1 X,Y,Z --p2 X,Y,Z [--request-id R]
 //   point import --cell ID --session SID FILE.csv     (idempotent per file content)
 //   point list --cell ID --session SID
 //   point exclude --point cells/C/sessions/S/points/P --reason TEXT
 //                 (or --cell C --session S --point P)         (point_commands.cc)
-//   solve --cell ID --session SID [--method M] [--validate-only]
+//   solve --cell ID --session SID [--method M] [--validate-only] [--request-id R]
 //                 (solve_command.cc; RunServiceSolve in service_commands.cc)
 //   history --cell ID [--since T] [--until T] [--state S]
 //   show --cell ID (--version N | --active [--at T])
@@ -48,8 +50,19 @@ struct ServiceSolveArgs {
   std::optional<double> tilt_sigma_deg;  // SolveOptions.tilt_sigma_deg
   bool validate_only = false;
   std::string label;
+  std::string request_id;  // SolveSessionRequest.request_id; empty: random
 };
 int RunServiceSolve(const ServiceSolveArgs& args, const GlobalOptions& global);
+
+// --request-id of the writes a script may repeat (session open|close, point
+// add|exclude, the server solve, activate, reject): the exactly-once key the
+// server dedups on; empty = a random one per run (the client library's).
+inline CLI::Option* AddRequestIdOption(CLI::App* command, std::string* request_id) {
+  return command->add_option(
+      "--request-id", *request_id,
+      "exactly-once key (at most 128 characters): repeating the command with the same id "
+      "writes nothing new and prints the first result (default: random)");
+}
 
 // Registers cell, session, point, history, show, activate, reject, compare,
 // watch, audit and spool (each of the others below).

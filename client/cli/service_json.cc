@@ -45,6 +45,7 @@ EstimatorKind KindOf(v1::Estimator estimator) {
     case v1::ROBUST:
       return EstimatorKind::kRobust;
     case v1::AUTO:
+    case v1::ESTIMATOR_UNSPECIFIED:  // the API's default is AUTO
       return EstimatorKind::kAuto;
     default:
       return EstimatorKind::kOptimal;

@@ -7,6 +7,8 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdint>
+#include <cstdio>
 #include <cstdlib>
 #include <iostream>
 #include <nlohmann/json.hpp>
@@ -43,6 +45,23 @@ inline client::ConnectionOptions Connection(const GlobalOptions& global) {
   options.token = global.token;
   options.tls = {global.ca, global.cert, global.key};
   return options;
+}
+
+// Two FNV-1a 64-bit hashes with different offsets: 32 hex digits. Used for
+// content-derived request ids (point import, recalibrate; not a security
+// measure).
+inline std::string ContentHash(const std::string& content) {
+  uint64_t h1 = 14695981039346656037ull;
+  uint64_t h2 = 0x84222325cbf29ce4ull;
+  for (unsigned char c : content) {
+    h1 = (h1 ^ c) * 1099511628211ull;
+    h2 = (h2 ^ c) * 0x100000001b3ull;
+    h2 ^= h2 >> 29;
+  }
+  char text[40];
+  std::snprintf(text, sizeof(text), "%016llx%016llx", static_cast<unsigned long long>(h1),
+                static_cast<unsigned long long>(h2));
+  return text;
 }
 
 inline bool StartsWith(const std::string& s, const std::string& prefix) {

@@ -38,7 +38,7 @@ std::string SessionTable(const std::vector<v1::Session>& sessions) {
 }
 
 struct SessionFlags {
-  std::string cell, session, mount1, mount2, description;
+  std::string cell, session, mount1, mount2, description, request_id;
 };
 
 int RunSessionOpen(const SessionFlags& f, const GlobalOptions& global) {
@@ -47,7 +47,7 @@ int RunSessionOpen(const SessionFlags& f, const GlobalOptions& global) {
   session.set_robot1_mount(f.mount1);
   session.set_robot2_mount(f.mount2);
   session.set_description(f.description);
-  auto opened = client.CreateSession(CellName(f.cell), session);
+  auto opened = client.CreateSession(CellName(f.cell), session, f.request_id);
   if (!opened.ok()) return ReportServiceError("session open in " + f.cell, opened.status(), global);
   return Emit(global, SessionToJson(*opened),
               "opened " + opened->name() + " (session " + LastSegment(opened->name()) + ")\n\n" +
@@ -78,7 +78,7 @@ int RunSessionGetOrClose(const SessionFlags& f, const GlobalOptions& global, boo
   }
   client::Client client(Connection(global));
   const std::string name = SessionName(f.cell, f.session);
-  auto session = close ? client.CloseSession(name) : client.GetSession(name);
+  auto session = close ? client.CloseSession(name, f.request_id) : client.GetSession(name);
   if (!session.ok()) {
     return ReportServiceError(std::string("session ") + (close ? "close " : "get ") + name,
                               session.status(), global);
@@ -101,6 +101,7 @@ void AddSessionCommands(CLI::App& app, GlobalOptions& global, int& exit_code) {
   open->add_option("--mount1", f->mount1, "robot 1 mount for this session (default: the cell's)");
   open->add_option("--mount2", f->mount2, "robot 2 mount for this session (default: the cell's)");
   open->add_option("--description", f->description, "free text notes");
+  AddRequestIdOption(open, &f->request_id);
   open->callback([f, &global, &exit_code] { exit_code = RunSessionOpen(*f, global); });
 
   CLI::App* list = NewCommand(*session, "list", "List a cell's sessions, newest first.");
@@ -115,6 +116,7 @@ void AddSessionCommands(CLI::App& app, GlobalOptions& global, int& exit_code) {
   CLI::App* close = NewCommand(*session, "close", "Close a session (OPEN -> CLOSED).");
   close->add_option("--cell", f->cell, "cell id")->required();
   close->add_option("--session", f->session, "session id or name")->required();
+  AddRequestIdOption(close, &f->request_id);
   close->callback([f, &global, &exit_code] { exit_code = RunSessionGetOrClose(*f, global, true); });
 }
 

@@ -22,7 +22,7 @@ namespace {
 struct SolveFlags {
   OfflineSolveFlags offline;
   // The server form (service_commands.h).
-  std::string cell, session, label;
+  std::string cell, session, label, request_id;
   bool validate_only = false;
 };
 
@@ -38,6 +38,7 @@ ServiceSolveArgs ServiceSolveArgsFrom(const SolveFlags& flags) {
   }
   args.validate_only = flags.validate_only;
   args.label = flags.label;
+  args.request_id = flags.request_id;
   return args;
 }
 
@@ -244,6 +245,7 @@ void AddSolveCommand(CLI::App& app, GlobalOptions& global, int& exit_code) {
   command->add_flag("--validate-only", flags->validate_only,
                     "with --cell/--session: solve but store nothing");
   command->add_option("--label", flags->label, "with --cell/--session: short note stored");
+  AddRequestIdOption(command, &flags->request_id);
 
   command->callback([flags, &global, &exit_code] {
     if (flags->offline.points_option->count() > 0) {

@@ -95,6 +95,10 @@ std::string Client::NewRequestId() {
   return id;
 }
 
+std::string Client::RequestIdOrNew(const std::string& request_id) {
+  return request_id.empty() ? NewRequestId() : request_id;
+}
+
 void Client::Prepare(grpc::ClientContext* context, Clock::time_point deadline) const {
   context->set_deadline(deadline);
   if (!options_.actor.empty()) {
@@ -152,11 +156,16 @@ StatusOr<v1::ListCellsResponse> Client::ListCells(const v1::ListCellsRequest& re
   return HANDCLASP_CALL(ListCells, v1::ListCellsRequest, v1::ListCellsResponse, true);
 }
 
-StatusOr<v1::Session> Client::CreateSession(const std::string& parent, const v1::Session& session) {
+// The writes with a request_id: one id per call, the same on every attempt,
+// so they are retried like reads (the server replays a repeat).
+
+StatusOr<v1::Session> Client::CreateSession(const std::string& parent, const v1::Session& session,
+                                            const std::string& request_id) {
   v1::CreateSessionRequest request;
   request.set_parent(parent);
   *request.mutable_session() = session;
-  return HANDCLASP_CALL(CreateSession, v1::CreateSessionRequest, v1::Session, false);
+  request.set_request_id(RequestIdOrNew(request_id));
+  return HANDCLASP_CALL(CreateSession, v1::CreateSessionRequest, v1::Session, true);
 }
 
 StatusOr<v1::Session> Client::GetSession(const std::string& name) {
@@ -169,14 +178,15 @@ StatusOr<v1::ListSessionsResponse> Client::ListSessions(const v1::ListSessionsRe
   return HANDCLASP_CALL(ListSessions, v1::ListSessionsRequest, v1::ListSessionsResponse, true);
 }
 
-StatusOr<v1::Session> Client::CloseSession(const std::string& name) {
+StatusOr<v1::Session> Client::CloseSession(const std::string& name, const std::string& request_id) {
   v1::CloseSessionRequest request;
   request.set_name(name);
-  return HANDCLASP_CALL(CloseSession, v1::CloseSessionRequest, v1::Session, false);
+  request.set_request_id(RequestIdOrNew(request_id));
+  return HANDCLASP_CALL(CloseSession, v1::CloseSessionRequest, v1::Session, true);
 }
 
 StatusOr<v1::AddPointsResponse> Client::AddPoints(v1::AddPointsRequest request) {
-  if (request.request_id().empty()) request.set_request_id(NewRequestId());
+  request.set_request_id(RequestIdOrNew(request.request_id()));
   return HANDCLASP_CALL(AddPoints, v1::AddPointsRequest, v1::AddPointsResponse, true);
 }
 
@@ -184,17 +194,19 @@ StatusOr<v1::ListPointsResponse> Client::ListPoints(const v1::ListPointsRequest&
   return HANDCLASP_CALL(ListPoints, v1::ListPointsRequest, v1::ListPointsResponse, true);
 }
 
-StatusOr<v1::Point> Client::ExcludePoint(const std::string& name, const std::string& reason) {
+StatusOr<v1::Point> Client::ExcludePoint(const std::string& name, const std::string& reason,
+                                         const std::string& request_id) {
   v1::ExcludePointRequest request;
   request.set_name(name);
   request.set_reason(reason);
-  return HANDCLASP_CALL(ExcludePoint, v1::ExcludePointRequest, v1::Point, false);
+  request.set_request_id(RequestIdOrNew(request_id));
+  return HANDCLASP_CALL(ExcludePoint, v1::ExcludePointRequest, v1::Point, true);
 }
 
-StatusOr<v1::Calibration> Client::SolveSession(const v1::SolveSessionRequest& request) {
-  // validate_only writes nothing, so it is safe to repeat.
-  return HANDCLASP_CALL(SolveSession, v1::SolveSessionRequest, v1::Calibration,
-                        request.validate_only());
+StatusOr<v1::Calibration> Client::SolveSession(v1::SolveSessionRequest request) {
+  // validate_only writes nothing, so it is safe to repeat without an id.
+  if (!request.validate_only()) request.set_request_id(RequestIdOrNew(request.request_id()));
+  return HANDCLASP_CALL(SolveSession, v1::SolveSessionRequest, v1::Calibration, true);
 }
 
 StatusOr<v1::ListCalibrationsResponse> Client::ListCalibrations(
@@ -220,20 +232,23 @@ StatusOr<v1::Calibration> Client::GetCalibration(const v1::GetCalibrationRequest
 }
 
 StatusOr<v1::Calibration> Client::ActivateCalibration(const std::string& name,
-                                                      const std::string& reason) {
+                                                      const std::string& reason,
+                                                      const std::string& request_id) {
   v1::ActivateCalibrationRequest request;
   request.set_name(name);
   request.set_reason(reason);
-  return HANDCLASP_CALL(ActivateCalibration, v1::ActivateCalibrationRequest, v1::Calibration,
-                        false);
+  request.set_request_id(RequestIdOrNew(request_id));
+  return HANDCLASP_CALL(ActivateCalibration, v1::ActivateCalibrationRequest, v1::Calibration, true);
 }
 
 StatusOr<v1::Calibration> Client::RejectCalibration(const std::string& name,
-                                                    const std::string& reason) {
+                                                    const std::string& reason,
+                                                    const std::string& request_id) {
   v1::RejectCalibrationRequest request;
   request.set_name(name);
   request.set_reason(reason);
-  return HANDCLASP_CALL(RejectCalibration, v1::RejectCalibrationRequest, v1::Calibration, false);
+  request.set_request_id(RequestIdOrNew(request_id));
+  return HANDCLASP_CALL(RejectCalibration, v1::RejectCalibrationRequest, v1::Calibration, true);
 }
 
 StatusOr<v1::CompareCalibrationsResponse> Client::CompareCalibrations(

@@ -1,10 +1,13 @@
 // The C++ client library of the handclasp service (google-cloud-cpp style):
 // every call has a deadline, returns a StatusOr<T>, and transient failures
 // (UNAVAILABLE) are retried with exponential backoff -- but only for calls
-// that are safe to repeat: Get*, List*, Compare, and AddPoints (which always
-// carries a request_id; the library makes one up when the caller gave none,
-// and reuses it for every retry of that call). Create*, Close, Exclude,
-// Solve, Activate and Reject are never retried.
+// that are safe to repeat: Get*, List*, Compare, and the writes that carry a
+// request_id: AddPoints, CreateSession, CloseSession, ExcludePoint,
+// SolveSession, ActivateCalibration and RejectCalibration. For those the
+// library makes a fresh random id per call when the caller gave none and
+// sends the same id on every retry of that call, so a retry after a lost
+// answer lands once (the server returns the first call's result).
+// CreateCell is never retried (a repeat is ALREADY_EXISTS).
 //
 //   handclasp::client::ConnectionOptions options;
 //   options.target = "127.0.0.1:50051";
@@ -97,25 +100,31 @@ class Client {
   StatusOr<v1::ListCellsResponse> ListCells(const v1::ListCellsRequest& request);
 
   // --- sessions
-  StatusOr<v1::Session> CreateSession(const std::string& parent, const v1::Session& session);
+  // The writes below take a request_id; empty: a random one for this call.
+  StatusOr<v1::Session> CreateSession(const std::string& parent, const v1::Session& session,
+                                      const std::string& request_id = {});
   StatusOr<v1::Session> GetSession(const std::string& name);
   StatusOr<v1::ListSessionsResponse> ListSessions(const v1::ListSessionsRequest& request);
-  StatusOr<v1::Session> CloseSession(const std::string& name);
+  StatusOr<v1::Session> CloseSession(const std::string& name, const std::string& request_id = {});
 
   // --- points. request_id empty: a random one is generated for this call.
   StatusOr<v1::AddPointsResponse> AddPoints(v1::AddPointsRequest request);
   StatusOr<v1::ListPointsResponse> ListPoints(const v1::ListPointsRequest& request);
-  StatusOr<v1::Point> ExcludePoint(const std::string& name, const std::string& reason);
+  StatusOr<v1::Point> ExcludePoint(const std::string& name, const std::string& reason,
+                                   const std::string& request_id = {});
 
-  // --- calibrations
-  StatusOr<v1::Calibration> SolveSession(const v1::SolveSessionRequest& request);
+  // --- calibrations. SolveSession: request.request_id empty (and not
+  // validate_only): a random one for this call.
+  StatusOr<v1::Calibration> SolveSession(v1::SolveSessionRequest request);
   StatusOr<v1::ListCalibrationsResponse> ListCalibrations(
       const v1::ListCalibrationsRequest& request);
   // name: ".../calibrations/{version}" or ".../calibrations/active".
   StatusOr<v1::Calibration> GetCalibration(const std::string& name);
   StatusOr<v1::Calibration> GetCalibration(const v1::GetCalibrationRequest& request);
-  StatusOr<v1::Calibration> ActivateCalibration(const std::string& name, const std::string& reason);
-  StatusOr<v1::Calibration> RejectCalibration(const std::string& name, const std::string& reason);
+  StatusOr<v1::Calibration> ActivateCalibration(const std::string& name, const std::string& reason,
+                                                const std::string& request_id = {});
+  StatusOr<v1::Calibration> RejectCalibration(const std::string& name, const std::string& reason,
+                                              const std::string& request_id = {});
   StatusOr<v1::CompareCalibrationsResponse> CompareCalibrations(
       const v1::CompareCalibrationsRequest& request);
 
@@ -129,6 +138,8 @@ class Client {
 
   // A random 128-bit request id (32 hex digits).
   static std::string NewRequestId();
+  // `request_id`, or a new random one when it is empty.
+  static std::string RequestIdOrNew(const std::string& request_id);
 
  private:
   void Prepare(grpc::ClientContext* context, std::chrono::system_clock::time_point deadline) const;
