@@ -305,7 +305,9 @@ void CellPc(const Run& run, int index, Recorder& rec) {
       v1::SolveSessionRequest solve;
       solve.set_name(session);
       solve.set_label("load_bench");
-      if (Chance(rng, 0.2)) solve.mutable_options()->set_estimator(v1::AUTO);
+      // Mostly OPTIMAL (the API's default before it became AUTO), as the
+      // README's figures were measured.
+      solve.mutable_options()->set_estimator(Chance(rng, 0.2) ? v1::AUTO : v1::OPTIMAL);
       const auto start = Clock::now();
       auto r = c.client->SolveSession(solve);
       rec.Record("SolveSession", start, r.status());

@@ -217,12 +217,15 @@ TEST_F(E2eTest, WholeWorkflow) {
   EXPECT_EQ(dry_run->version(), 0);
   EXPECT_TRUE(dry_run->name().empty());
 
-  // v1, the same answer as the core on the same points.
+  // v1, the same answer as the core on the same points. The request leaves
+  // the estimator UNSPECIFIED, which is AUTO (the CLI's default): ROBUST on
+  // 12 points of a 2-DOF family (at least 4 more than its minimum of 3).
   const v1::Calibration v1c = Solve(session);
   EXPECT_EQ(v1c.name(), "cells/c1/calibrations/1");
   EXPECT_EQ(v1c.state(), v1::CANDIDATE);
   EXPECT_EQ(v1c.model().name(), "floor:wall");
-  EXPECT_EQ(v1c.estimator(), v1::OPTIMAL);
+  EXPECT_EQ(v1c.estimator(), v1::ROBUST);
+  EXPECT_EQ(v1c.options().estimator(), v1::AUTO);
   EXPECT_EQ(v1c.point_set().points_size(), 12);
   EXPECT_EQ(v1c.point_set().sha256().size(), 64u);
   EXPECT_EQ(v1c.residuals_size(), 12);
@@ -230,7 +233,7 @@ TEST_F(E2eTest, WholeWorkflow) {
   EXPECT_EQ(v1c.free_parameters(), 5);
   auto model = ParseModel("floor:wall");
   ASSERT_TRUE(model.ok());
-  auto direct = handclasp::Solve(Problem{points, *model}, EstimatorKind::kOptimal);
+  auto direct = handclasp::Solve(Problem{points, *model}, EstimatorKind::kAuto);
   ASSERT_TRUE(direct.ok()) << direct.status().message();
   EXPECT_LT((MatrixOf(v1c) - direct->b1_R_b2).cwiseAbs().maxCoeff(), 1e-12);
   EXPECT_LT((TranslationOf(v1c) - direct->b1_t_b2_mm).cwiseAbs().maxCoeff(), 1e-9);

@@ -516,8 +516,12 @@ TEST_F(FieldE2e, RecalibrateActivatesWithinLimitsAndKeepsCandidateOtherwise) {
   EXPECT_TRUE((*LimitOf(first, "--max-drift-mm"))["ok"].get<bool>());
   EXPECT_EQ(Json({"show", "--cell", "c1", "--active"})["version"], 1);
 
-  // Re-solving the same points: every limit holds, --activate -> version 2 active.
-  r = Cli(args);
+  // Re-solving the same points: every limit holds, --activate -> version 2
+  // active. (The same command on the same data is the same job, exactly
+  // once; a new --job-id makes it a new one.)
+  std::vector<std::string> resolve = args;
+  resolve.insert(resolve.end(), {"--job-id", "re-solve"});
+  r = Cli(resolve);
   ASSERT_EQ(r.exit_code, 0) << r.err;
   json second = json::parse(r.out);
   EXPECT_EQ(second["verdict"], "ACTIVATED");
