@@ -23,7 +23,7 @@ namespace {
 struct SolveFlags {
   OfflineSolveFlags offline;
   // The server form (service_commands.h).
-  std::string cell, session, label;
+  std::string cell, session, label, request_id;
   bool validate_only = false;
   // Replay of a bundle (bundle_commands.h).
   std::string bundle;
@@ -41,6 +41,7 @@ ServiceSolveArgs ServiceSolveArgsFrom(const SolveFlags& flags) {
   }
   args.validate_only = flags.validate_only;
   args.label = flags.label;
+  args.request_id = flags.request_id;
   return args;
 }
 
@@ -250,6 +251,7 @@ void AddSolveCommand(CLI::App& app, GlobalOptions& global, int& exit_code) {
   command->add_option("--bundle", flags->bundle,
                       "replay a bundle (handclasp bundle export) offline and say whether it "
                       "reproduces the stored result");
+  AddRequestIdOption(command, &flags->request_id);
 
   command->callback([flags, &global, &exit_code] {
     if (!flags->bundle.empty()) {
