@@ -10,6 +10,7 @@ add_library(handclasp_server
   convert.cc
   validate.cc
   solve.cc
+  solve_pool.cc
   handler.cc
   service.cc
   cells_service.cc
@@ -26,7 +27,15 @@ target_link_libraries(handclasp_server
   PRIVATE spdlog::spdlog nlohmann_json::nlohmann_json OpenSSL::Crypto)
 handclasp_warnings(handclasp_server)
 
+# Test-only failpoints (HANDCLASP_FAILPOINT_SOLVE_DELAY_MS, see README.md):
+# on for the builds the tests run against; a package build may turn them off,
+# and the e2e tests that need them then skip.
+option(HANDCLASP_TEST_FAILPOINTS "handclaspd honours the test-only HANDCLASP_FAILPOINT_* variables" ON)
+
 add_executable(handclaspd main.cc)
+if(HANDCLASP_TEST_FAILPOINTS)
+  target_compile_definitions(handclaspd PRIVATE HANDCLASP_TEST_FAILPOINTS=1)
+endif()
 target_link_libraries(handclaspd PRIVATE handclasp_server gRPC::grpc++_reflection
                       spdlog::spdlog CLI11::CLI11 Threads::Threads)
 handclasp_warnings(handclaspd)
