@@ -1,6 +1,7 @@
 // HandclaspServiceImpl: the calibrations of a cell (SolveSession,
 // ListCalibrations, GetCalibration, ActivateCalibration, RejectCalibration,
 // CompareCalibrations).
+#include <chrono>
 #include <optional>
 #include <string>
 #include <utility>
@@ -11,6 +12,7 @@
 #include "server/handler.h"
 #include "server/service.h"
 #include "server/solve.h"
+#include "server/solve_pool.h"
 #include "server/status_map.h"
 #include "server/validate.h"
 
@@ -32,13 +34,30 @@ grpc::Status HandclaspServiceImpl::SolveSession(ServerContext* context,
     if (!session.ok()) return ToGrpcStatus(session.status());
     Model model;
     if (auto s = SessionModel(*session, request->options(), &model); !s.ok()) return s;
+    if (auto s = RefuseIfFull(*solve_pool_, context); !s.ok()) return s;  // before the big read
     auto all_points = store_->GetAllPoints(cell_id, session_id);
     if (!all_points.ok()) return ToGrpcStatus(all_points.status());
     const SolveInput input =
         MakeSolveInput(cell_id, session_id, *all_points, model, request->options(), kind);
     if (context->IsCancelled()) return Cancelled();
 
-    auto solution = Solve(input.problem, input.kind);
+    // On the bounded solve pool (solve_pool.h): refused at once when it is
+    // full; stopped (and nothing stored) once the deadline passes, the call
+    // is cancelled or the server shuts down.
+    const StopCheck stop = CallStopCheck(*context);
+    std::optional<StatusOr<Solution>> solved;
+    std::chrono::milliseconds retry_after{0};
+    const Status pooled = solve_pool_->Run(
+        stop,
+        [&](const StopCheck& pool_stop) {
+          Problem problem = input.problem;  // input is const; the copy carries the hook
+          problem.stop = pool_stop;
+          solved = Solve(problem, input.kind);
+          return pool_stop();  // a solve that ended past its deadline counts as stopped
+        },
+        &retry_after);
+    if (!pooled.ok()) return PoolAnswer(context, pooled, retry_after);
+    const StatusOr<Solution>& solution = *solved;
     if (!solution.ok()) return SolveFailure(solution, input);
     db::Calibration record =
         CalibrationRecord(cell_id, session_id, request->options(), input, *solution);
@@ -53,6 +72,7 @@ grpc::Status HandclaspServiceImpl::SolveSession(ServerContext* context,
       response->clear_create_time();
       return grpc::Status::OK;
     }
+    if (Status s = stop(); !s.ok()) return ToGrpcStatus(s);
     if (context->IsCancelled()) return Cancelled();
     auto stored = store_->InsertCalibration(record, context->peer());
     if (!stored.ok()) return ToGrpcStatus(stored.status());

@@ -10,10 +10,12 @@
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
+#include <memory>
 #include <mutex>
 
 #include "db/store.h"
 #include "handclasp/v1/handclasp.grpc.pb.h"
+#include "server/solve_pool.h"
 
 namespace handclasp::server {
 
@@ -33,6 +35,11 @@ struct ServiceOptions {
   // cannot take every thread from the other calls (keep it well below the
   // server's thread limit).
   int max_watches = 64;
+  // SolveSession's solves run on this pool (solve_pool.h), not on the RPC
+  // threads: at most `threads` at once, at most `max_queued` waiting; keep
+  // threads + max_queued well below the server's thread limit, so that
+  // AddPoints and the reads always find a thread.
+  SolvePoolOptions solve_pool;
 };
 
 class HandclaspServiceImpl final : public v1::HandclaspService::Service {
@@ -44,6 +51,10 @@ class HandclaspServiceImpl final : public v1::HandclaspService::Service {
   // reconnect elsewhere) and makes new ones fail; call before
   // grpc::Server::Shutdown.
   void BeginShutdown();
+  // After the shutdown grace period: stops the running solves through their
+  // stop checks (they answer CANCELLED and store nothing) and withdraws the
+  // queued ones, instead of waiting for them.
+  void CancelSolves();
 
   grpc::Status CreateCell(grpc::ServerContext* context, const v1::CreateCellRequest* request,
                           v1::Cell* response) override;
@@ -108,6 +119,7 @@ class HandclaspServiceImpl final : public v1::HandclaspService::Service {
   uint64_t activation_generation_ = 0;  // guarded by watch_mutex_
   std::atomic<bool> shutting_down_{false};
   std::atomic<int> open_watches_{0};
+  std::unique_ptr<SolvePool> solve_pool_;
 };
 
 }  // namespace handclasp::server
