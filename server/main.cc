@@ -1,6 +1,8 @@
 // handclaspd: the handclasp gRPC service.
 //
 //   handclaspd --listen 127.0.0.1:50051 --db ./var/handclasp.db [--log-level info]
+//              [--shutdown-grace 5] [--max-message-mib 16] [--max-threads 256]
+//              [--solve-threads CORES] [--solve-queue 2xTHREADS]
 //              [--tls-cert FILE --tls-key FILE [--tls-client-ca FILE]]
 //              [--tokens FILE] [--allow-insecure]
 //   handclaspd hash-token < token.txt     (prints the SHA-256 for --tokens)
@@ -13,7 +15,8 @@
 //
 // Prints "listening on HOST:PORT" on stdout once it serves (with the port the
 // OS chose for --listen HOST:0). Logs go to stderr. SIGTERM / SIGINT: health
-// NOT_SERVING, then a graceful Shutdown with a grace period; exit 0.
+// NOT_SERVING, then a graceful Shutdown with a grace period, after which the
+// running solves are stopped instead of waited for; exit 0.
 // Exit 1 when the database cannot be opened or the address cannot be bound.
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/grpcpp.h>
@@ -23,15 +26,20 @@
 #include <spdlog/spdlog.h>
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <chrono>
+#include <condition_variable>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "db/store.h"
@@ -39,10 +47,42 @@
 #include "server/parse_error_interceptor.h"
 #include "server/service.h"
 #include "server/sha256.h"
+#include "server/solve_pool.h"
 
 namespace {
 
 constexpr const char* kServiceName = "handclasp.v1.HandclaspService";
+
+// Between the end of the shutdown grace period, when the running solves are
+// told to stop, and gRPC's cancellation of the calls left: time for a
+// stopped solve (the core polls its stop check every few ms) to answer.
+constexpr std::chrono::milliseconds kSolveCancelMargin{300};
+
+// TEST ONLY: HANDCLASP_FAILPOINT_SOLVE_DELAY_MS=N makes every solve first
+// spend N ms polling its stop check (server/solve_pool.h), so that the e2e
+// tests exercise deadlines, cancellation and SIGTERM independently of the
+// core's speed. Read once at start; compiled in only with
+// -DHANDCLASP_TEST_FAILPOINTS=ON (the default of the test builds). Nullopt
+// (after logging why) on a bad value.
+std::optional<std::chrono::milliseconds> SolveDelayFailpoint() {
+  constexpr const char* kName = "HANDCLASP_FAILPOINT_SOLVE_DELAY_MS";
+  const char* value = std::getenv(kName);
+  if (value == nullptr || *value == '\0') return std::chrono::milliseconds(0);
+#ifdef HANDCLASP_TEST_FAILPOINTS
+  char* end = nullptr;
+  const long ms = std::strtol(value, &end, 10);
+  if (*end != '\0' || ms < 0 || ms > 600000) {
+    spdlog::critical("{} must be a whole number of milliseconds in 0..600000, not '{:.32}'", kName,
+                     value);
+    return std::nullopt;
+  }
+  if (ms > 0) spdlog::warn("TEST-ONLY failpoint {}: every solve is delayed by {} ms", kName, ms);
+  return std::chrono::milliseconds(ms);
+#else
+  spdlog::warn("{} is set but ignored: this build has no test failpoints", kName);
+  return std::chrono::milliseconds(0);
+#endif
+}
 
 std::string HostOf(const std::string& address) {
   const size_t colon = address.rfind(':');
@@ -121,6 +161,21 @@ int main(int argc, char** argv) {
   app.add_option("--max-threads", max_threads, "most calls served at once (watch streams count)")
       ->capture_default_str()
       ->check(CLI::Range(4, 100000));
+  // Solves run on a bounded pool (server/solve_pool.h), not on the RPC
+  // threads; a solve beyond threads + queue is refused at once with
+  // RESOURCE_EXHAUSTED, so solves never hold more than that many threads.
+  int solve_threads = 0;
+  int solve_queue = -1;
+  auto* solve_threads_opt = app.add_option("--solve-threads", solve_threads,
+                                           "solves run at once (0 = the number of cores)")
+                                ->capture_default_str()
+                                ->check(CLI::Range(0, 1024));
+  auto* solve_queue_opt =
+      app.add_option("--solve-queue", solve_queue,
+                     "solves that may wait for a free solver; more get RESOURCE_EXHAUSTED "
+                     "(-1 = twice --solve-threads)")
+          ->capture_default_str()
+          ->check(CLI::Range(-1, 100000));
   app.add_flag("--allow-insecure", allow_insecure,
                "allow a non-loopback address without TLS or without --tokens (warned)");
   CLI11_PARSE(app, argc, argv);
@@ -129,6 +184,29 @@ int main(int argc, char** argv) {
   spdlog::set_default_logger(logger);
   spdlog::set_level(spdlog::level::from_str(log_level));
   spdlog::flush_on(spdlog::level::info);
+
+  // Every RPC thread waiting for a solve is one of --max-threads; the solves
+  // may hold at most half of them (the watch streams a quarter), so AddPoints
+  // and the reads always find a thread.
+  handclasp::server::SolvePoolOptions pool =
+      handclasp::server::ResolveSolvePoolOptions({solve_threads, solve_queue, {}});
+  const int solve_budget = max_threads / 2;
+  if (pool.threads + pool.max_queued > solve_budget) {
+    if (solve_threads_opt->count() > 0 || solve_queue_opt->count() > 0) {
+      spdlog::critical(
+          "--solve-threads {} plus --solve-queue {} is more than half of --max-threads {}: "
+          "solves waiting for a solver would take the threads AddPoints and the reads need; "
+          "lower them or raise --max-threads",
+          pool.threads, pool.max_queued, max_threads);
+      return 2;
+    }
+    pool.threads = std::max(1, std::min(pool.threads, solve_budget / 3));
+    pool.max_queued = std::max(0, std::min(2 * pool.threads, solve_budget - pool.threads));
+  }
+  const std::optional<std::chrono::milliseconds> solve_delay = SolveDelayFailpoint();
+  if (!solve_delay) return 2;
+  pool.test_solve_delay = *solve_delay;
+  spdlog::info("solve pool: {} thread(s), at most {} waiting", pool.threads, pool.max_queued);
 
   // Refuse an insecure non-loopback address before opening or binding anything.
   const bool tls = !tls_cert.empty();
@@ -211,6 +289,7 @@ int main(int argc, char** argv) {
   handclasp::server::ServiceOptions service_options;
   service_options.tokens = tokens ? &*tokens : nullptr;
   service_options.max_watches = max_threads / 4;
+  service_options.solve_pool = pool;
   handclasp::server::HandclaspServiceImpl service(store->get(), service_options);
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
@@ -253,10 +332,31 @@ int main(int argc, char** argv) {
                grace_s);
   if (health != nullptr) health->SetServingStatus(false);
   service.BeginShutdown();
-  const auto deadline = std::chrono::system_clock::now() +
-                        std::chrono::milliseconds(static_cast<int64_t>(grace_s * 1000.0));
-  server->Shutdown(deadline);
+  // In-flight calls get the grace period. Then the running solves are
+  // stopped through their stop checks (they answer CANCELLED, saying why,
+  // and store nothing) and the queued ones withdrawn, instead of being
+  // waited for; gRPC cancels what is left a moment later, so that those
+  // answers still reach their callers.
+  const auto grace = std::chrono::milliseconds(static_cast<int64_t>(grace_s * 1000.0));
+  const auto grace_end = std::chrono::steady_clock::now() + grace;
+  std::mutex stopped_mutex;
+  std::condition_variable stopped_cv;
+  bool stopped = false;
+  std::thread solve_canceller([&] {
+    std::unique_lock<std::mutex> lock(stopped_mutex);
+    if (!stopped_cv.wait_until(lock, grace_end, [&] { return stopped; })) {
+      spdlog::info("shutdown grace period over: stopping the running solves");
+      service.CancelSolves();
+    }
+  });
+  server->Shutdown(std::chrono::system_clock::now() + grace + kSolveCancelMargin);
   server->Wait();
+  {
+    std::lock_guard<std::mutex> lock(stopped_mutex);
+    stopped = true;
+  }
+  stopped_cv.notify_all();
+  solve_canceller.join();
   spdlog::info("stopped");
   return 0;
 }
