@@ -19,8 +19,12 @@ class ParseErrorInterceptor final : public grpc::experimental::Interceptor {
         methods->GetRecvMessage() == nullptr) {
       undecodable_ = true;
     }
+    // Only gRPC's own INTERNAL for a message it could not parse: a call
+    // refused before it was read (RESOURCE_EXHAUSTED when every thread of
+    // --max-threads is busy) keeps its status.
     if (undecodable_ &&
-        methods->QueryInterceptionHookPoint(InterceptionHookPoints::PRE_SEND_STATUS)) {
+        methods->QueryInterceptionHookPoint(InterceptionHookPoints::PRE_SEND_STATUS) &&
+        methods->GetSendStatus().error_code() == grpc::StatusCode::INTERNAL) {
       const std::string method = info_->method() != nullptr ? info_->method() : "?";
       const grpc::Status status(
           grpc::StatusCode::INVALID_ARGUMENT,
