@@ -75,6 +75,11 @@ bool ServerProcess::Start(std::string* error, const std::string& listen,
   std::vector<char*> argv;
   for (std::string& a : args) argv.push_back(a.data());
   argv.push_back(nullptr);
+  std::vector<std::string> env_strings = extra_env_;
+  for (char** e = environ; *e != nullptr; ++e) env_strings.emplace_back(*e);
+  std::vector<char*> envp;
+  for (std::string& e : env_strings) envp.push_back(e.data());
+  envp.push_back(nullptr);
   const pid_t pid = fork();
   if (pid < 0) {
     *error = "fork failed";
@@ -99,7 +104,7 @@ bool ServerProcess::Start(std::string* error, const std::string& listen,
     sigset_t none;
     sigemptyset(&none);
     sigprocmask(SIG_SETMASK, &none, nullptr);
-    execv(HANDCLASPD_PATH, argv.data());
+    execve(HANDCLASPD_PATH, argv.data(), envp.data());
     _exit(127);
   }
   pid_ = pid;

@@ -27,6 +27,9 @@ class ServerProcess {
 
   // Extra handclaspd flags for the next Start (e.g. --tls-cert F --tokens F).
   void set_extra_args(std::vector<std::string> args) { extra_args_ = std::move(args); }
+  // Extra environment variables ("NAME=VALUE") of the next Start's child, on
+  // top of the test's own environment (e.g. a test-only failpoint).
+  void set_extra_env(std::vector<std::string> env) { extra_env_ = std::move(env); }
   // Credentials WaitServing uses (default: plaintext).
   void set_credentials(std::shared_ptr<grpc::ChannelCredentials> credentials) {
     credentials_ = std::move(credentials);
@@ -78,6 +81,7 @@ class ServerProcess {
   std::string out_path_;
   std::string err_path_;
   std::vector<std::string> extra_args_;
+  std::vector<std::string> extra_env_;
   std::shared_ptr<grpc::ChannelCredentials> credentials_;
 };
 
