@@ -2,7 +2,7 @@
 //
 //   handclaspd --listen 127.0.0.1:50051 --db ./var/handclasp.db [--log-level info]
 //              [--shutdown-grace 5] [--max-message-mib 16] [--max-threads 256]
-//              [--solve-threads CORES] [--solve-queue 2xTHREADS]
+//              [--solve-threads CORES] [--solve-queue 2xTHREADS] [--solve-priority idle]
 //              [--tls-cert FILE --tls-key FILE [--tls-client-ca FILE]]
 //              [--tokens FILE] [--allow-insecure]
 //   handclaspd hash-token < token.txt     (prints the SHA-256 for --tokens)
@@ -176,6 +176,12 @@ int main(int argc, char** argv) {
                      "(-1 = twice --solve-threads)")
           ->capture_default_str()
           ->check(CLI::Range(-1, 100000));
+  std::string solve_priority = "idle";
+  app.add_option("--solve-priority", solve_priority,
+                 "CPU policy of the solver threads: idle (SCHED_IDLE: the other calls always "
+                 "come first) or normal (for a host shared with other CPU-heavy work)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"idle", "normal"}));
   app.add_flag("--allow-insecure", allow_insecure,
                "allow a non-loopback address without TLS or without --tokens (warned)");
   CLI11_PARSE(app, argc, argv);
@@ -188,8 +194,10 @@ int main(int argc, char** argv) {
   // Every RPC thread waiting for a solve is one of --max-threads; the solves
   // may hold at most half of them (the watch streams a quarter), so AddPoints
   // and the reads always find a thread.
-  handclasp::server::SolvePoolOptions pool =
-      handclasp::server::ResolveSolvePoolOptions({solve_threads, solve_queue, {}});
+  handclasp::server::SolvePoolOptions pool;
+  pool.threads = solve_threads;
+  pool.max_queued = solve_queue;
+  pool = handclasp::server::ResolveSolvePoolOptions(pool);
   const int solve_budget = max_threads / 2;
   if (pool.threads + pool.max_queued > solve_budget) {
     if (solve_threads_opt->count() > 0 || solve_queue_opt->count() > 0) {
@@ -206,7 +214,9 @@ int main(int argc, char** argv) {
   const std::optional<std::chrono::milliseconds> solve_delay = SolveDelayFailpoint();
   if (!solve_delay) return 2;
   pool.test_solve_delay = *solve_delay;
-  spdlog::info("solve pool: {} thread(s), at most {} waiting", pool.threads, pool.max_queued);
+  pool.idle_priority = solve_priority == "idle";
+  spdlog::info("solve pool: {} thread(s), at most {} waiting, {} priority", pool.threads,
+               pool.max_queued, solve_priority);
 
   // Refuse an insecure non-loopback address before opening or binding anything.
   const bool tls = !tls_cert.empty();

@@ -31,8 +31,9 @@ constexpr std::chrono::milliseconds kPollInterval{5};
 // short calls keep their latency while every core solves (a lower nice value
 // alone does not: measured, AddPoints' p99 still rose 2-3.5x on a busy
 // host). The solves get all the CPU nothing else wants; on a host busy with
-// other work they slow down instead of the calls. Best effort: when the
-// policy cannot be set, nice 19.
+// other work they slow down instead of the calls (handclaspd
+// --solve-priority normal turns this off). Best effort: when the policy
+// cannot be set, nice 19.
 void LowerThisThreadsPriority() {
   sched_param param{};
   param.sched_priority = 0;
@@ -159,7 +160,7 @@ Status SolvePool::Run(const StopCheck& stop, const Job& job,
 }
 
 void SolvePool::Work() {
-  LowerThisThreadsPriority();
+  if (options_.idle_priority) LowerThisThreadsPriority();
   std::unique_lock<std::mutex> lock(mutex_);
   while (true) {
     work_cv_.wait(lock, [this] { return stopping_ || !queue_.empty(); });

@@ -44,6 +44,10 @@ struct SolvePoolOptions {
   int threads = 0;
   // Solves that may wait for a free worker; -1 = twice the threads.
   int max_queued = -1;
+  // Workers under SCHED_IDLE (solve_pool.cc says why); false: the normal
+  // policy, for a host shared with other CPU-heavy work, where idle solves
+  // could starve.
+  bool idle_priority = true;
   // TEST ONLY (HANDCLASP_FAILPOINT_SOLVE_DELAY_MS, read by handclaspd at
   // start): every job first spends this long polling its stop check every
   // few ms, as a slow solve in a core that polls would, so that the e2e tests
