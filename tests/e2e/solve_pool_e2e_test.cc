@@ -11,17 +11,22 @@
 // call whose client already gave up (its duration, its code, its message) is
 // read from the server's own log line for the call.
 #include <gtest/gtest.h>
+#include <sched.h>
 
 #include <Eigen/Core>
 #include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
 #include <memory>
 #include <mutex>
 #include <optional>
 #include <random>
 #include <regex>
+#include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
@@ -382,6 +387,9 @@ TEST_F(SolvePoolE2eTest, AddPointsKeepsItsLatencyWhileSixteenClientsSolve) {
       request.mutable_options()->set_estimator(v1::ROBUST);
       std::mt19937 rng(i);
       std::uniform_int_distribution<int> jitter_ms(0, 500);
+      // Clients that start apart, as real ones do (16 calls in the same
+      // instant could take every one of the 16 threads for a moment).
+      std::this_thread::sleep_for(std::chrono::milliseconds(25 * i));
       static const std::regex kRetry(R"(retry in about ([0-9]+) s)");
       while (!stop.load()) {
         auto c = solver->SolveSession(request);
@@ -406,7 +414,7 @@ TEST_F(SolvePoolE2eTest, AddPointsKeepsItsLatencyWhileSixteenClientsSolve) {
       }
     });
   }
-  std::this_thread::sleep_for(std::chrono::milliseconds(500));  // the pool is full
+  std::this_thread::sleep_for(std::chrono::milliseconds(800));  // all started, the pool full
   const int solved_before = solved.load();
   measure(&loaded_ms);
   const int solved_during = solved.load() - solved_before;
@@ -466,6 +474,88 @@ TEST_F(SolvePoolE2eTest, SigtermDuringASolveExitsWithinTheGracePeriod) {
   ASSERT_TRUE(server_->WaitServing());
   client_ = MakeClient(std::chrono::seconds(10));
   EXPECT_EQ(CalibrationCount(), 0);
+}
+
+// The scheduling policy (field 41 of /proc/PID/task/TID/stat) of each of
+// the process's threads.
+std::vector<int> ThreadPolicies(pid_t pid) {
+  std::vector<int> policies;
+  const std::string tasks = "/proc/" + std::to_string(pid) + "/task";
+  for (const auto& entry : std::filesystem::directory_iterator(tasks)) {
+    std::ifstream in(entry.path() / "stat");
+    std::string stat((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    const size_t comm_end = stat.rfind(')');  // the name may hold spaces
+    if (comm_end == std::string::npos) continue;
+    std::istringstream fields(stat.substr(comm_end + 2));  // from field 3
+    std::string field;
+    for (int i = 3; i <= 41 && (fields >> field); ++i) {
+      if (i == 41) policies.push_back(std::stoi(field));
+    }
+  }
+  return policies;
+}
+
+// The solver threads run under SCHED_IDLE, so that the other calls preempt
+// them; --solve-priority normal keeps the normal policy.
+TEST_F(SolvePoolE2eTest, SolversRunUnderSchedIdleUnlessAskedOtherwise) {
+  StartServer({"--solve-threads", "3"}, 0);
+  std::vector<int> policies;
+  for (int i = 0; i < 100; ++i) {  // the workers set their policy as they start
+    policies = ThreadPolicies(server_->pid());
+    if (std::count(policies.begin(), policies.end(), SCHED_IDLE) >= 3) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  EXPECT_EQ(std::count(policies.begin(), policies.end(), SCHED_IDLE), 3);
+  ASSERT_EQ(server_->Terminate(), 0);
+
+  server_->set_extra_args({"--solve-threads", "3", "--solve-priority", "normal"});
+  std::string error;
+  ASSERT_TRUE(server_->Start(&error)) << error;
+  policies = ThreadPolicies(server_->pid());
+  EXPECT_EQ(std::count(policies.begin(), policies.end(), SCHED_IDLE), 0);
+  EXPECT_EQ(std::count(policies.begin(), policies.end(), SCHED_OTHER),
+            static_cast<long>(policies.size()));
+}
+
+// Solves may hold at most half of --max-threads: flags asking for more are
+// refused at start, naming them; the defaults shrink to fit.
+TEST_F(SolvePoolE2eTest, RefusesASolvePoolTakingMoreThanHalfTheThreads) {
+  StartServer({"--max-threads", "8"}, 0);  // the defaults, shrunk to fit 4
+  std::smatch sizes;
+  const std::string log = server_->stderr_text();
+  ASSERT_TRUE(std::regex_search(
+      log, sizes, std::regex(R"(solve pool: ([0-9]+) thread\(s\), at most ([0-9]+))")))
+      << log;
+  EXPECT_GE(std::stoi(sizes[1].str()), 1);
+  EXPECT_LE(std::stoi(sizes[1].str()) + std::stoi(sizes[2].str()), 4);
+  ASSERT_EQ(server_->Terminate(), 0);
+
+  server_->set_extra_args({"--max-threads", "8", "--solve-threads", "2", "--solve-queue", "3"});
+  std::string error;
+  EXPECT_FALSE(server_->Start(&error));
+  EXPECT_NE(error.find("status 2"), std::string::npos) << error;
+  EXPECT_NE(error.find("--solve-threads 2 plus --solve-queue 3 is more than half of "
+                       "--max-threads 8"),
+            std::string::npos)
+      << error;
+}
+
+// A malformed failpoint value stops the start (exit 2) and says what it
+// must be.
+TEST_F(SolvePoolE2eTest, RefusesAMalformedFailpointValue) {
+#ifndef HANDCLASP_TEST_FAILPOINTS
+  GTEST_SKIP() << "handclaspd was built without HANDCLASP_TEST_FAILPOINTS";
+#endif
+  dir_ = testing::MakeTempDir();
+  server_ = std::make_unique<ServerProcess>(dir_, dir_ + "/var/handclasp.db");
+  server_->set_extra_env({"HANDCLASP_FAILPOINT_SOLVE_DELAY_MS=12x"});
+  std::string error;
+  EXPECT_FALSE(server_->Start(&error));
+  EXPECT_NE(error.find("status 2"), std::string::npos) << error;
+  EXPECT_NE(error.find("HANDCLASP_FAILPOINT_SOLVE_DELAY_MS must be a whole number of "
+                       "milliseconds"),
+            std::string::npos)
+      << error;
 }
 
 }  // namespace
