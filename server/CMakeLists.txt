@@ -12,6 +12,7 @@ add_library(handclasp_server
   validate.cc
   request_identity.cc
   solve.cc
+  solve_pool.cc
   handler.cc
   service.cc
   cells_service.cc
@@ -44,7 +45,15 @@ target_link_libraries(handclasp_daemon
   PRIVATE spdlog::spdlog PkgConfig::SYSTEMD)
 handclasp_warnings(handclasp_daemon)
 
+# Test-only failpoints (HANDCLASP_FAILPOINT_SOLVE_DELAY_MS, see README.md):
+# on for the builds the tests run against; a package build may turn them off,
+# and the e2e tests that need them then skip.
+option(HANDCLASP_TEST_FAILPOINTS "handclaspd honours the test-only HANDCLASP_FAILPOINT_* variables" ON)
+
 add_executable(handclaspd main.cc)
+if(HANDCLASP_TEST_FAILPOINTS)
+  target_compile_definitions(handclaspd PRIVATE HANDCLASP_TEST_FAILPOINTS=1)
+endif()
 target_link_libraries(handclaspd PRIVATE handclasp_server handclasp_daemon
                       gRPC::grpc++_reflection spdlog::spdlog CLI11::CLI11 Threads::Threads)
 handclasp_warnings(handclaspd)

@@ -30,6 +30,9 @@ class ServerProcess {
   // The --log-level of the next Start (default "info"); "" passes none, so
   // that a --config file's log-level counts.
   void set_log_level(std::string level) { log_level_ = std::move(level); }
+  // Extra environment variables ("NAME=VALUE") of the next Start's child, on
+  // top of the test's own environment (e.g. a test-only failpoint).
+  void set_extra_env(std::vector<std::string> env) { extra_env_ = std::move(env); }
   // Credentials WaitServing uses (default: plaintext).
   void set_credentials(std::shared_ptr<grpc::ChannelCredentials> credentials) {
     credentials_ = std::move(credentials);
@@ -82,6 +85,7 @@ class ServerProcess {
   std::string err_path_;
   std::vector<std::string> extra_args_;
   std::string log_level_ = "info";
+  std::vector<std::string> extra_env_;
   std::shared_ptr<grpc::ChannelCredentials> credentials_;
 };
 
