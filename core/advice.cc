@@ -86,7 +86,7 @@ StatusOr<Advice> Advise(const Problem& problem, const Solution& solution,
     for (int j = 0; j < g; ++j)
       for (int k = 0; k < g; ++k) {
         const Eigen::Vector3d f(i / (g - 1.0), j / (g - 1.0), k / (g - 1.0));
-        candidates.push_back(ws.min_mm + f.cwiseProduct(ws.max_mm - ws.min_mm));
+        candidates.emplace_back(ws.min_mm + f.cwiseProduct(ws.max_mm - ws.min_mm));
       }
 
   for (int step = 0; step < options.count; ++step) {
@@ -110,7 +110,7 @@ StatusOr<Advice> Advise(const Problem& problem, const Solution& solution,
     }
     h = best_h;
     advice.b1_p_mm.push_back(candidates[best_index]);
-    advice.b2_p_mm.push_back(r.transpose() * (candidates[best_index] - t));
+    advice.b2_p_mm.emplace_back(r.transpose() * (candidates[best_index] - t));
   }
   const double n_after = static_cast<double>(used.size() + advice.b1_p_mm.size());
   const double dof = problem.options.sigma_mm

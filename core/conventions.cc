@@ -121,13 +121,11 @@ StatusOr<Pose> PoseFromController(Convention c, const std::vector<double>& value
     }
     case Convention::kKuka:
       pose.rotation = FromZyx(a, b, d);
-      break;  // A B C
-    case Convention::kFanuc:
+      break;                    // A B C
+    case Convention::kFanuc:    // W P R
+    case Convention::kYaskawa:  // Rx Ry Rz: the same fixed-axis X-Y-Z angles
       pose.rotation = FromZyx(d, b, a);
-      break;  // W P R
-    case Convention::kYaskawa:
-      pose.rotation = FromZyx(d, b, a);
-      break;  // Rx Ry Rz
+      break;
     case Convention::kZyz:
       pose.rotation = MatrixFromEulerZyz({a, b, d});
       break;

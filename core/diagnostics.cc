@@ -129,7 +129,7 @@ void CheckInstallation(const PointPairs& used, const Model& model, std::optional
   const Uncertainty u =
       ComputeUncertainty(free_model.family, used, {}, fit->b1_R_b2, fit->rss_mm2, sigma_mm);
   if (!u.available) {
-    warnings.push_back(
+    warnings.emplace_back(
         "too few points to check the declared installation (needs 3n - 6 > 0 or "
         "--sigma-mm)");
     return;

@@ -129,7 +129,7 @@ FamilyFit FitAboutZ(const RotationFamily& family, const Eigen::Matrix3d& m) {
 
 FamilyFit FitFree(const Eigen::Matrix3d& m) {
   Eigen::JacobiSVD<Eigen::Matrix3d> svd(m, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  const Eigen::Vector3d s = svd.singularValues();
+  const Eigen::Vector3d& s = svd.singularValues();
   const double sign = (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0 ? -1.0 : 1.0;
   FamilyFit fit;
   fit.rotation =

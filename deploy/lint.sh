@@ -9,9 +9,9 @@
 # the fuzz corpus are not linted. Exits non-zero, with the findings, when
 # either part finds anything; says how long each part took.
 # Usage: deploy/lint.sh [build-dir]   (default $HANDCLASP_BUILD_DIR, else ./build)
-#   HANDCLASP_TIDY=0 runs only the clang-format part (deploy/test.sh's default
-#   for now: clang-tidy takes 5-45 s per translation unit here, about 15 min
-#   for the whole tree on 2 cores, and its findings are not all fixed yet).
+#   HANDCLASP_TIDY=0 runs only the clang-format part. clang-tidy takes 20-50 s
+#   per translation unit here when each runs alone (Eigen, Ceres, gRPC and
+#   GoogleTest headers); deploy/tidy.py checks a folder's sources together.
 #   The build must be configured and built (deploy/build.sh): clang-tidy reads
 #   its compile_commands.json and needs the generated proto headers.
 #   HANDCLASP_JOBS (default 2) clang-tidy processes run at a time.
@@ -118,36 +118,23 @@ if [ ${#tidy_files[@]} -eq 0 ]; then
   exit 2
 fi
 
-# Each file is checked with the .clang-tidy found above it (the repository's).
+# deploy/tidy.py checks the sources of each folder together (one clang-tidy
+# run shares the cost of the Eigen/Ceres/gRPC headers) and moves a source that
+# does not compile with the others to a next group; the findings are those of
+# file-by-file runs. HANDCLASP_TIDY_ONE_BY_ONE=1 runs file by file (slow).
 tidy_rc=0
-if command -v run-clang-tidy-14 >/dev/null 2>&1 && [ "$clang_tidy" = clang-tidy-14 ]; then
-  # It takes regular expressions on the absolute paths: one that matches
-  # exactly these files.
-  regex="$(printf '%s\n' "${tidy_files[@]}" | python3 -c '
-import re, sys
-print("^(" + "|".join(re.escape(sys.argv[1] + "/" + f) for f in sys.stdin.read().split()) + ")$")
-' "$root")"
-  run-clang-tidy-14 -clang-tidy-binary "$clang_tidy" -p "$build" -j "$jobs" -quiet \
-    "$regex" >"$work/tidy.raw" 2>&1 || tidy_rc=$?
-  # It prints each command line and colours everything.
-  sed -E 's/\x1b\[[0-9;]*m//g' "$work/tidy.raw" |
-    grep -Ev "^$clang_tidy |^[0-9]+ warnings? (and [0-9]+ errors? )?generated\.$" \
-      >"$work/tidy.log" || true
-else
-  mkdir "$work/tidy"
-  printf '%s\n' "${tidy_files[@]}" |
-    xargs -P "$jobs" -I{} sh -c \
-      'exec "$0" -p "$1" --quiet "$2" >"$3/$(echo "$2" | tr / _).log" 2>&1' \
-      "$clang_tidy" "$build" "$root/{}" "$work/tidy" || tidy_rc=$?
-  cat "$work/tidy"/*.log |
-    grep -Ev "^[0-9]+ warnings? (and [0-9]+ errors? )?generated\.$" >"$work/tidy.log" || true
-fi
+one_by_one=()
+if [ "${HANDCLASP_TIDY_ONE_BY_ONE:-0}" = 1 ]; then one_by_one=(--one-by-one); fi
+python3 "$root/deploy/tidy.py" --clang-tidy "$clang_tidy" --build "$build" --root "$root" \
+  --jobs "$jobs" "${one_by_one[@]}" "${tidy_files[@]}" >"$work/tidy.log" 2>&1 || tidy_rc=$?
 # The findings, once each (a header's appear once per file that includes it).
-grep -E '^/[^:]+:[0-9]+:[0-9]+: (warning|error): .* \[[^]]+\]$' "$work/tidy.log" |
-  sed "s|^$root/||" | sort -u -t: -k1,1 -k2,2n -k3,3n -k4 >"$work/tidy-findings" || true
+grep -E '^[^ :]+:[0-9]+:[0-9]+: (warning|error): .* \[[^]]+\]$' "$work/tidy.log" |
+  sort -u -t: -k1,1 -k2,2n -k3,3n -k4 >"$work/tidy-findings" || true
 if [ "$tidy_rc" -ne 0 ] || [ -s "$work/tidy-findings" ]; then
-  echo "lint: clang-tidy: what it said:"
-  sed "s|$root/||g" "$work/tidy.log"
+  if [ ! -s "$work/tidy-findings" ] || [ "$tidy_rc" -ge 2 ]; then
+    echo "lint: clang-tidy: what it said:"
+    sed "s|$root/||g" "$work/tidy.log"
+  fi
   echo "lint: clang-tidy: $(wc -l <"$work/tidy-findings") findings in ${#tidy_files[@]} files:"
   sed 's/^/lint:   /' "$work/tidy-findings"
   echo "lint: clang-tidy: per check:"

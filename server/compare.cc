@@ -38,8 +38,8 @@ MaxDisplacement MaxDisplacementOverBall(const Eigen::Matrix3d& a_R, const Eigen:
   const Eigen::Matrix3d M = A.transpose() * A;
   const Eigen::Vector3d c = A.transpose() * d;
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(M);
-  const Eigen::Vector3d lambda = eig.eigenvalues();  // ascending
-  const Eigen::Matrix3d V = eig.eigenvectors();
+  const Eigen::Vector3d& lambda = eig.eigenvalues();  // ascending
+  const Eigen::Matrix3d& V = eig.eigenvectors();
   const Eigen::Vector3d cp = V.transpose() * c;
   const double lambda_max = lambda(2);
   const double c_norm = c.norm();

@@ -75,7 +75,10 @@ int HashToken() {
 
 }  // namespace
 
-int main(int argc, char** argv) {
+// The function-try-block: an exception that escapes start-up or shutdown
+// (std::bad_alloc, std::system_error from a thread, spdlog) is logged and is
+// exit status 1, not std::terminate.
+int main(int argc, char** argv) try {
   if (argc >= 2 && std::string(argv[1]) == "hash-token") return HashToken();
   CLI::App app{"handclaspd: the handclasp calibration service"};
   std::string listen = "127.0.0.1:50051";
@@ -259,4 +262,7 @@ int main(int argc, char** argv) {
   server->Wait();
   spdlog::info("stopped");
   return 0;
+} catch (const std::exception& e) {
+  std::fprintf(stderr, "handclaspd: fatal: %s\n", e.what());
+  return 1;
 }

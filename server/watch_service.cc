@@ -54,8 +54,7 @@ grpc::Status HandclaspServiceImpl::WatchCalibrations(
     }
     auto cell = store_->GetCell(cell_id);
     if (!cell.ok()) return ToGrpcStatus(cell.status());
-    const grpc::Status shutting_down(StatusCode::UNAVAILABLE,
-                                     "the server is shutting down; reconnect");
+    grpc::Status shutting_down(StatusCode::UNAVAILABLE, "the server is shutting down; reconnect");
     if (shutting_down_.load()) return shutting_down;
     struct WatchSlot {
       std::atomic<int>& open;

@@ -202,7 +202,7 @@ StatusOr<Workspace> ParseWorkspace(const std::string& text) {
   std::string field;
   std::istringstream in(text);
   while (std::getline(in, field, ',')) fields.push_back(Trim(field));
-  if (!text.empty() && text.back() == ',') fields.push_back("");
+  if (!text.empty() && text.back() == ',') fields.emplace_back();
   if (fields.size() != 6) {
     return InvalidArgument(ErrorKind::kBadOption,
                            what + "expected 6 numbers xmin,xmax,ymin,ymax,zmin,zmax (mm), got " +

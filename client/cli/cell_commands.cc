@@ -44,6 +44,7 @@ bool ParseXyz(const std::string& text, v1::Vector3* out) {
 
 std::string CellTable(const std::vector<v1::Cell>& cells) {
   std::vector<std::vector<std::string>> rows;
+  rows.reserve(cells.size());
   for (const auto& c : cells) {
     rows.push_back({LastSegment(c.name()), c.robot1().mount(), c.robot2().mount(),
                     c.robot1().model(), c.robot2().model(), LocalTime(c.create_time()),

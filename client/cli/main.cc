@@ -4,6 +4,7 @@
 // Add*Command function (commands.h); global flags (global_options.h) are
 // accepted before or after the subcommand. Exit statuses: exit_codes.h.
 #include <CLI/CLI.hpp>
+#include <cstdio>
 #include <exception>
 #include <iostream>
 #include <string>
@@ -15,7 +16,9 @@
 #include "client/cli/report_command.h"
 #include "client/cli/service_commands.h"
 
-int main(int argc, char** argv) {
+// The function-try-block: an exception outside parsing (std::bad_alloc while the commands
+// are set up) is reported like any other internal error, not by std::terminate.
+int main(int argc, char** argv) try {
   using namespace handclasp::cli;  // NOLINT(build/namespaces)
 
   CLI::App app{
@@ -47,4 +50,7 @@ int main(int argc, char** argv) {
     return kExitOther;
   }
   return exit_code;
+} catch (const std::exception& e) {
+  std::fprintf(stderr, "handclasp: internal error: %s\n", e.what());
+  return 1;
 }

@@ -43,6 +43,7 @@ std::string ContentHash(const std::string& content) {
 
 std::string PointTable(const std::vector<v1::Point>& points) {
   std::vector<std::vector<std::string>> rows;
+  rows.reserve(points.size());
   for (const auto& p : points) {
     rows.push_back({LastSegment(p.name()), Xyz(p.b1_p_mm()), Xyz(p.b2_p_mm()),
                     p.excluded() ? "yes: " + p.exclude_reason() : "no", LocalTime(p.create_time()),

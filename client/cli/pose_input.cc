@@ -169,10 +169,7 @@ StatusOr<PosePointsFile> ParsePosePointsCsv(const std::string& text, const std::
   std::string line;
   int line_number = 0;
   // Per robot: column indexes of pk_x..z, or of the pose columns.
-  std::optional<size_t> point_col[2][3];
-  for (int k = 0; k < 2; ++k) {
-    for (int a = 0; a < 3; ++a) point_col[k][a] = std::nullopt;
-  }
+  std::optional<size_t> point_col[2][3];  // value-initialised: no column yet
   auto where = [&](int at) { return source + ":" + std::to_string(at); };
   auto column = [&](const std::string& name) { return file.ColumnIndex(name); };
 
@@ -202,10 +199,9 @@ StatusOr<PosePointsFile> ParsePosePointsCsv(const std::string& text, const std::
         }
         if (pose_found) {
           file.has_pose[k] = true;
-          for (int a = 0; a < 3; ++a) {
-            if (!column("pose" + n + "_" + kAxes[a])) {
-              return Invalid(where(line_number) + ": header lacks column pose" + n + "_" +
-                             kAxes[a]);
+          for (const char* axis : kAxes) {
+            if (!column("pose" + n + "_" + axis)) {
+              return Invalid(where(line_number) + ": header lacks column pose" + n + "_" + axis);
             }
           }
         } else if (points_found < 3) {
@@ -271,7 +267,7 @@ StatusOr<PosePointsFile> ParsePosePointsCsv(const std::string& text, const std::
         if (!ToolInRange(tool)) return Invalid("--tool" + n + ": " + kToolRange);
       }
       int tool_columns = 0;
-      for (int a = 0; a < 3; ++a) tool_columns += column("tool" + n + "_" + kAxes[a]) ? 1 : 0;
+      for (const char* axis : kAxes) tool_columns += column("tool" + n + "_" + axis) ? 1 : 0;
       if (tool_columns != 0 && tool_columns != 3) {
         return Invalid(where(file.header_line) + ": give all of tool" + n + "_x,tool" + n +
                        "_y,tool" + n + "_z or none");

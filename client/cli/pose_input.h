@@ -38,6 +38,7 @@
 
 #include <CLI/CLI.hpp>
 #include <Eigen/Core>
+#include <array>
 #include <optional>
 #include <string>
 #include <vector>
@@ -85,7 +86,7 @@ StatusOr<PoseTip> TipFromFlags(const RobotPoseFlags& flags, int robot,
 // holds the computed tool-tip points (as io::PointsFile does for p1_*/p2_*);
 // pose[k][row] the flange pose of robot k+1 when that row gave one.
 struct PosePointsFile : io::PointsFile {
-  std::vector<std::optional<Pose>> pose[2];
+  std::array<std::vector<std::optional<Pose>>, 2> pose;
   bool has_pose[2] = {false, false};  // robot k+1 is given by pose columns
 };
 

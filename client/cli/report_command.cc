@@ -95,7 +95,7 @@ Status ReadActivationLog(client::Client& client, const std::string& cell, bool e
   }
   done = true;
   watchdog.join();
-  const Status status = watch->Finish();
+  Status status = watch->Finish();
   // Our own cancel ends a complete replay; a deadline after events is fine too.
   if (status.code() == StatusCode::kCancelled ||
       (status.code() == StatusCode::kDeadlineExceeded && !out->empty())) {
@@ -191,7 +191,7 @@ int RunReport(const ReportFlags& f, const GlobalOptions& global) {
                     std::to_string(reference->points_used()) + " points"},
         {"model", reference->model().name()},
     };
-    if (!reference->label().empty()) d.reference_summary.push_back({"label", reference->label()});
+    if (!reference->label().empty()) d.reference_summary.emplace_back("label", reference->label());
   }
 
   // The activation log.

@@ -27,6 +27,7 @@ const char* SessionStateName(v1::Session::State state) {
 
 std::string SessionTable(const std::vector<v1::Session>& sessions) {
   std::vector<std::vector<std::string>> rows;
+  rows.reserve(sessions.size());
   for (const auto& s : sessions) {
     rows.push_back({LastSegment(s.name()), SessionStateName(s.state()),
                     s.robot1_mount() + ":" + s.robot2_mount(), std::to_string(s.point_count()),

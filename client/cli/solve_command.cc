@@ -204,7 +204,7 @@ std::string FormatSolutionTable(const Solution& solution, const io::PointsFile* 
     line_col.push_back(
         points != nullptr && i < points->lines.size() ? std::to_string(points->lines[i]) : "-");
     residual_col.push_back(Fixed(residuals[i], 3));
-    outlier_col.push_back(is_outlier[i] ? "yes" : solution.robust ? "no" : "-");
+    outlier_col.emplace_back(is_outlier[i] ? "yes" : solution.robust ? "no" : "-");
   }
   auto width_of = [](const std::vector<std::string>& column, size_t header) {
     size_t w = header;

@@ -130,10 +130,13 @@ StatusOr<Response> Client::Call(const Request& request, bool idempotent, Method 
   return FromGrpcStatus(status);
 }
 
+// Req and Resp are type names: they cannot take parentheses.
+// NOLINTBEGIN(bugprone-macro-parentheses)
 #define HANDCLASP_CALL(Method, Req, Resp, idempotent)                                            \
   Call<Req, Resp>(request, idempotent, [this](grpc::ClientContext* c, const Req& r, Resp* out) { \
     return stub_->Method(c, r, out);                                                             \
   })
+// NOLINTEND(bugprone-macro-parentheses)
 
 StatusOr<v1::Cell> Client::CreateCell(const std::string& cell_id, const v1::Cell& cell) {
   v1::CreateCellRequest request;

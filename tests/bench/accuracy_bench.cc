@@ -209,6 +209,7 @@ void PrintTable(const std::vector<Row>& rows, const std::string& baseline) {
                                            "geodesic p95 [deg]",
                                            baseline + "/this (med e_tran)"};
   std::vector<std::vector<std::string>> cells;
+  cells.reserve(rows.size());
   for (const Row& r : rows) {
     cells.push_back({r.family, r.layout, r.method, std::to_string(r.solved),
                      std::to_string(r.refused), Fixed(r.e_tran_median, 2), Fixed(r.e_tran_p95, 2),
@@ -726,7 +727,7 @@ int CheckFigures(const Options& options, const Observed& observed) {
 }  // namespace
 }  // namespace handclasp::sim
 
-int main(int argc, char** argv) {
+int main(int argc, char** argv) try {
   handclasp::sim::Options options;
   CLI::App app{"Monte-Carlo accuracy benchmark of the handclasp estimators"};
   CLI::Option* trials =
@@ -747,4 +748,7 @@ int main(int argc, char** argv) {
     if (options.check_sizes) options.sizes = handclasp::sim::CheckSizes();
   }
   return handclasp::sim::Run(options);
+} catch (const std::exception& e) {
+  std::fprintf(stderr, "accuracy_bench: %s\n", e.what());
+  return 1;
 }

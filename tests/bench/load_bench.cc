@@ -572,6 +572,7 @@ int main(int argc, char** argv) {
   const auto start = Clock::now();
   run.end = start + std::chrono::milliseconds(static_cast<int64_t>(flags.seconds * 1000.0));
   std::vector<std::thread> threads;
+  threads.reserve(cell_pcs);
   for (int i = 0; i < cell_pcs; ++i) {
     threads.emplace_back([&run, &recorders, i] { CellPc(run, i, recorders[i]); });
   }

@@ -71,7 +71,7 @@ class HandclaspCli : public testing::Test {
   void TearDown() override { std::system(("rm -rf " + Quote(dir_)).c_str()); }
 
   std::string WriteFile(const std::string& name, const std::string& text) {
-    const std::string path = dir_ + "/" + name;
+    std::string path = dir_ + "/" + name;
     std::ofstream(path, std::ios::binary) << text;
     return path;
   }
@@ -87,6 +87,7 @@ class HandclaspCli : public testing::Test {
                                       const Eigen::Matrix3d& b1_R_b2,
                                       const Eigen::Vector3d& b1_t_b2) {
     std::vector<Pair> pairs;
+    pairs.reserve(b1_points.size());
     for (const Eigen::Vector3d& b1_p : b1_points) {
       pairs.push_back({b1_p, b1_R_b2.transpose() * (b1_p - b1_t_b2)});
     }
@@ -151,6 +152,7 @@ class HandclaspCli : public testing::Test {
     std::mt19937 rng(seed);
     std::uniform_real_distribution<double> u(-500, 500);
     std::vector<Eigen::Vector3d> points;
+    points.reserve(n);
     for (int i = 0; i < n; ++i) {
       points.emplace_back(700 + u(rng), u(rng), 800 + 0.8 * u(rng));
     }

@@ -130,7 +130,7 @@ TEST(Conventions, RejectsBadValues) {
   auto nan = PoseFromController(Convention::kKuka, {0, 0, std::nan(""), 0, 0, 0});
   ASSERT_FALSE(nan.ok());
   EXPECT_EQ(nan.status().kind(), ErrorKind::kNonFinite);
-  EXPECT_NE(nan.status().message().find("Z"), std::string::npos);
+  EXPECT_NE(nan.status().message().find('Z'), std::string::npos);
   auto norm = PoseFromController(Convention::kAbb, {0, 0, 0, 0.5, 0, 0, 0});
   ASSERT_FALSE(norm.ok());
   EXPECT_EQ(norm.status().kind(), ErrorKind::kOutOfRange);
@@ -138,7 +138,7 @@ TEST(Conventions, RejectsBadValues) {
   auto far = PoseFromController(Convention::kFanuc, {0, -1e308, 0, 0, 0, 0});
   ASSERT_FALSE(far.ok());
   EXPECT_EQ(far.status().kind(), ErrorKind::kOutOfRange);
-  EXPECT_NE(far.status().message().find("Y"), std::string::npos) << far.status().message();
+  EXPECT_NE(far.status().message().find('Y'), std::string::npos) << far.status().message();
   EXPECT_TRUE(
       PoseFromController(Convention::kFanuc, {0, -tol::kMaxAbsCoordinate_mm, 0, 0, 0, 0}).ok());
 }

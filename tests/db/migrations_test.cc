@@ -181,6 +181,7 @@ TEST(Migrations, ConcurrentOpensOfANewFileMigrateOnce) {
   const std::string path = dir.File("h.db");
   std::vector<std::thread> threads;
   std::vector<int> ok(4, 0);
+  threads.reserve(4);
   for (int i = 0; i < 4; ++i) {
     threads.emplace_back([&, i] {
       StatusOr<std::unique_ptr<Store>> store = Store::OpenSqlite(path);

@@ -359,6 +359,7 @@ TEST_F(StoreTest, ManyThreadsReadAndWriteConsistently) {
   MakeCellWithPoints("c1", 3);
   std::atomic<int> failures{0};
   std::vector<std::thread> threads;
+  threads.reserve(8);
   for (int t = 0; t < 8; ++t) {
     threads.emplace_back([&, t] {
       for (int i = 0; i < 25; ++i) {

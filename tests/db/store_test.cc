@@ -213,6 +213,7 @@ TEST_F(StoreTest, ConcurrentRetriesLandOnce) {
     std::vector<StatusOr<AddPointsResult>> results(
         4, StatusOr<AddPointsResult>(InternalError("unset")));
     std::vector<std::thread> threads;
+    threads.reserve(4);
     for (int t = 0; t < 4; ++t) {
       threads.emplace_back(
           [&, t] { results[t] = stores[t]->AddPoints("c1", 1, request, batch, "cellpc", "p"); });
@@ -321,7 +322,7 @@ TEST_F(StoreTest, InsertCalibrationAllocatesVersionsPerCellAndValidates) {
   EXPECT_FALSE(v4->session_id.has_value());
   EXPECT_EQ(v4->residuals_json, "");
 
-  auto code_of = [&](Calibration c) { return store_->InsertCalibration(c).status().code(); };
+  auto code_of = [&](const Calibration& c) { return store_->InsertCalibration(c).status().code(); };
   EXPECT_EQ(code_of(MakeCalibration("zz", 1, {1})), StatusCode::kNotFound);
   EXPECT_EQ(code_of(MakeCalibration("c1", 9, {1})), StatusCode::kNotFound);
   EXPECT_EQ(code_of(MakeCalibration("c1", 1, {1, 6})), StatusCode::kFailedPrecondition);

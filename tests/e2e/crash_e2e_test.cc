@@ -375,6 +375,7 @@ TEST_F(CrashE2e, KilledServerKeepsExactlyWhatItAcknowledged) {
     ASSERT_TRUE(added.ok()) << added.status().message();
     std::vector<v1::Point> points(added->points().begin(), added->points().end());
     std::vector<std::string> names;
+    names.reserve(points.size());
     for (const auto& p : points) names.push_back(p.name());
     solve_sessions.push_back(session->name());
     solve_hashes.push_back(PointSetSha256(points));
@@ -388,6 +389,7 @@ TEST_F(CrashE2e, KilledServerKeepsExactlyWhatItAcknowledged) {
   std::vector<SolveAttempt> solves;
   std::vector<ActivateAttempt> activations;
   std::vector<std::thread> threads;
+  threads.reserve(kPusherThreads);
   for (int t = 0; t < kPusherThreads; ++t) {
     threads.emplace_back(Pusher, t, seed, target_, push_session->name(), &shared, &batches[t]);
   }

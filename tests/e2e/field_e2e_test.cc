@@ -105,7 +105,7 @@ class FieldE2e : public ::testing::Test {
     return Json({"session", "open", "--cell", cell}).value("session", "");
   }
   std::string WriteFile(const std::string& name, const std::string& text) {
-    const std::string path = dir_ + "/" + name;
+    std::string path = dir_ + "/" + name;
     std::ofstream(path) << text;
     return path;
   }

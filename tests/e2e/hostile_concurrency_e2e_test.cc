@@ -51,6 +51,7 @@ TEST_F(HostileTest, ConcurrentActivationsKeepTheLogAChain) {
   std::vector<std::vector<Outcome>> outcomes(kThreads);
   std::atomic<int> ready{0};
   std::vector<std::thread> threads;
+  threads.reserve(kThreads);
   for (int t = 0; t < kThreads; ++t) {
     threads.emplace_back([&, t] {
       ConnectionOptions options = client_->options();
@@ -141,6 +142,7 @@ TEST_F(HostileTest, ConcurrentActivateAndRejectNeverLeaveARejectedVersionActive)
   std::vector<std::vector<Outcome>> outcomes(kThreads);
   std::atomic<int> ready{0};
   std::vector<std::thread> threads;
+  threads.reserve(kThreads);
   for (int t = 0; t < kThreads; ++t) {
     threads.emplace_back([&, t] {
       Client client(client_->options());

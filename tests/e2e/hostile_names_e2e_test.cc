@@ -18,29 +18,11 @@ TEST_F(HostileTest, PathLikeIdsAreInvalid) {
   const std::string pid = point_.substr(point_.rfind('/') + 1);
   std::vector<Case> cases;
   // As the {cell} part of every name, and as CreateCell's cell_id.
-  const std::vector<std::string> cell_ids = {"../..",
-                                             "..",
-                                             ".",
-                                             "c1/../c2",
-                                             "/etc/passwd",
-                                             "c1/sessions/1",
-                                             "%2e%2e",
-                                             "c%31",
-                                             "c1\0"s,
-                                             "\0"s,
-                                             "c1\0/../c2"s,
-                                             "C1",
-                                             "c1 ",
-                                             " c1",
-                                             "c1/",
-                                             "c1\n",
-                                             "\xef\xbd\x83"
-                                             "1",
-                                             "c1;",
-                                             "*",
-                                             "c1%00",
-                                             "-c1",
-                                             "c1-"};
+  const std::vector<std::string> cell_ids = {"../..", "..", ".", "c1/../c2", "/etc/passwd",
+                                             "c1/sessions/1", "%2e%2e", "c%31", "c1\0"s, "\0"s,
+                                             "c1\0/../c2"s, "C1", "c1 ", " c1", "c1/", "c1\n",
+                                             // fullwidth 'c' (U+FF43), then '1' (\x31)
+                                             "\xef\xbd\x83\x31", "c1;", "*", "c1%00", "-c1", "c1-"};
   for (const std::string& id : cell_ids) {
     const std::string cell = "cells/" + id;
     for (const Case& c :

@@ -132,7 +132,7 @@ TEST_F(HostileTest, OneMegabyteStringsInEveryStringField) {
   const std::string big(kOneMiB, 'a');
   const std::string digits(kOneMiB, '1');
   std::vector<Case> cases;
-  auto cell_with = [this](std::function<void(v1::Cell*)> set) {
+  auto cell_with = [this](const std::function<void(v1::Cell*)>& set) {
     return [this, set] {
       v1::Cell cell;
       cell.mutable_robot1()->set_mount("floor");
@@ -177,7 +177,7 @@ TEST_F(HostileTest, OneMegabyteStringsInEveryStringField) {
                      return client_->ListCells(r).status();
                    },
                    StatusCode::kInvalidArgument, "page_token"});
-  auto session_with = [this](std::function<void(v1::Session*)> set) {
+  auto session_with = [this](const std::function<void(v1::Session*)>& set) {
     return [this, set] {
       v1::Session session;
       set(&session);

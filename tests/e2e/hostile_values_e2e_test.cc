@@ -162,7 +162,7 @@ TEST_F(HostileTest, NonFiniteAndHugeCoordinatesInPoints) {
   std::vector<Case> cases;
   const std::string axes = "xyz";
   auto numbers = kBadNumbers;
-  numbers.push_back({"100001 (past the 100 m limit)", 100001.0});
+  numbers.emplace_back("100001 (past the 100 m limit)", 100001.0);
   for (const auto& [label, value] : numbers) {
     for (int frame = 1; frame <= 2; ++frame) {
       const std::string field = "b" + std::to_string(frame) + "_p_mm";
@@ -283,11 +283,11 @@ TEST_F(HostileTest, NonFiniteAndHugeToolOffsetsAndTilts) {
 TEST_F(HostileTest, NonFiniteAndHugeSolveAndCompareOptions) {
   std::vector<Case> cases;
   auto numbers = kBadNumbers;
-  numbers.push_back({"-1", -1.0});
+  numbers.emplace_back("-1", -1.0);
   for (const auto& [label, value] : numbers) {
     // Stored solves (not validate_only): a wrongly accepted option would
     // show up as a new calibration.
-    auto solve = [this](std::function<void(v1::SolveOptions*)> set) {
+    auto solve = [this](const std::function<void(v1::SolveOptions*)>& set) {
       return [this, set] {
         v1::SolveSessionRequest r;
         r.set_name(s1_);

@@ -73,6 +73,7 @@ bool ServerProcess::Start(std::string* error, const std::string& listen,
                                    db_path_,        "--log-level", "info"};
   args.insert(args.end(), extra_args_.begin(), extra_args_.end());
   std::vector<char*> argv;
+  argv.reserve(args.size() + 1);
   for (std::string& a : args) argv.push_back(a.data());
   argv.push_back(nullptr);
   const pid_t pid = fork();

@@ -120,7 +120,7 @@ class SpoolE2e : public ::testing::Test {
 
   // A CSV of n distinct points.
   std::string WriteCsv(size_t n, const std::string& name) {
-    const std::string path = dir_ + "/" + name;
+    std::string path = dir_ + "/" + name;
     std::ofstream out(path);
     out << "p1_x,p1_y,p1_z,p2_x,p2_y,p2_z\n";
     for (size_t i = 0; i < n; ++i) {

@@ -120,7 +120,7 @@ class Fixture {
     const grpc::Status status = service_->CreateCell(&context, &request, &cell);
     FUZZ_CHECK(status.ok(), "CreateCell: %s", status.error_message().c_str());
     sessions_created_ = 0;
-    for (int m = 0; m < kMountCount; ++m) session_[m] = 0;
+    for (auto& session : session_) session = 0;
   }
 
   std::string path_;

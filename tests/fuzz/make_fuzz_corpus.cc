@@ -107,6 +107,7 @@ void Set(const Eigen::Vector3d& v, v1::Vector3* out) {
 // Robot 2 positions spread over a ~1 m box; what the robots would report.
 std::vector<Eigen::Vector3d> Spread(int n, Noise& noise) {
   std::vector<Eigen::Vector3d> out;
+  out.reserve(n);
   for (int i = 0; i < n; ++i) {
     out.emplace_back(800 + noise.Uniform(500), noise.Uniform(500), 400 + noise.Uniform(300));
   }

@@ -266,10 +266,13 @@ AdviceRuns RunAdviceExperiment(Family family, int start_points, int added_points
     const Eigen::Vector3d half = 0.5 * s.layout.box_extent_mm;
     const Workspace box{centre - half, centre + half};
     std::vector<Eigen::Vector3d> b1;
+    b1.reserve(start_points);
     for (int k = 0; k < start_points; ++k) {
-      b1.push_back({Uniform(rng, box.min_mm.x(), centre.x()),
-                    Uniform(rng, box.min_mm.y(), centre.y()),
-                    Uniform(rng, box.min_mm.z(), box.max_mm.z())});
+      // One statement each: the draws stay in x, y, z order.
+      const double x_mm = Uniform(rng, box.min_mm.x(), centre.x());
+      const double y_mm = Uniform(rng, box.min_mm.y(), centre.y());
+      const double z_mm = Uniform(rng, box.min_mm.z(), box.max_mm.z());
+      b1.emplace_back(x_mm, y_mm, z_mm);
     }
     const Trial base = MakeTrial(truth, model, b1, noise, rng);
     const auto first = Solve(base.problem, EstimatorKind::kOptimal);
@@ -290,10 +293,12 @@ AdviceRuns RunAdviceExperiment(Family family, int start_points, int added_points
       continue;
     }
     std::vector<Eigen::Vector3d> random_b1;
+    random_b1.reserve(added_points);
     for (int k = 0; k < added_points; ++k) {
-      random_b1.push_back({Uniform(rng, box.min_mm.x(), box.max_mm.x()),
-                           Uniform(rng, box.min_mm.y(), box.max_mm.y()),
-                           Uniform(rng, box.min_mm.z(), box.max_mm.z())});
+      const double x_mm = Uniform(rng, box.min_mm.x(), box.max_mm.x());
+      const double y_mm = Uniform(rng, box.min_mm.y(), box.max_mm.y());
+      const double z_mm = Uniform(rng, box.min_mm.z(), box.max_mm.z());
+      random_b1.emplace_back(x_mm, y_mm, z_mm);
     }
     const std::pair<const std::vector<Eigen::Vector3d>*, bool> arms[] = {{&advice->b1_p_mm, true},
                                                                          {&random_b1, false}};

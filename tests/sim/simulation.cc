@@ -254,7 +254,7 @@ std::vector<Eigen::Vector3d> MakeLayout(const LayoutSpec& layout, const Eigen::V
       for (int i = 0; i < layout.points; ++i) {
         Eigen::Vector3d p;
         for (int k = 0; k < 3; ++k) p[k] = Uniform(rng, -half[k], half[k]);
-        points.push_back(centre_mm + p);
+        points.emplace_back(centre_mm + p);
       }
       break;
     }
@@ -277,7 +277,7 @@ std::vector<Eigen::Vector3d> MakeLayout(const LayoutSpec& layout, const Eigen::V
       for (int i = 0; i < layout.points; ++i) {
         const Eigen::Vector3d local(Uniform(rng, -half, half), Uniform(rng, -half, half),
                                     layout.out_of_plane_std_mm > 0 ? off(rng) : 0.0);
-        points.push_back(centre_mm + basis * local);
+        points.emplace_back(centre_mm + basis * local);
       }
       break;
     }
