@@ -129,7 +129,10 @@ int HashToken() {
 
 }  // namespace
 
-int main(int argc, char** argv) {
+// The function-try-block: an exception that escapes start-up or shutdown
+// (std::bad_alloc, std::system_error from a thread, spdlog) is logged and is
+// exit status 1, not std::terminate.
+int main(int argc, char** argv) try {
   if (argc >= 2 && std::string(argv[1]) == "hash-token") return HashToken();
   if (argc >= 2 && std::string(argv[1]) == "backup") {
     return handclasp::server::RunBackupCommand(argc, argv);
@@ -430,4 +433,7 @@ int main(int argc, char** argv) {
   handclasp::server::InstallMetrics(nullptr);
   spdlog::info("stopped");
   return 0;
+} catch (const std::exception& e) {
+  std::fprintf(stderr, "handclaspd: fatal: %s\n", e.what());
+  return 1;
 }
