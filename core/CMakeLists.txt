@@ -20,6 +20,7 @@ add_library(handclasp_core
   stats.cc
   uncertainty.cc
   diagnostics.cc
+  position_groups.cc
   advice.cc
 )
 target_include_directories(handclasp_core PUBLIC ${PROJECT_SOURCE_DIR})

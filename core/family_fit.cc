@@ -2,6 +2,7 @@
 
 #include <Eigen/LU>
 #include <Eigen/SVD>
+#include <algorithm>
 #include <cmath>
 #include <vector>
 
@@ -193,9 +194,28 @@ PointMoments ComputeMoments(const PointPairs& points) {
   mo.b1_c_mm /= static_cast<double>(points.size());
   mo.b2_c_mm /= static_cast<double>(points.size());
   for (const auto& p : points) {
-    mo.m += (p.b1_p_mm - mo.b1_c_mm) * (p.b2_p_mm - mo.b2_c_mm).transpose();
+    const Eigen::Vector3d a = p.b1_p_mm - mo.b1_c_mm, b = p.b2_p_mm - mo.b2_c_mm;
+    mo.m += a * b.transpose();
+    mo.b1_ss_mm2 += a.squaredNorm();
+    mo.b2_ss_mm2 += b.squaredNorm();
   }
   return mo;
+}
+
+PointPairs EquivalentPairs(const PointMoments& moments) {
+  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(moments.m, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  PointPairs pairs(3);
+  for (int j = 0; j < 3; ++j) {
+    const double w = std::sqrt(std::max(0.0, svd.singularValues()[j]));
+    pairs[j].b1_p_mm = w * svd.matrixU().col(j);
+    pairs[j].b2_p_mm = w * svd.matrixV().col(j);
+  }
+  return pairs;
+}
+
+double EquivalentPairsOffset_mm2(const PointMoments& moments) {
+  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(moments.m);
+  return moments.b1_ss_mm2 + moments.b2_ss_mm2 - 2 * svd.singularValues().sum();
 }
 
 }  // namespace handclasp

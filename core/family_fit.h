@@ -44,7 +44,21 @@ struct PointMoments {
   Eigen::Vector3d b1_c_mm = Eigen::Vector3d::Zero();
   Eigen::Vector3d b2_c_mm = Eigen::Vector3d::Zero();
   Eigen::Matrix3d m = Eigen::Matrix3d::Zero();
+  // sum |p1_i - c1|^2 and sum |p2_i - c2|^2: with them the centred RSS of any
+  // R is b1_ss + b2_ss - 2 trace(R^T M).
+  double b1_ss_mm2 = 0;
+  double b2_ss_mm2 = 0;
 };
 PointMoments ComputeMoments(const PointPairs& points);
+
+// Three centred pairs with the points' cross-covariance: from M = U S V^T,
+// (sqrt(s_j) u_j, sqrt(s_j) v_j). For every R,
+//   sum_j |a_j - R b_j|^2 = 2 (s_1 + s_2 + s_3) - 2 trace(R^T M),
+// the points' centred RSS less a constant (EquivalentPairsOffset_mm2), so a
+// least-squares problem in R over these 3 pairs has the points' minimiser and
+// costs O(1) per evaluation instead of O(n).
+PointPairs EquivalentPairs(const PointMoments& moments);
+// Centred RSS of the points minus that of EquivalentPairs, for any R.
+double EquivalentPairsOffset_mm2(const PointMoments& moments);
 
 }  // namespace handclasp

@@ -1,5 +1,6 @@
 #include "core/stats.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -108,5 +109,37 @@ double FQuantile(double p, double d1, double d2) {
 }
 
 double StudentTTwoSided(double p, double dof) { return std::sqrt(FQuantile(p, 1.0, dof)); }
+
+namespace {
+// log P(X = i) for X ~ Binomial(n, p), 0 < p < 1.
+double LogBinomialPmf(int i, int n, double p) {
+  return std::lgamma(n + 1.0) - std::lgamma(i + 1.0) - std::lgamma(n - i + 1.0) + i * std::log(p) +
+         (n - i) * std::log1p(-p);
+}
+}  // namespace
+
+// By summing the probabilities: the k asked for here are small multiples of
+// n p (a few hundred at 100,000 points), and terms far below the mode
+// underflow to 0 harmlessly. (The continued fraction of BetaI needs about
+// sqrt(n) iterations, which stops being accurate near n = 250,000.)
+double BinomialCdf(int k, int n, double p) {
+  if (k < 0) return 0.0;
+  if (k >= n || p <= 0) return 1.0;
+  if (p >= 1) return 0.0;
+  double sum = 0;
+  for (int i = 0; i <= k; ++i) sum += std::exp(LogBinomialPmf(i, n, p));
+  return std::min(1.0, sum);
+}
+
+int BinomialQuantile(double level, int n, double p) {
+  if (n <= 0 || p <= 0) return 0;
+  if (p >= 1) return n;
+  double sum = 0;
+  for (int k = 0; k < n; ++k) {
+    sum += std::exp(LogBinomialPmf(k, n, p));
+    if (sum >= level) return k;
+  }
+  return n;
+}
 
 }  // namespace handclasp::stats

@@ -18,4 +18,10 @@ double FQuantile(double p, double d1, double d2);
 // (dof = infinity gives the normal quantile).
 double StudentTTwoSided(double p, double dof);
 
+// Binomial(n, p): P(X <= k), and the smallest k with P(X <= k) >= level (how
+// many of n good points chance alone puts beyond a threshold they each pass
+// with probability 1 - p).
+double BinomialCdf(int k, int n, double p);
+int BinomialQuantile(double level, int n, double p);
+
 }  // namespace handclasp::stats

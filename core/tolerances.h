@@ -32,8 +32,17 @@ inline constexpr double kTiltAxisAligned_rad = 1e-12;
 inline constexpr int kTiltSearchGrid = 720;
 inline constexpr int kNewtonMaxIterations = 50;
 
-// Diagnostics: positions this close in both frames are reported as duplicates.
+// Ceres refinements (2-DOF polish, tilt prior) work on the point residuals up
+// to this many points; above, on the three equivalent pairs of the moments
+// (family_fit.h: the same minimiser), because Ceres costs O(n) per iteration
+// (measured: 1.3 s to build and 4.9 s to solve at 100,000 points, for a change
+// below 1e-15 rad).
+inline constexpr int kPointResidualsMaxPoints = 1000;
+
+// Diagnostics: positions this close in both frames are reported as duplicates,
+// counted, with this many (earlier point, repeat) pairs as examples.
 inline constexpr double kDuplicate_mm = 0.5;
+inline constexpr int kMaxDuplicateExamples = 10;
 // Diagnostics: a condition number above this gets a weakest-direction note.
 inline constexpr double kPoorCondition = 10.0;
 
@@ -42,6 +51,18 @@ inline constexpr double kPoorCondition = 10.0;
 inline constexpr double kOutlierQuantile = 0.995;
 inline constexpr int kMaxMinimalSubsets = 2000;
 inline constexpr int kRobustMaxIterations = 20;
+// Robust estimator for large sets: the minimal-subset fits are scored on a
+// seeded random subsample of this many points (all points up to this many, so
+// small sets are scored exactly as before); the refits use every point.
+inline constexpr int kRobustScoreSample = 1000;
+// Robust estimator: up to this many outliers get one warning each; more get
+// one summary warning (how many, how many chance alone leaves out, the worst
+// kOutlierExamples), the full list staying in Solution::outliers.
+inline constexpr int kMaxOutlierWarnings = 5;
+inline constexpr int kOutlierExamples = 5;
+// The level of the upper bound on how many good points chance alone leaves
+// out (a binomial quantile), quoted in that summary.
+inline constexpr double kChanceOutlierLevel = 0.99;
 // Robust estimator: the residual scale is never taken below this (exact or
 // nearly exact data would otherwise make rounding noise look like outliers).
 inline constexpr double kMinRobustScale_mm = 1e-6;

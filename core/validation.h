@@ -25,7 +25,17 @@ int MinimumPoints(const RotationFamily& family);
 //   kKnownTilt the points are not all on one line (a line and a known tilt
 //              leave two mirror solutions about the line);
 //   kFree      the points are not all on one line.
+//
+// Linear in the number of points: the distinct-position count stops once
+// enough positions are found (at most MinimumPoints scans), and the spread is
+// read from the 3 x 3 scatter matrix, with an exact SVD only near the rank
+// threshold.
 Status ValidateForFamily(const PointPairs& points, const RotationFamily& family);
+
+// ValidateForFamily without the coordinate checks, for subsets of points that
+// passed them already (the robust estimator's minimal subsets and inlier sets,
+// the installation check's points): count, distinct positions, spread.
+Status ValidateGeometryForFamily(const PointPairs& points, const RotationFamily& family);
 
 // The paper's 12-unknown linear fit needs at least 4 points that are not all
 // in one plane (in robot 2's frame), whatever the family.
