@@ -3,11 +3,14 @@
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
 #include <Eigen/SVD>
+#include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <limits>
 
 #include "core/estimators/estimators.h"
+#include "core/position_groups.h"
 #include "core/rotation.h"
 #include "core/stats.h"
 #include "core/tolerances.h"
@@ -57,12 +60,10 @@ void Conditioning(const PointPairs& used, const RotationFamily& family, const Ei
   mean /= n;
   Eigen::Matrix3d s = Eigen::Matrix3d::Zero();
   double radius2 = 0;
-  Eigen::MatrixX3d cloud(n, 3);
   for (int i = 0; i < n; ++i) {
     const Eigen::Vector3d c = r * used[i].b2_p_mm - mean;
     s += Skew(c).transpose() * Skew(c);
     radius2 += c.squaredNorm();
-    cloud.row(i) = c.transpose();
   }
   if (!(radius2 > 0)) return;
   // Centring decouples t (information n I) from the rotation; scaling the
@@ -77,6 +78,9 @@ void Conditioning(const PointPairs& used, const RotationFamily& family, const Ei
 
   const Eigen::Vector3d axis = Canonical(g * eig.eigenvectors().col(0));
   std::string shape;
+  // The n x 3 cloud only here, for a poorly conditioned layout.
+  Eigen::MatrixX3d cloud(n, 3);
+  for (int i = 0; i < n; ++i) cloud.row(i) = (r * used[i].b2_p_mm - mean).transpose();
   const Eigen::JacobiSVD<Eigen::MatrixX3d> svd(cloud, Eigen::ComputeFullV);
   // min(n, 3) values: two points (enough for the 1-DOF families) have two, and
   // the missing one is 0 (fuzz_solve_request: reading it as a Vector3d read
@@ -98,41 +102,62 @@ void Conditioning(const PointPairs& used, const RotationFamily& family, const Ei
   warnings.push_back(*d.weakest_direction);
 }
 
-void Duplicates(const PointPairs& points, Diagnostics& d, std::vector<std::string>& warnings) {
-  for (size_t i = 0; i < points.size(); ++i) {
-    for (size_t j = i + 1; j < points.size(); ++j) {
-      if ((points[i].b1_p_mm - points[j].b1_p_mm).norm() < tol::kDuplicate_mm &&
-          (points[i].b2_p_mm - points[j].b2_p_mm).norm() < tol::kDuplicate_mm) {
-        d.duplicate_points.emplace_back(static_cast<int>(i), static_cast<int>(j));
-      }
+// Repeated positions, grouped in linear time (position_groups.h): counts and
+// the first few (leader, repeat) pairs, never a list that grows with n^2.
+Status Duplicates(const PointPairs& points, Diagnostics& d, std::vector<std::string>& warnings,
+                  StopPoller& stop) {
+  auto groups = GroupPositions(points, tol::kDuplicate_mm, stop);
+  if (!groups.ok()) return groups.status();
+  std::vector<bool> repeated(points.size(), false);  // per leader
+  for (size_t j = 0; j < points.size(); ++j) {
+    const int leader = groups->leader[j];
+    if (leader == static_cast<int>(j)) continue;
+    ++d.duplicate_count;
+    if (!repeated[leader]) {
+      repeated[leader] = true;
+      ++d.duplicate_positions;
+    }
+    if (static_cast<int>(d.duplicate_points.size()) < tol::kMaxDuplicateExamples) {
+      d.duplicate_points.emplace_back(leader, static_cast<int>(j));
     }
   }
-  if (!d.duplicate_points.empty()) {
+  if (d.duplicate_count > 0) {
     const auto& [i, j] = d.duplicate_points.front();
-    warnings.push_back(std::to_string(d.duplicate_points.size()) +
-                       " pair(s) of points are the same position within " +
-                       Num(tol::kDuplicate_mm) + " mm (first: points " + std::to_string(i + 1) +
-                       " and " + std::to_string(j + 1) +
+    warnings.push_back(std::to_string(d.duplicate_count) +
+                       (d.duplicate_count == 1 ? " point repeats" : " points repeat") +
+                       " an earlier position within " + Num(tol::kDuplicate_mm) +
+                       " mm in both frames (" + std::to_string(d.duplicate_positions) +
+                       (d.duplicate_positions == 1 ? " position" : " positions") +
+                       " repeated; first: points " + std::to_string(i + 1) + " and " +
+                       std::to_string(j + 1) +
                        "): a repeated push or a forgotten move adds little information");
   }
+  return Status::Ok();
 }
 
-void CheckInstallation(const PointPairs& used, const Model& model, std::optional<double> sigma_mm,
-                       Diagnostics& d, std::vector<std::string>& warnings) {
+Status CheckInstallation(const PointPairs& used, const Model& model, std::optional<double> sigma_mm,
+                         Diagnostics& d, std::vector<std::string>& warnings, StopPoller& stop) {
   const RotationFamily& family = model.family;
-  if (family.kind == FamilyKind::kFree) return;
+  if (family.kind == FamilyKind::kFree) return Status::Ok();
   Model free_model = model;
   free_model.family = RotationFamily::Free();
-  const Problem problem{used, free_model, {}};
-  const auto fit = internal::MakeOptimalEstimator()->Solve(problem);
-  if (!fit.ok()) return;  // e.g. collinear points: SO(3) is not determined
-  const Uncertainty u =
-      ComputeUncertainty(free_model.family, used, {}, fit->b1_R_b2, fit->rss_mm2, sigma_mm);
+  // The coordinates were checked once for the solve; only the SO(3) geometry
+  // (e.g. collinear points: SO(3) is not determined) is new here.
+  if (!ValidateGeometryForFamily(used, free_model.family).ok()) return Status::Ok();
+  if (Status s = stop.Tick(static_cast<std::int64_t>(used.size())); !s.ok()) return s;
+  const SolveOptions no_options;
+  const auto fit =
+      internal::SolveOptimal(internal::ProblemView{used, free_model, no_options}, stop);
+  if (stop.stopped()) return stop.status();
+  if (!fit.ok()) return Status::Ok();
+  const Uncertainty u = ComputeUncertainty(free_model.family, used, {}, fit->b1_R_b2, fit->rss_mm2,
+                                           sigma_mm, nullptr, &stop);
+  if (stop.stopped()) return stop.status();
   if (!u.available) {
     warnings.push_back(
         "too few points to check the declared installation (needs 3n - 6 > 0 or "
         "--sigma-mm)");
-    return;
+    return Status::Ok();
   }
   const Eigen::Matrix3d c_w = u.covariance.topLeftCorner<3, 3>();
   const Eigen::Vector3d z2 = fit->b1_R_b2.col(2);  // robot 2's z axis in robot 1's frame
@@ -147,7 +172,7 @@ void CheckInstallation(const PointPairs& used, const Model& model, std::optional
     const Eigen::Matrix<double, 2, 3> j = (-Skew(z2)).topRows<2>();
     const Eigen::Matrix2d c = j * c_w * j.transpose();
     const Eigen::FullPivLU<Eigen::Matrix2d> lu(c);
-    if (!lu.isInvertible()) return;
+    if (!lu.isInvertible()) return Status::Ok();
     const double d2 = dev.dot(lu.solve(dev));
     check.consistent = d2 / 2.0 <= stats::FQuantile(kDecisionLevel, 2.0, u.dof);
     const double lambda_max = Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d>(c).eigenvalues()(1);
@@ -155,7 +180,7 @@ void CheckInstallation(const PointPairs& used, const Model& model, std::optional
         RadToDeg(std::sqrt(2.0 * stats::FQuantile(kReportLevel, 2.0, u.dof) * lambda_max));
   } else {
     const double s = std::sin(tilt);
-    if (!(s > 1e-9)) return;
+    if (!(s > 1e-9)) return Status::Ok();
     const Eigen::Vector3d g = -z2.cross(Eigen::Vector3d::UnitZ()) / s;
     const double sigma_tilt = std::sqrt(std::max(0.0, g.dot(c_w * g)));
     check.ci95_deg = RadToDeg(stats::StudentTTwoSided(kReportLevel, u.dof) * sigma_tilt);
@@ -170,26 +195,38 @@ void CheckInstallation(const PointPairs& used, const Model& model, std::optional
                        " installation fixes it at " + Num(check.declared_tilt_deg, "%.3f") +
                        " deg: check how the robots are mounted, or solve with --mount general");
   }
+  return Status::Ok();
 }
 
 }  // namespace
 
-Diagnostics Diagnose(const PointPairs& points, const Model& model, const std::vector<bool>& use,
-                     const std::vector<bool>& check_use, const Eigen::Matrix3d& b1_R_b2,
-                     std::optional<double> sigma_mm, std::vector<std::string>& warnings) {
-  const auto select = [&points](const std::vector<bool>& mask) {
-    PointPairs out;
-    for (size_t i = 0; i < points.size(); ++i) {
-      if (mask.empty() || mask[i]) out.push_back(points[i]);
+StatusOr<Diagnostics> Diagnose(const PointPairs& points, const Model& model,
+                               const std::vector<bool>& use, const std::vector<bool>& check_use,
+                               const Eigen::Matrix3d& b1_R_b2, std::optional<double> sigma_mm,
+                               std::vector<std::string>& warnings, StopPoller& stop) {
+  // The points a mask marks: the points themselves (no copy) when it marks
+  // all, else a copy of those marked into `copy`.
+  const auto select = [&points, &stop](const std::vector<bool>& mask,
+                                       PointPairs& copy) -> const PointPairs& {
+    if (std::find(mask.begin(), mask.end(), false) == mask.end()) return points;
+    copy.reserve(points.size());
+    for (size_t i = 0; i < points.size() && stop.Tick().ok(); ++i) {
+      if (mask[i]) copy.push_back(points[i]);
     }
-    return out;
+    return copy;
   };
-  const PointPairs used = select(use);
+  if (Status s = stop.Poll(); !s.ok()) return s;
+  PointPairs used_copy, check_copy;
+  const PointPairs& used = select(use, used_copy);
   Diagnostics d;
   d.redundancy = 3 * static_cast<int>(used.size()) - model.family.free_parameters();
   if (!used.empty()) Conditioning(used, model.family, b1_R_b2, d, warnings);
-  Duplicates(points, d, warnings);
-  CheckInstallation(select(check_use), model, sigma_mm, d, warnings);
+  if (Status s = stop.Tick(static_cast<std::int64_t>(used.size())); !s.ok()) return s;
+  if (Status s = Duplicates(points, d, warnings, stop); !s.ok()) return s;
+  const PointPairs& check = select(check_use, check_copy);
+  if (Status s = stop.Poll(); !s.ok()) return s;
+  if (Status s = CheckInstallation(check, model, sigma_mm, d, warnings, stop); !s.ok()) return s;
+  if (Status s = stop.Poll(); !s.ok()) return s;
   return d;
 }
 

@@ -40,6 +40,7 @@
 #include "core/model.h"
 #include "core/point_pair.h"
 #include "core/status.h"
+#include "core/stop_poller.h"
 #include "core/uncertainty.h"
 
 namespace handclasp {
@@ -64,12 +65,14 @@ struct SolveOptions {
 // Checks the options (finite, positive) before anything is solved.
 Status ValidateOptions(const SolveOptions& options);
 
-// Lets the caller stop a solve that is no longer wanted (its deadline passed,
-// the RPC was cancelled, the server shuts down). The core polls it between the
-// steps of a solve, often enough that a solve stops within tens of
-// milliseconds of the answer turning non-OK, and returns that status
-// (CANCELLED or DEADLINE_EXCEEDED) instead of a solution. Empty: never stops.
-using StopCheck = std::function<Status()>;
+// StopCheck (core/stop_poller.h) lets the caller stop a solve that is no
+// longer wanted (its deadline passed, the RPC was cancelled, the server shuts
+// down). The core polls it between the steps of a solve and every
+// StopPoller::kItemsPerPoll items of work inside them (the minimal-subset
+// search, the refits, the 1-D searches, every Ceres iteration, uncertainty and
+// diagnostics), so that a solve of 100,000 points stops within milliseconds of
+// the answer turning non-OK, and returns that status (CANCELLED or
+// DEADLINE_EXCEEDED) unchanged instead of a solution. Empty: never stops.
 
 struct Problem {
   Problem() = default;
@@ -98,6 +101,15 @@ struct RobustInfo {
   double scale_mm = 0;      // per-coordinate residual scale from the median
   double threshold_mm = 0;  // residual norms above this are outliers
   int iterations = 0;
+  // What chance alone leaves out: on clean data a point lies beyond the
+  // threshold with probability 1 - tol::kOutlierQuantile (0.5%), so of n good
+  // points about 0.005 n are left out, and at most chance_upper_bound in
+  // tol::kChanceOutlierLevel (99%) of sets (the binomial quantile).
+  double expected_by_chance = 0;
+  int chance_upper_bound = 0;
+  // The outliers with the largest residuals, largest first (at most
+  // tol::kOutlierExamples); Solution::outliers has them all.
+  std::vector<int> worst_outliers;
 };
 
 struct Solution {

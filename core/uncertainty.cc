@@ -38,18 +38,45 @@ Eigen::MatrixXd AngleToRotationVector(const RotationFamily& family, const Eigen:
   return Eigen::Matrix3d::Identity();
 }
 
-Eigen::MatrixXd Information(const RotationFamily& family, const Eigen::Matrix3d& b1_R_b2,
-                            const std::vector<Eigen::Vector3d>& b2_p_mm) {
+namespace {
+
+// Sum q_i and sum [q_i]x^T [q_i]x = sum (|q_i|^2 I - q_i q_i^T), q_i = R p2_i:
+// with J_i = [[q_i]x G, -I] they give H = sum J_i^T J_i in one O(n) pass of
+// fixed-size sums.
+struct LeverSums {
+  int n = 0;
+  Eigen::Vector3d q = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d qq = Eigen::Matrix3d::Zero();
+  void Add(const Eigen::Vector3d& q_i) {
+    ++n;
+    q += q_i;
+    qq.noalias() += q_i.squaredNorm() * Eigen::Matrix3d::Identity() - q_i * q_i.transpose();
+  }
+};
+
+Eigen::MatrixXd InformationFromSums(const RotationFamily& family, const Eigen::Matrix3d& b1_R_b2,
+                                    const LeverSums& sums) {
   const Eigen::MatrixXd g = AngleToRotationVector(family, b1_R_b2);
   const int m = static_cast<int>(g.cols());
   Eigen::MatrixXd h = Eigen::MatrixXd::Zero(m + 3, m + 3);
-  Eigen::MatrixXd j(3, m + 3);
-  for (const auto& p2 : b2_p_mm) {
-    j.leftCols(m) = Skew(b1_R_b2 * p2) * g;
-    j.rightCols(3) = -Eigen::Matrix3d::Identity();
-    h.noalias() += j.transpose() * j;
-  }
+  h.topLeftCorner(m, m) = g.transpose() * sums.qq * g;
+  // sum ([q]x G)^T (-I) = -G^T [sum q]x^T = G^T [sum q]x.
+  h.topRightCorner(m, 3) = g.transpose() * Skew(sums.q);
+  h.bottomLeftCorner(3, m) = h.topRightCorner(m, 3).transpose();
+  h.bottomRightCorner(3, 3) = sums.n * Eigen::Matrix3d::Identity();
   return h;
+}
+
+}  // namespace
+
+Eigen::MatrixXd Information(const RotationFamily& family, const Eigen::Matrix3d& b1_R_b2,
+                            const std::vector<Eigen::Vector3d>& b2_p_mm, StopPoller* stop) {
+  LeverSums sums;
+  for (const auto& p2 : b2_p_mm) {
+    if (stop != nullptr && !stop->Tick().ok()) break;
+    sums.Add(b1_R_b2 * p2);
+  }
+  return InformationFromSums(family, b1_R_b2, sums);
 }
 
 Uncertainty IntervalsFromInformation(const RotationFamily& family, const Eigen::Matrix3d& b1_R_b2,
@@ -90,13 +117,14 @@ Uncertainty IntervalsFromInformation(const RotationFamily& family, const Eigen::
 Uncertainty ComputeUncertainty(const RotationFamily& family, const PointPairs& points,
                                const std::vector<bool>& use, const Eigen::Matrix3d& b1_R_b2,
                                double rss_mm2, std::optional<double> sigma_mm,
-                               const Eigen::MatrixXd* prior_precision) {
-  std::vector<Eigen::Vector3d> b2_p;
+                               const Eigen::MatrixXd* prior_precision, StopPoller* stop) {
+  LeverSums sums;
   for (size_t i = 0; i < points.size(); ++i) {
-    if (use.empty() || use[i]) b2_p.push_back(points[i].b2_p_mm);
+    if (stop != nullptr && !stop->Tick().ok()) return Uncertainty{};
+    if (use.empty() || use[i]) sums.Add(b1_R_b2 * points[i].b2_p_mm);
   }
-  Eigen::MatrixXd h = Information(family, b1_R_b2, b2_p);
-  const double dof = 3.0 * static_cast<double>(b2_p.size()) - family.free_parameters();
+  Eigen::MatrixXd h = InformationFromSums(family, b1_R_b2, sums);
+  const double dof = 3.0 * static_cast<double>(sums.n) - family.free_parameters();
   const double s = sigma_mm ? std::sqrt(2.0) * *sigma_mm : (dof > 0 ? std::sqrt(rss_mm2 / dof) : 0);
   if (prior_precision && prior_precision->rows() == h.rows()) h += s * s * *prior_precision;
   if (sigma_mm) {

@@ -22,6 +22,7 @@
 
 #include "core/model.h"
 #include "core/point_pair.h"
+#include "core/stop_poller.h"
 
 namespace handclasp {
 
@@ -41,8 +42,10 @@ struct Uncertainty {
 Eigen::MatrixXd AngleToRotationVector(const RotationFamily& family, const Eigen::Matrix3d& r);
 
 // Information H = sum J_i^T J_i over the given robot-2 positions (unit s).
+// O(n); with a poller, stops early (leaving H partial) once it says stop.
 Eigen::MatrixXd Information(const RotationFamily& family, const Eigen::Matrix3d& b1_R_b2,
-                            const std::vector<Eigen::Vector3d>& b2_p_mm);
+                            const std::vector<Eigen::Vector3d>& b2_p_mm,
+                            StopPoller* stop = nullptr);
 
 // Intervals from an information matrix (unit s), s and nu (nu = infinity: s known).
 Uncertainty IntervalsFromInformation(const RotationFamily& family, const Eigen::Matrix3d& b1_R_b2,
@@ -53,11 +56,14 @@ Uncertainty IntervalsFromInformation(const RotationFamily& family, const Eigen::
 // (all when empty). sigma_mm: a-priori per-coordinate tool-tip error of each
 // robot; s is then sqrt(2) sigma_mm and nu infinite. prior_precision (same
 // size as H, absolute units: inverse covariance of prior knowledge on the
-// parameters) is added as s^2 * prior_precision.
+// parameters) is added as s^2 * prior_precision. With a poller it stops
+// early once that says stop; the caller then discards the result and returns
+// stop->status().
 Uncertainty ComputeUncertainty(const RotationFamily& family, const PointPairs& points,
                                const std::vector<bool>& use, const Eigen::Matrix3d& b1_R_b2,
                                double rss_mm2, std::optional<double> sigma_mm,
-                               const Eigen::MatrixXd* prior_precision = nullptr);
+                               const Eigen::MatrixXd* prior_precision = nullptr,
+                               StopPoller* stop = nullptr);
 
 // Precision (6 x 6 over (w, t)) of a tilt prior of standard deviation
 // sigma_tilt_rad about the family's tilt, linearised at R.

@@ -8,6 +8,7 @@
 
 #include "core/estimator.h"
 #include "core/model.h"
+#include "core/stop_poller.h"
 
 namespace handclasp::internal {
 
@@ -146,6 +147,19 @@ inline ceres::Solver::Options PolishOptions() {
   options.num_threads = 1;
   return options;
 }
+
+// Polls the caller's stop check after every Ceres iteration and aborts the
+// solve when it says so; the caller then returns stop.status().
+class StopCallback final : public ceres::IterationCallback {
+ public:
+  explicit StopCallback(StopPoller& stop) : stop_(stop) {}
+  ceres::CallbackReturnType operator()(const ceres::IterationSummary&) override {
+    return stop_.Poll().ok() ? ceres::SOLVER_CONTINUE : ceres::SOLVER_ABORT;
+  }
+
+ private:
+  StopPoller& stop_;
+};
 
 inline void RecordSummary(const ceres::Solver::Summary& s, SolverSummary& out) {
   out.iterations = static_cast<int>(s.iterations.size());

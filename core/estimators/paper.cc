@@ -62,49 +62,57 @@ class PaperEstimator final : public Estimator {
 
   StatusOr<Solution> Solve(const Problem& problem) const override {
     if (Status s = Validate(problem); !s.ok()) return s;
-    const RotationFamily& family = problem.model.family;
-    const Eigen::Matrix3d b1_M_b2 = LinearFit(problem.points);
-    if (!b1_M_b2.allFinite()) {
-      return FailedPrecondition(ErrorKind::kDegenerateGeometry,
-                                "the paper's linear fit is singular for these points; "
-                                "use --method optimal");
-    }
-    FamilyFit fit = BestRotationInFamily(family, b1_M_b2);
-    if (!fit.determined) {
-      return FailedPrecondition(ErrorKind::kDegenerateGeometry,
-                                "the paper's preliminary matrix has no unique nearest " +
-                                    family.Describe() + " rotation; use --method optimal");
-    }
-    Solution solution;
-    solution.model = problem.model;
-    solution.estimator = kind();
-    solution.free_parameters = family.free_parameters();
-    switch (family.kind) {
-      case FamilyKind::kAboutZ:
-        solution.summary.method = family.tilt_rad == 0.0
-                                      ? "linear fit + closed form eq. 10-11 + mean eq. 12"
-                                      : "linear fit + closed form eq. 29-30 + mean eq. 12";
-        solution.summary.report = "closed form";
-        break;
-      case FamilyKind::kKnownTilt:
-        solution.summary.method = "linear fit + eq. 21 by Levenberg-Marquardt + mean eq. 12";
-        PolishFrobenius(family, b1_M_b2, fit, solution.summary);
-        break;
-      case FamilyKind::kFree:
-        solution.summary.method = "linear fit + SVD projection onto SO(3) + mean eq. 12";
-        solution.summary.report = "closed form";
-        break;
-    }
-    solution.b1_R_b2 = fit.rotation;
-    Eigen::Vector3d t_mm = Eigen::Vector3d::Zero();
-    for (const auto& p : problem.points) t_mm += p.b1_p_mm - fit.rotation * p.b2_p_mm;
-    solution.b1_t_b2_mm = t_mm / static_cast<double>(problem.points.size());
-    ComputeResiduals(problem.points, solution);
-    return solution;
+    StopPoller stop(problem.stop);
+    return SolvePaper(problem, stop);
   }
 };
 
 }  // namespace
+
+StatusOr<Solution> SolvePaper(const ProblemView& problem, StopPoller& stop) {
+  if (Status s = stop.Poll(); !s.ok()) return s;
+  const RotationFamily& family = problem.model.family;
+  const Eigen::Matrix3d b1_M_b2 = LinearFit(problem.points);
+  if (Status s = stop.Poll(); !s.ok()) return s;
+  if (!b1_M_b2.allFinite()) {
+    return FailedPrecondition(ErrorKind::kDegenerateGeometry,
+                              "the paper's linear fit is singular for these points; "
+                              "use --method optimal");
+  }
+  FamilyFit fit = BestRotationInFamily(family, b1_M_b2);
+  if (!fit.determined) {
+    return FailedPrecondition(ErrorKind::kDegenerateGeometry,
+                              "the paper's preliminary matrix has no unique nearest " +
+                                  family.Describe() + " rotation; use --method optimal");
+  }
+  Solution solution;
+  solution.model = problem.model;
+  solution.estimator = EstimatorKind::kPaper;
+  solution.free_parameters = family.free_parameters();
+  switch (family.kind) {
+    case FamilyKind::kAboutZ:
+      solution.summary.method = family.tilt_rad == 0.0
+                                    ? "linear fit + closed form eq. 10-11 + mean eq. 12"
+                                    : "linear fit + closed form eq. 29-30 + mean eq. 12";
+      solution.summary.report = "closed form";
+      break;
+    case FamilyKind::kKnownTilt:
+      solution.summary.method = "linear fit + eq. 21 by Levenberg-Marquardt + mean eq. 12";
+      PolishFrobenius(family, b1_M_b2, fit, solution.summary);
+      break;
+    case FamilyKind::kFree:
+      solution.summary.method = "linear fit + SVD projection onto SO(3) + mean eq. 12";
+      solution.summary.report = "closed form";
+      break;
+  }
+  solution.b1_R_b2 = fit.rotation;
+  Eigen::Vector3d t_mm = Eigen::Vector3d::Zero();
+  for (const auto& p : problem.points) t_mm += p.b1_p_mm - fit.rotation * p.b2_p_mm;
+  solution.b1_t_b2_mm = t_mm / static_cast<double>(problem.points.size());
+  ComputeResiduals(problem.points, solution);
+  if (Status s = stop.Poll(); !s.ok()) return s;
+  return solution;
+}
 
 std::unique_ptr<Estimator> MakePaperEstimator() { return std::make_unique<PaperEstimator>(); }
 
