@@ -4,6 +4,7 @@
 #include <string>
 
 #include "core/rotation.h"
+#include "core/tolerances.h"
 
 namespace handclasp::cli {
 
@@ -52,6 +53,8 @@ nlohmann::json DiagnosticsJson(const Diagnostics& d) {
       {"weakest_direction",
        d.weakest_direction ? nlohmann::json(*d.weakest_direction) : nlohmann::json(nullptr)},
       {"duplicate_points", duplicates},
+      {"duplicate_count", d.duplicate_count},
+      {"duplicate_positions", d.duplicate_positions},
       {"installation_check", check},
   };
 }
@@ -118,6 +121,11 @@ nlohmann::json SolutionToJson(const Solution& solution, const SolveRequestInfo& 
         {"threshold_mm", FiniteOrNull(info.threshold_mm)},
         {"iterations", info.iterations},
         {"outliers", outliers},
+        {"outlier_count", solution.outliers.size()},
+        {"expected_by_chance", FiniteOrNull(info.expected_by_chance)},
+        {"chance_upper_bound", info.chance_upper_bound},
+        {"chance_level", tol::kChanceOutlierLevel},
+        {"worst_outliers", info.worst_outliers},
     };
   } else {
     j["robust"] = nullptr;

@@ -18,7 +18,12 @@
 //   solver           {method, iterations, converged, report}
 //   outliers         input indices (0-based, input order) the fit left out
 //   robust           null, or {scale_mm, threshold_mm, iterations,
-//                    outliers: [{index, residual_mm, ratio_to_scale}]}
+//                    outliers: [{index, residual_mm, ratio_to_scale}] (every
+//                    outlier), outlier_count, expected_by_chance (how many
+//                    good points chance alone leaves out at that threshold,
+//                    0.005 n), chance_upper_bound (at most that many in
+//                    chance_level = 0.99 of clean sets), worst_outliers
+//                    (indices, largest residual first, at most 5)}
 //   translation_ci95_mm  [x, y, z] 95% half-widths, mm; null when unavailable
 //   rotation_ci95_deg    95% bound on the rotation error, deg; null when
 //                        unavailable
@@ -26,7 +31,10 @@
 //                    residual_sigma_mm, dof (null when infinite)}
 //   warnings         [plain-words strings]
 //   diagnostics      {redundancy, condition_number, weakest_direction (string
-//                    or null), duplicate_points [[i, j], ...] (0-based),
+//                    or null), duplicate_count (points that repeat an earlier
+//                    position within 0.5 mm), duplicate_positions (positions
+//                    repeated), duplicate_points [[first, repeat], ...]
+//                    (0-based; the first 10 repeats only),
 //                    installation_check (null or {declared_tilt_deg,
 //                    estimated_tilt_deg, ci95_deg, consistent})}
 //   tilt_prior_sigma_deg  sigma of the soft tilt prior when one replaced the

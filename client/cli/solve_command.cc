@@ -14,6 +14,7 @@
 #include "client/cli/solution_json.h"
 #include "client/cli/text_format.h"
 #include "core/rotation.h"
+#include "core/tolerances.h"
 
 namespace handclasp::cli {
 namespace {
@@ -99,6 +100,22 @@ std::string FormatSolutionTable(const Solution& solution, const io::PointsFile* 
                           (info.iterations == 1 ? " iteration, " : " iterations, ") +
                           std::to_string(n) + (n == 1 ? " outlier" : " outliers"));
   }
+  if (solution.robust && !solution.outliers.empty()) {
+    // How many were left out against what chance alone leaves out, and the
+    // worst few; the residual table below marks every one.
+    const RobustInfo& info = *solution.robust;
+    std::string outliers = std::to_string(solution.outliers.size()) + " of " +
+                           std::to_string(solution.residuals_mm.size()) +
+                           " left out (chance alone: about " + Fixed(info.expected_by_chance, 1) +
+                           ", at most " + std::to_string(info.chance_upper_bound) + " in " +
+                           Short(100 * tol::kChanceOutlierLevel) + "% of sets); worst: ";
+    for (size_t k = 0; k < info.worst_outliers.size(); ++k) {
+      const int i = info.worst_outliers[k];
+      if (k > 0) outliers += ", ";
+      outliers += PointName(i, points) + " " + Fixed(solution.residuals_mm[i], 3) + " mm";
+    }
+    row("outliers", outliers);
+  }
   if (solution.tilt_prior) {
     std::string prior = "soft (fit over SO(3))";
     if (request != nullptr && request->options.tilt_sigma_deg) {
@@ -175,12 +192,19 @@ std::string FormatSolutionTable(const Solution& solution, const io::PointsFile* 
   row("condition number",
       std::isfinite(d.condition_number) ? Fixed(d.condition_number, 2) : std::string("infinite"));
   if (d.weakest_direction) row("weakest direction", *d.weakest_direction);
-  if (!d.duplicate_points.empty()) {
-    std::string duplicates;
-    for (const auto& [i, j] : d.duplicate_points) {
-      if (!duplicates.empty()) duplicates += "; ";
-      duplicates += PointName(i, points) + " = " + PointName(j, points);
+  if (d.duplicate_count > 0) {
+    // Counts, and the first few pairs as examples (a list of every pair would
+    // grow with n^2 on a set of repeated pushes).
+    std::string duplicates = std::to_string(d.duplicate_count) +
+                             (d.duplicate_count == 1 ? " point repeats" : " points repeat") +
+                             " an earlier position (" + std::to_string(d.duplicate_positions) +
+                             (d.duplicate_positions == 1 ? " position" : " positions") + "): ";
+    for (size_t k = 0; k < d.duplicate_points.size(); ++k) {
+      if (k > 0) duplicates += "; ";
+      duplicates += PointName(d.duplicate_points[k].second, points) + " = " +
+                    PointName(d.duplicate_points[k].first, points);
     }
+    if (static_cast<size_t>(d.duplicate_count) > d.duplicate_points.size()) duplicates += "; ...";
     row("duplicate points", duplicates);
   }
   if (d.installation_check) {
