@@ -8,3 +8,15 @@ handclasp_warnings(accuracy_bench)
 # 50 s alone on 2 cores), so that ctest -j starts it first, next to the others.
 add_test(NAME bench.accuracy_check COMMAND accuracy_bench --check)
 set_tests_properties(bench.accuracy_check PROPERTIES LABELS bench-check TIMEOUT 300 COST 1000)
+
+# The cost of a solve from 12 to 100,000 points (time, peak memory, growth
+# exponent, stop latency) and the 12-point fit against Eigen::umeyama with
+# Google Benchmark (libbenchmark-dev): run build/tests/bench/solve_scaling_bench.
+# Its --check mode (a reduced set, the README's targets with margins) is a
+# ctest test; about 30-60 s on the shared 2-core machine.
+find_package(benchmark REQUIRED)
+add_executable(solve_scaling_bench solve_scaling_bench.cc)
+target_link_libraries(solve_scaling_bench PRIVATE handclasp_core benchmark::benchmark)
+handclasp_warnings(solve_scaling_bench)
+add_test(NAME bench.solve_scaling_check COMMAND solve_scaling_bench --check)
+set_tests_properties(bench.solve_scaling_check PROPERTIES LABELS bench-check TIMEOUT 300 COST 500)
