@@ -24,15 +24,16 @@ StatusOr<db::Cell> MeteredStore::CreateCell(const db::Cell& cell, const std::str
 }
 
 StatusOr<db::Session> MeteredStore::CreateSession(const db::Session& session,
-                                                  const std::string& peer) {
-  return Timed("CreateSession", [&] { return inner_->CreateSession(session, peer); });
+                                                  const std::string& peer,
+                                                  const db::RequestKey& request) {
+  return Timed("CreateSession", [&] { return inner_->CreateSession(session, peer, request); });
 }
 
 StatusOr<db::Session> MeteredStore::CloseSession(const std::string& cell_id, int64_t session_id,
-                                                 const std::string& actor,
-                                                 const std::string& peer) {
+                                                 const std::string& actor, const std::string& peer,
+                                                 const db::RequestKey& request) {
   return Timed("CloseSession",
-               [&] { return inner_->CloseSession(cell_id, session_id, actor, peer); });
+               [&] { return inner_->CloseSession(cell_id, session_id, actor, peer, request); });
 }
 
 StatusOr<db::AddPointsResult> MeteredStore::AddPoints(
@@ -49,28 +50,35 @@ StatusOr<db::AddPointsResult> MeteredStore::AddPoints(
 
 StatusOr<db::Point> MeteredStore::ExcludePoint(const std::string& cell_id, int64_t session_id,
                                                int64_t point_id, const std::string& reason,
-                                               const std::string& actor, const std::string& peer) {
+                                               const std::string& actor, const std::string& peer,
+                                               const db::RequestKey& request) {
   return Timed("ExcludePoint", [&] {
-    return inner_->ExcludePoint(cell_id, session_id, point_id, reason, actor, peer);
+    return inner_->ExcludePoint(cell_id, session_id, point_id, reason, actor, peer, request);
   });
 }
 
 StatusOr<db::Calibration> MeteredStore::InsertCalibration(const db::Calibration& record,
-                                                          const std::string& peer) {
-  return Timed("InsertCalibration", [&] { return inner_->InsertCalibration(record, peer); });
+                                                          const std::string& peer,
+                                                          const db::RequestKey& request) {
+  return Timed("InsertCalibration",
+               [&] { return inner_->InsertCalibration(record, peer, request); });
 }
 
 StatusOr<db::ActivationEvent> MeteredStore::Activate(const std::string& cell_id, int64_t version,
                                                      const std::string& actor,
                                                      const std::string& reason,
-                                                     const std::string& peer) {
-  return Timed("Activate", [&] { return inner_->Activate(cell_id, version, actor, reason, peer); });
+                                                     const std::string& peer,
+                                                     const db::RequestKey& request) {
+  return Timed("Activate",
+               [&] { return inner_->Activate(cell_id, version, actor, reason, peer, request); });
 }
 
 StatusOr<db::Rejection> MeteredStore::Reject(const std::string& cell_id, int64_t version,
                                              const std::string& actor, const std::string& reason,
-                                             const std::string& peer) {
-  return Timed("Reject", [&] { return inner_->Reject(cell_id, version, actor, reason, peer); });
+                                             const std::string& peer,
+                                             const db::RequestKey& request) {
+  return Timed("Reject",
+               [&] { return inner_->Reject(cell_id, version, actor, reason, peer, request); });
 }
 
 }  // namespace handclasp::server

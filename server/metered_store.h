@@ -6,6 +6,7 @@
 // given; reads are forwarded untouched.
 #pragma once
 
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -29,7 +30,8 @@ class MeteredStore final : public db::Store {
     return inner_->ListCells(page_size, page_token);
   }
 
-  StatusOr<db::Session> CreateSession(const db::Session& session, const std::string& peer) override;
+  StatusOr<db::Session> CreateSession(const db::Session& session, const std::string& peer,
+                                      const db::RequestKey& request) override;
   StatusOr<db::Session> GetSession(const std::string& cell_id, int64_t session_id) override {
     return inner_->GetSession(cell_id, session_id);
   }
@@ -38,7 +40,8 @@ class MeteredStore final : public db::Store {
     return inner_->ListSessions(cell_id, page_size, page_token);
   }
   StatusOr<db::Session> CloseSession(const std::string& cell_id, int64_t session_id,
-                                     const std::string& actor, const std::string& peer) override;
+                                     const std::string& actor, const std::string& peer,
+                                     const db::RequestKey& request) override;
 
   StatusOr<db::AddPointsResult> AddPoints(const std::string& cell_id, int64_t session_id,
                                           const std::string& request_id,
@@ -55,10 +58,11 @@ class MeteredStore final : public db::Store {
   }
   StatusOr<db::Point> ExcludePoint(const std::string& cell_id, int64_t session_id, int64_t point_id,
                                    const std::string& reason, const std::string& actor,
-                                   const std::string& peer) override;
+                                   const std::string& peer, const db::RequestKey& request) override;
 
   StatusOr<db::Calibration> InsertCalibration(const db::Calibration& record,
-                                              const std::string& peer) override;
+                                              const std::string& peer,
+                                              const db::RequestKey& request) override;
   StatusOr<db::Calibration> GetCalibration(const std::string& cell_id, int64_t version) override {
     return inner_->GetCalibration(cell_id, version);
   }
@@ -74,10 +78,11 @@ class MeteredStore final : public db::Store {
   }
   StatusOr<db::ActivationEvent> Activate(const std::string& cell_id, int64_t version,
                                          const std::string& actor, const std::string& reason,
-                                         const std::string& peer) override;
+                                         const std::string& peer,
+                                         const db::RequestKey& request) override;
   StatusOr<db::Rejection> Reject(const std::string& cell_id, int64_t version,
                                  const std::string& actor, const std::string& reason,
-                                 const std::string& peer) override;
+                                 const std::string& peer, const db::RequestKey& request) override;
   StatusOr<std::vector<db::ActivationEvent>> ListActivations(const std::string& cell_id,
                                                              int64_t after_seq,
                                                              int limit) override {
@@ -87,6 +92,12 @@ class MeteredStore final : public db::Store {
   StatusOr<db::Page<db::AuditEvent>> ListAuditEvents(const std::string& cell_id, int page_size,
                                                      const std::string& page_token) override {
     return inner_->ListAuditEvents(cell_id, page_size, page_token);
+  }
+
+  StatusOr<std::optional<db::LoggedRequest>> FindRequest(const std::string& cell_id,
+                                                         db::RequestMethod method,
+                                                         const db::RequestKey& request) override {
+    return inner_->FindRequest(cell_id, method, request);
   }
 
  private:
