@@ -53,15 +53,15 @@
 #include "db/store.h"
 #include "server/auth.h"
 #include "server/backup.h"
+#include "server/config.h"
 #include "server/log_format.h"
 #include "server/metered_store.h"
 #include "server/metrics.h"
-#include "server/config.h"
 #include "server/parse_error_interceptor.h"
 #include "server/service.h"
 #include "server/sha256.h"
-#include "server/systemd.h"
 #include "server/solve_pool.h"
+#include "server/systemd.h"
 
 namespace {
 
