@@ -81,6 +81,9 @@ grpc::Status RunHandler(const char* method, ServerContext* context, const TokenS
   const std::string token_name = principal != nullptr ? principal->name : "";
   const std::string actor = principal != nullptr ? principal->name : Actor(context);
   const std::string peer = context->peer();
+  // grpc::Status::error_message() returns a copy: keep it alive while the
+  // record views it.
+  const std::string message = status.ok() ? std::string() : status.error_message();
   CallRecord record;
   record.method = method;
   record.cell = cell;
@@ -89,7 +92,7 @@ grpc::Status RunHandler(const char* method, ServerContext* context, const TokenS
   record.actor = actor;
   record.token_name = token_name;
   record.peer = peer;
-  record.message = status.ok() ? std::string_view() : std::string_view(status.error_message());
+  record.message = message;
   LogCall(level, record);
   return status;
 }
