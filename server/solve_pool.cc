@@ -116,10 +116,11 @@ Status SolvePool::Busy(std::chrono::milliseconds* retry_after) const {
   const int admitted = running_ + static_cast<int>(queue_.size());
   const long retry_s = std::lround(std::ceil(static_cast<double>(hint.count()) / 1000.0));
   return Status(StatusCode::kResourceExhausted,
-                "the server is busy solving " + std::to_string(admitted) + " sessions (" +
-                    std::to_string(running_) + " running, " + std::to_string(queue_.size()) +
-                    " waiting; it solves " + std::to_string(options_.threads) +
-                    " at once and lets at most " + std::to_string(options_.max_queued) +
+                "the server is busy solving " + std::to_string(admitted) +
+                    (admitted == 1 ? " session (" : " sessions (") + std::to_string(running_) +
+                    " running, " + std::to_string(queue_.size()) + " waiting; it solves " +
+                    std::to_string(options_.threads) + " at once and lets at most " +
+                    std::to_string(options_.max_queued) +
                     " wait); nothing was done; retry in about " + std::to_string(retry_s) + " s");
 }
 
@@ -146,9 +147,9 @@ Status SolvePool::Run(const StopCheck& stop, const Job& job,
   }
   queue_.push_back(task);
   work_cv_.notify_one();
-  while (task->state != Task::State::kDone) {
+  while (task->state == Task::State::kQueued) {
     task->done_cv.wait_for(lock, kPollInterval);
-    if (task->state != Task::State::kQueued) continue;
+    if (task->state != Task::State::kQueued) break;
     // Still waiting for a worker: past its deadline, cancelled or at
     // shutdown it is withdrawn, so that it never starts.
     if (Status s = task->stop(); !s.ok()) {
@@ -156,6 +157,8 @@ Status SolvePool::Run(const StopCheck& stop, const Job& job,
       return cancelled_.load() ? s : NeverStarted(s);
     }
   }
+  // Running: the job polls the stop check itself.
+  task->done_cv.wait(lock, [&] { return task->state == Task::State::kDone; });
   return task->result;
 }
 

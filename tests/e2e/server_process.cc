@@ -78,6 +78,7 @@ bool ServerProcess::Start(std::string* error, const std::string& listen,
   std::vector<std::string> env_strings = extra_env_;
   for (char** e = environ; *e != nullptr; ++e) env_strings.emplace_back(*e);
   std::vector<char*> envp;
+  envp.reserve(env_strings.size() + 1);
   for (std::string& e : env_strings) envp.push_back(e.data());
   envp.push_back(nullptr);
   const pid_t pid = fork();

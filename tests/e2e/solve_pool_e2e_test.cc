@@ -305,6 +305,7 @@ TEST_F(SolvePoolE2eTest, FullQueueRefusesAtOnceWithARetryHint) {
   std::vector<std::thread> threads;
   auto stub = RawStub();
   std::atomic<int> ready{0};
+  threads.reserve(kCalls);
   for (int i = 0; i < kCalls; ++i) {
     threads.emplace_back([&, i] {
       grpc::ClientContext context;
@@ -380,6 +381,7 @@ TEST_F(SolvePoolE2eTest, AddPointsKeepsItsLatencyWhileSixteenClientsSolve) {
   std::string other_message;
   std::mutex message_mutex;
   std::vector<std::thread> solvers;
+  solvers.reserve(kSolvers);
   for (int i = 0; i < kSolvers; ++i) {
     solvers.emplace_back([&, i] {
       auto solver = MakeClient(std::chrono::seconds(60));
@@ -449,6 +451,7 @@ TEST_F(SolvePoolE2eTest, SigtermDuringASolveExitsWithinTheGracePeriod) {
 
   std::vector<std::optional<StatusOr<v1::Calibration>>> results(2);
   std::vector<std::thread> calls;
+  calls.reserve(2);
   for (int i = 0; i < 2; ++i) {
     calls.emplace_back([&, i] {
       results[i] = MakeClient(std::chrono::seconds(30))->SolveSession(SolveRequest(session));
