@@ -348,36 +348,26 @@ TEST_F(SolvePoolE2eTest, FullQueueRefusesAtOnceWithARetryHint) {
 
 // (b) 16 clients solving at once on a 2-thread pool do not slow AddPoints
 // down: its p99 stays within 3x of its p99 on the idle server, measured first
-// in the same test. Real solves (no failpoint), 1,000 points with the robust
-// estimator; --max-threads 16, so that solves left to wait on RPC threads
-// without a bound would take every thread. Refused clients back off as the
-// answer says (with jitter). The solves are validate_only so that they load
-// the pool and the CPU, not the store's write lock.
+// in the same test (idle and loaded windows alternate, idle first). Each
+// solve is 1,000 points with the robust estimator (real CPU: today about
+// 0.3 s of it) after 300 ms of the failpoint, so that the pool stays full
+// and the test keeps its load when the core gets faster. --max-threads 16,
+// so that solves left to wait on RPC threads without a bound would take
+// every thread. Refused clients back off as the answer says (with jitter).
+// The solves are validate_only so that they load the pool and the CPU, not
+// the store's write lock.
 TEST_F(SolvePoolE2eTest, AddPointsKeepsItsLatencyWhileSixteenClientsSolve) {
-  StartServer({"--solve-threads", "2", "--solve-queue", "2", "--max-threads", "16"}, 0);
+  StartServer({"--solve-threads", "2", "--solve-queue", "2", "--max-threads", "16"},
+              /*delay_ms=*/300);
   const std::string solve_session = SessionWithPoints(1000);
   const std::string add_session = SessionWithPoints(0);
   ASSERT_FALSE(solve_session.empty());
   ASSERT_FALSE(add_session.empty());
 
-  constexpr int kSamples = 1000;  // p99: the 10th worst
-  auto adder = MakeClient(std::chrono::seconds(10));
-  int salt = 1;
-  auto measure = [&](std::vector<double>* samples_ms) {
-    for (int i = 0; i < kSamples; ++i) {
-      const auto start = Clock::now();
-      auto added = adder->AddPoints(AddRequest(add_session, MakePoints(1, salt++)));
-      samples_ms->push_back(MsSince(start));
-      ASSERT_TRUE(added.ok()) << added.status().message();
-    }
-  };
-  std::vector<double> idle_ms, loaded_ms;
-  measure(&idle_ms);
-  ASSERT_FALSE(HasFatalFailure());
-
+  // The 16 clients, paused until a loaded window begins.
   constexpr int kSolvers = 16;
-  std::atomic<bool> stop{false};
-  std::atomic<int> solved{0}, refused{0}, other{0};
+  std::atomic<bool> stop{false}, paused{true};
+  std::atomic<int> in_flight{0}, solved{0}, refused{0}, other{0};
   std::string other_message;
   std::mutex message_mutex;
   std::vector<std::thread> solvers;
@@ -389,52 +379,98 @@ TEST_F(SolvePoolE2eTest, AddPointsKeepsItsLatencyWhileSixteenClientsSolve) {
       request.mutable_options()->set_estimator(v1::ROBUST);
       std::mt19937 rng(i);
       std::uniform_int_distribution<int> jitter_ms(0, 500);
-      // Clients that start apart, as real ones do (16 calls in the same
-      // instant could take every one of the 16 threads for a moment).
-      std::this_thread::sleep_for(std::chrono::milliseconds(25 * i));
       static const std::regex kRetry(R"(retry in about ([0-9]+) s)");
+      auto sleep_until = [&](Clock::time_point until) {
+        while (!stop.load() && !paused.load() && Clock::now() < until) {
+          std::this_thread::sleep_for(std::chrono::milliseconds(10));
+        }
+      };
       while (!stop.load()) {
-        auto c = solver->SolveSession(request);
-        std::smatch retry;
-        if (c.ok()) {
-          ++solved;
-        } else if (c.status().code() == StatusCode::kResourceExhausted &&
-                   c.status().message().find("busy solving") != std::string::npos &&
-                   std::regex_search(c.status().message(), retry, kRetry)) {
-          // As a well-behaved client: back off as the answer says, with jitter.
-          ++refused;
-          const auto until = Clock::now() + std::chrono::seconds(std::stoi(retry[1].str())) +
-                             std::chrono::milliseconds(jitter_ms(rng));
-          while (!stop.load() && Clock::now() < until) {
-            std::this_thread::sleep_for(std::chrono::milliseconds(20));
+        if (paused.load()) {
+          std::this_thread::sleep_for(std::chrono::milliseconds(10));
+          continue;
+        }
+        // Clients that start apart, as real ones do (16 calls in the same
+        // instant could take every one of the 16 threads for a moment).
+        sleep_until(Clock::now() + std::chrono::milliseconds(25 * i));
+        while (!stop.load() && !paused.load()) {
+          ++in_flight;
+          auto c = solver->SolveSession(request);
+          --in_flight;
+          std::smatch retry;
+          if (c.ok()) {
+            ++solved;
+          } else if (c.status().code() == StatusCode::kResourceExhausted &&
+                     c.status().message().find("busy solving") != std::string::npos &&
+                     std::regex_search(c.status().message(), retry, kRetry)) {
+            // As a well-behaved client: back off as the answer says, with jitter.
+            ++refused;
+            sleep_until(Clock::now() + std::chrono::seconds(std::stoi(retry[1].str())) +
+                        std::chrono::milliseconds(jitter_ms(rng)));
+          } else {
+            ++other;
+            std::lock_guard<std::mutex> lock(message_mutex);
+            other_message = c.status().ToString();
           }
-        } else {
-          ++other;
-          std::lock_guard<std::mutex> lock(message_mutex);
-          other_message = c.status().ToString();
         }
       }
     });
   }
-  std::this_thread::sleep_for(std::chrono::milliseconds(800));  // all started, the pool full
-  const int solved_before = solved.load();
-  measure(&loaded_ms);
-  const int solved_during = solved.load() - solved_before;
-  stop = true;
-  for (auto& t : solvers) t.join();
-  ASSERT_FALSE(HasFatalFailure());
+  struct JoinSolvers {
+    std::atomic<bool>& stop;
+    std::vector<std::thread>& threads;
+    ~JoinSolvers() {
+      stop = true;
+      for (auto& t : threads) t.join();
+    }
+  } join_solvers{stop, solvers};
+
+  // Idle and loaded windows alternate, idle first, so that a change in the
+  // host's own load (other processes) falls on both alike.
+  constexpr int kRounds = 4;
+  constexpr int kSamplesPerWindow = 250;  // 1000 of each: p99 is the 10th worst
+  auto adder = MakeClient(std::chrono::seconds(10));
+  int salt = 1;
+  auto measure = [&](std::vector<double>* samples_ms) {
+    for (int i = 0; i < kSamplesPerWindow; ++i) {
+      const auto start = Clock::now();
+      auto added = adder->AddPoints(AddRequest(add_session, MakePoints(1, salt++)));
+      samples_ms->push_back(MsSince(start));
+      ASSERT_TRUE(added.ok()) << added.status().message();
+    }
+  };
+  std::vector<double> idle_ms, loaded_ms;
+  int solved_while_loaded = 0;
+  for (int round = 0; round < kRounds; ++round) {
+    // Idle: no solve in flight (the paused clients' last ones answered).
+    paused = true;
+    const auto drain_end = Clock::now() + std::chrono::seconds(30);
+    while (in_flight.load() > 0 && Clock::now() < drain_end) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    ASSERT_EQ(in_flight.load(), 0);
+    measure(&idle_ms);
+    ASSERT_FALSE(HasFatalFailure());
+
+    const int solved_before = solved.load();
+    paused = false;
+    std::this_thread::sleep_for(std::chrono::milliseconds(800));  // all started, the pool full
+    measure(&loaded_ms);
+    ASSERT_FALSE(HasFatalFailure());
+    solved_while_loaded += solved.load() - solved_before;
+  }
 
   const double idle_p99_ms = P99(idle_ms);
   const double loaded_p99_ms = P99(loaded_ms);
   std::printf(
       "AddPoints p50/p99: idle %.2f/%.2f ms, while %d clients solve %.2f/%.2f ms (p99 ratio "
-      "%.2f); %d solves during the measurement, %d refused as busy\n",
+      "%.2f); %d solves in the loaded windows, %d refused as busy\n",
       P50(idle_ms), idle_p99_ms, kSolvers, P50(loaded_ms), loaded_p99_ms,
-      loaded_p99_ms / idle_p99_ms, solved_during, refused.load());
+      loaded_p99_ms / idle_p99_ms, solved_while_loaded, refused.load());
   RecordProperty("idle_p99_us", static_cast<int>(idle_p99_ms * 1000));
   RecordProperty("loaded_p99_us", static_cast<int>(loaded_p99_ms * 1000));
   EXPECT_EQ(other.load(), 0) << other_message;
-  EXPECT_GT(solved_during, 0) << "the solves did not run during the measurement";
+  EXPECT_GT(solved_while_loaded, 0) << "the solves did not run while loaded";
   EXPECT_GT(refused.load(), 0) << "16 clients on 2 threads + 2 queued: some must be refused";
   EXPECT_LE(loaded_p99_ms, 3.0 * idle_p99_ms);
 }
