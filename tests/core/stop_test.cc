@@ -5,6 +5,7 @@
 
 #include <atomic>
 #include <chrono>
+#include <ostream>
 #include <random>
 #include <string>
 #include <thread>
@@ -58,6 +59,8 @@ struct Case {
   const char* model;
   EstimatorKind kind;
 };
+
+void PrintTo(const Case& c, std::ostream* os) { *os << c.model << " " << EstimatorName(c.kind); }
 
 class StopPolling : public ::testing::TestWithParam<Case> {};
 
@@ -140,7 +143,10 @@ TEST(StopPolling, FlagSetDuringALargeSolve) {
     return expired ? Status(StatusCode::kDeadlineExceeded, "the deadline passed") : Status::Ok();
   };
   std::thread timer([&] {
-    while (polls < 3) std::this_thread::yield();  // the solve is under way
+    // The solve is under way once it polled; a solve that never polls gets
+    // its flag after 2 s and then fails below, instead of hanging the test.
+    const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(2);
+    while (polls < 3 && std::chrono::steady_clock::now() < give_up) std::this_thread::yield();
     expired = true;
   });
   const auto s = Solve(problem, EstimatorKind::kAuto);
