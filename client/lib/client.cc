@@ -1,12 +1,40 @@
 #include "client/lib/client.h"
 
 #include <algorithm>
+#include <charconv>
+#include <cstdint>
+#include <optional>
 #include <random>
 #include <thread>
 
 namespace handclasp::client {
 
 using Clock = std::chrono::system_clock;
+
+namespace {
+
+// How long a busy server asked to wait ("grpc-retry-pushback-ms" on a
+// RESOURCE_EXHAUSTED answer), jittered by +-20%; nullopt for any other
+// answer, or a trailer that is not a plain number of milliseconds.
+std::optional<std::chrono::milliseconds> BusyPushback(const grpc::Status& status,
+                                                      const grpc::ClientContext& context) {
+  if (status.error_code() != grpc::StatusCode::RESOURCE_EXHAUSTED) return std::nullopt;
+  const auto& trailers = context.GetServerTrailingMetadata();
+  const auto it = trailers.find("grpc-retry-pushback-ms");
+  if (it == trailers.end()) return std::nullopt;
+  int64_t ms = 0;
+  const char* begin = it->second.data();
+  const char* end = begin + it->second.size();
+  const auto [ptr, ec] = std::from_chars(begin, end, ms);
+  if (ec != std::errc() || ptr != end || ms < 0) return std::nullopt;
+  // At least 50 ms, so that a hint of 0 does not become a busy loop.
+  ms = std::max<int64_t>(ms, 50);
+  thread_local std::mt19937_64 rng{std::random_device{}()};
+  std::uniform_real_distribution<double> jitter(0.8, 1.2);
+  return std::chrono::milliseconds(static_cast<int64_t>(static_cast<double>(ms) * jitter(rng)));
+}
+
+}  // namespace
 
 // --- CalibrationWatch ---------------------------------------------------------
 
@@ -122,6 +150,14 @@ StatusOr<Response> Client::Call(const Request& request, bool idempotent, Method 
     Response response;
     status = method(&context, request, &response);
     if (status.ok()) return response;
+    if (idempotent && options_.retry.wait_when_busy) {
+      if (const auto wait = BusyPushback(status, context); wait.has_value()) {
+        if (Clock::now() + *wait >= deadline) break;
+        std::this_thread::sleep_for(*wait);
+        --attempt;  // a refusal by a busy server is not a failed attempt
+        continue;
+      }
+    }
     if (status.error_code() != grpc::StatusCode::UNAVAILABLE || attempt == attempts ||
         Clock::now() + backoff >= deadline) {
       break;

@@ -42,6 +42,13 @@ struct RetryPolicy {
   std::chrono::milliseconds initial_backoff{100};
   double backoff_multiplier = 4.0;  // 100 ms, then 400 ms
   std::chrono::milliseconds max_backoff{400};
+  // A server whose solve pool is full answers RESOURCE_EXHAUSTED before doing
+  // anything, with the trailer "grpc-retry-pushback-ms" saying when to come
+  // back. The retryable calls then wait that long (with +-20% jitter, so that
+  // refused clients do not return together) and try again, as often as the
+  // call's deadline allows; these waits do not count towards max_attempts.
+  // false: the refusal is returned at once.
+  bool wait_when_busy = true;
 };
 
 struct ConnectionOptions {

@@ -154,7 +154,10 @@ Connection Connect(const std::string& target, const std::string& actor) {
   options.target = target;
   options.actor = actor;
   options.timeout = std::chrono::seconds(60);
-  // Every UNAVAILABLE must show as an error, not be hidden by a retry.
+  // Every UNAVAILABLE must show as an error, not be hidden by a retry. A
+  // solve refused by a full solve pool is waited out as the library does by
+  // default (the server's retry hint), so SolveSession's latency includes
+  // those waits: the pool is the server's bound, not a failure.
   options.retry.max_attempts = 1;
   Connection c;
   c.client = std::make_unique<Client>(

@@ -142,10 +142,12 @@ class SolvePoolE2eTest : public ::testing::Test {
     client_ = MakeClient(std::chrono::seconds(20));
   }
 
-  std::unique_ptr<Client> MakeClient(std::chrono::milliseconds timeout) const {
+  std::unique_ptr<Client> MakeClient(std::chrono::milliseconds timeout,
+                                     bool wait_when_busy = true) const {
     ConnectionOptions options;
     options.target = server_->target();
     options.timeout = timeout;
+    options.retry.wait_when_busy = wait_when_busy;
     options.actor = "solve-pool-e2e";
     return std::make_unique<Client>(options);
   }
@@ -346,6 +348,55 @@ TEST_F(SolvePoolE2eTest, FullQueueRefusesAtOnceWithARetryHint) {
   EXPECT_EQ(refused, 2);
 }
 
+// The client library waits out a full pool: a validate_only SolveSession
+// refused as busy is tried again after the server's retry hint and solves
+// once the pool has room, where the same call with wait_when_busy = false
+// gets the refusal at once, and a call whose deadline ends before the hint
+// gets it before its deadline.
+TEST_F(SolvePoolE2eTest, TheClientWaitsForABusyPoolWithinItsDeadline) {
+  StartServer({"--solve-threads", "1", "--solve-queue", "1"}, /*delay_ms=*/1500);
+  const std::string session = SessionWithPoints(12);
+  ASSERT_FALSE(session.empty());
+
+  // One solve running and one waiting fill the pool for about 3 s.
+  auto stub = RawStub();
+  std::vector<std::thread> fillers;
+  std::vector<grpc::Status> filler_status(2);
+  for (int i = 0; i < 2; ++i) {
+    fillers.emplace_back([&, i] {
+      grpc::ClientContext context;
+      context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(20));
+      v1::Calibration response;
+      filler_status[i] = stub->SolveSession(&context, SolveRequest(session, true), &response);
+    });
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));  // admitted in order
+  }
+
+  auto start = Clock::now();
+  auto refused = MakeClient(std::chrono::seconds(20), /*wait_when_busy=*/false)
+                     ->SolveSession(SolveRequest(session, true));
+  EXPECT_EQ(refused.status().code(), StatusCode::kResourceExhausted) << refused.status().message();
+  EXPECT_LT(MsSince(start), 1000.0);
+
+  // A deadline shorter than the hint (at least 1 s): the refusal comes back
+  // before the deadline, not as DEADLINE_EXCEEDED.
+  start = Clock::now();
+  auto short_deadline = MakeClient(std::chrono::milliseconds(700))
+                            ->SolveSession(SolveRequest(session, true));
+  EXPECT_EQ(short_deadline.status().code(), StatusCode::kResourceExhausted)
+      << short_deadline.status().message();
+  EXPECT_LT(MsSince(start), 700.0);
+
+  start = Clock::now();
+  auto waited = MakeClient(std::chrono::seconds(20))->SolveSession(SolveRequest(session, true));
+  const double waited_ms = MsSince(start);
+  EXPECT_TRUE(waited.ok()) << waited.status().message();
+  EXPECT_GE(waited_ms, 1000.0) << "it should have waited for the pool";
+
+  for (auto& t : fillers) t.join();
+  for (const auto& s : filler_status) EXPECT_TRUE(s.ok()) << s.error_message();
+}
+
 // (b) 16 clients solving at once on a 2-thread pool do not slow AddPoints
 // down: its p99 stays within 3x of its p99 on the idle server, measured first
 // in the same test (idle and loaded windows alternate, idle first). Each
@@ -374,7 +425,8 @@ TEST_F(SolvePoolE2eTest, AddPointsKeepsItsLatencyWhileSixteenClientsSolve) {
   solvers.reserve(kSolvers);
   for (int i = 0; i < kSolvers; ++i) {
     solvers.emplace_back([&, i] {
-      auto solver = MakeClient(std::chrono::seconds(60));
+      // The test counts the refusals and backs off itself.
+      auto solver = MakeClient(std::chrono::seconds(60), /*wait_when_busy=*/false);
       v1::SolveSessionRequest request = SolveRequest(solve_session, /*validate_only=*/true);
       request.mutable_options()->set_estimator(v1::ROBUST);
       std::mt19937 rng(i);
