@@ -381,8 +381,8 @@ TEST_F(SolvePoolE2eTest, TheClientWaitsForABusyPoolWithinItsDeadline) {
   // A deadline shorter than the hint (at least 1 s): the refusal comes back
   // before the deadline, not as DEADLINE_EXCEEDED.
   start = Clock::now();
-  auto short_deadline = MakeClient(std::chrono::milliseconds(700))
-                            ->SolveSession(SolveRequest(session, true));
+  auto short_deadline =
+      MakeClient(std::chrono::milliseconds(700))->SolveSession(SolveRequest(session, true));
   EXPECT_EQ(short_deadline.status().code(), StatusCode::kResourceExhausted)
       << short_deadline.status().message();
   EXPECT_LT(MsSince(start), 700.0);
