@@ -3,7 +3,13 @@
 #include <google/protobuf/util/json_util.h>
 #include <google/protobuf/util/time_util.h>
 
+#include <charconv>
+#include <cmath>
+#include <cstdio>
 #include <nlohmann/json.hpp>
+#include <string>
+#include <string_view>
+#include <system_error>
 
 #include "core/model.h"
 #include "core/resource_names.h"
@@ -256,16 +262,69 @@ bool JsonToMessage(const std::string& json, google::protobuf::Message* message) 
   return google::protobuf::util::JsonStringToMessage(json, message, options).ok();
 }
 
+namespace {
+
+// Appends `v` as a JSON number: the shortest text that reads back as the
+// same double (what nlohmann::json writes too); non-finite values, which
+// JSON has no number for, as null.
+void AppendJsonNumber(double v, std::string* out) {
+  if (!std::isfinite(v)) {
+    *out += "null";
+    return;
+  }
+  char buf[32];
+  const auto [end, ec] = std::to_chars(buf, buf + sizeof(buf), v);
+  out->append(buf, ec == std::errc() ? end : buf);
+}
+
+// Appends `s` as a JSON string: quotes, backslashes and control characters
+// escaped (point names are the server's own ASCII names; this keeps any other
+// text valid JSON too).
+void AppendJsonString(std::string_view s, std::string* out) {
+  *out += '"';
+  for (const char c : s) {
+    if (c == '"' || c == '\\') {
+      *out += '\\';
+      *out += c;
+    } else if (static_cast<unsigned char>(c) < 0x20) {
+      char buf[8];
+      std::snprintf(buf, sizeof(buf), "\\u%04x", static_cast<unsigned>(c));
+      *out += buf;
+    } else {
+      *out += c;
+    }
+  }
+  *out += '"';
+}
+
+}  // namespace
+
+// Written by hand, not through nlohmann::json: a DOM of 100,000 residual
+// objects took about 0.5 s of a 100,000-point SolveSession; this is one pass
+// into one reserved string. The reader (ToProto above) parses it as before.
 std::string ResidualsToJson(
     const google::protobuf::RepeatedPtrField<v1::PointResidual>& residuals) {
-  nlohmann::json array = nlohmann::json::array();
+  std::string json;
+  json.reserve(static_cast<size_t>(residuals.size()) * 160 + 2);
+  json += '[';
+  bool first = true;
   for (const auto& r : residuals) {
-    array.push_back(
-        {{"point", r.point()},
-         {"residual_mm", {r.residual_mm().x(), r.residual_mm().y(), r.residual_mm().z()}},
-         {"norm_mm", r.norm_mm()}});
+    if (!first) json += ',';
+    first = false;
+    json += "{\"norm_mm\":";
+    AppendJsonNumber(r.norm_mm(), &json);
+    json += ",\"point\":";
+    AppendJsonString(r.point(), &json);
+    json += ",\"residual_mm\":[";
+    AppendJsonNumber(r.residual_mm().x(), &json);
+    json += ',';
+    AppendJsonNumber(r.residual_mm().y(), &json);
+    json += ',';
+    AppendJsonNumber(r.residual_mm().z(), &json);
+    json += "]}";
   }
-  return array.dump();
+  json += ']';
+  return json;
 }
 
 v1::AuditEvent ToProto(const db::AuditEvent& event) {

@@ -1,9 +1,10 @@
 #include "server/solve.h"
 
 #include <Eigen/Core>
-#include <cstdio>
+#include <charconv>
 #include <nlohmann/json.hpp>
 #include <optional>
+#include <system_error>
 #include <utility>
 
 #include "core/resource_names.h"
@@ -53,7 +54,11 @@ std::string SolverSummaryJson(const Solution& sol) {
 }  // namespace
 
 std::string PointSetContent(const std::vector<std::string>& names, const PointPairs& pairs) {
+  // to_chars with precision 17 in general format writes what printf's
+  // "%.17g" writes (the format the stored hashes were made with), several
+  // times faster: 600,000 snprintf calls were 0.4 s of a 100,000-point solve.
   std::string content;
+  content.reserve(names.size() * (6 * 25 + 32));
   char buf[64];
   for (size_t i = 0; i < names.size(); ++i) {
     content += names[i];
@@ -61,8 +66,10 @@ std::string PointSetContent(const std::vector<std::string>& names, const PointPa
     const double values[6] = {pairs[i].b1_p_mm.x(), pairs[i].b1_p_mm.y(), pairs[i].b1_p_mm.z(),
                               pairs[i].b2_p_mm.x(), pairs[i].b2_p_mm.y(), pairs[i].b2_p_mm.z()};
     for (double v : values) {
-      std::snprintf(buf, sizeof(buf), "%.17g\n", v);
-      content += buf;
+      const auto [end, ec] =
+          std::to_chars(buf, buf + sizeof(buf), v, std::chars_format::general, 17);
+      content.append(buf, ec == std::errc() ? end : buf);
+      content += '\n';
     }
   }
   return content;

@@ -11,7 +11,7 @@ if(TARGET handclaspd AND TARGET handclasp AND TARGET handclasp_client)
     HANDCLASP_EXAMPLE_CSV="${PROJECT_SOURCE_DIR}/deploy/examples/floor_wall_12.csv")
   add_dependencies(cli_e2e_test handclaspd handclasp)
   handclasp_warnings(cli_e2e_test)
-  gtest_discover_tests(cli_e2e_test PROPERTIES TIMEOUT 180 DISCOVERY_TIMEOUT 60)
+  gtest_discover_tests(cli_e2e_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 180)
 
   # p50/p99 latencies of the service's calls; its --check mode (the README's
   # ratios, about 3 s) is a ctest test.

@@ -19,7 +19,7 @@ if(TARGET handclaspd AND TARGET handclasp_client)
   # RUN_SERIAL: one case compares AddPoints latencies under load with idle
   # ones, which another test running beside it would blur.
   gtest_discover_tests(solve_pool_e2e_test
-                       PROPERTIES TIMEOUT 120 DISCOVERY_TIMEOUT 60 RUN_SERIAL TRUE)
+                       DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120 RUN_SERIAL TRUE)
   gtest_discover_tests(solve_scale_e2e_test
-                       PROPERTIES TIMEOUT 1800 DISCOVERY_TIMEOUT 60 LABELS solve-scale)
+                       DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 1800 LABELS solve-scale)
 endif()

@@ -1,7 +1,7 @@
-# Unit tests of the service's own pieces (SHA-256, comparison maths,
-# tokens and roles).
+# Unit tests of the service's own pieces (SHA-256, comparison maths, tokens and
+# roles, the stored point-set text and residuals JSON).
 if(TARGET handclasp_server)
-  add_executable(server_test sha256_test.cc compare_test.cc auth_test.cc)
+  add_executable(server_test sha256_test.cc compare_test.cc auth_test.cc stored_text_test.cc)
   target_link_libraries(server_test PRIVATE handclasp_server handclasp_core GTest::gtest_main)
   handclasp_warnings(server_test)
   gtest_discover_tests(server_test PROPERTIES TIMEOUT 60)
