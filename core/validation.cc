@@ -71,7 +71,7 @@ bool ThinAlong(const PointPairs& points, bool robot1, int axis) {
   constexpr double kClearlyFullRank = 1e-8;  // (s_axis / s1)^2; the test is at 1e-18
   const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(Scatter(points, robot1),
                                                            Eigen::EigenvaluesOnly);
-  const Eigen::Vector3d l = eig.eigenvalues();  // ascending
+  const Eigen::Vector3d& l = eig.eigenvalues();  // ascending
   if (l[2] > 0 && l[2 - axis] > kClearlyFullRank * l[2]) return false;
   const Eigen::Vector3d s = Spread(points, robot1);
   return s[axis] <= tol::kRelativeRank * s[0];

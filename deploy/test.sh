@@ -8,11 +8,11 @@ build="${HANDCLASP_BUILD_DIR:-$root/build}"
 
 "$root/deploy/build.sh"
 
-# Lints the project's own code before the tests: clang-format always;
-# clang-tidy (.clang-tidy) only with HANDCLASP_TIDY=1, see deploy/lint.sh.
-# HANDCLASP_LINT=0 skips both.
+# Lints the project's own code before the tests: clang-format, then
+# clang-tidy (.clang-tidy; about 9 min on 2 cores), see deploy/lint.sh.
+# HANDCLASP_TIDY=0 skips clang-tidy, HANDCLASP_LINT=0 both.
 if [ "${HANDCLASP_LINT:-1}" != 0 ]; then
-  HANDCLASP_TIDY="${HANDCLASP_TIDY:-0}" "$root/deploy/lint.sh" "$build"
+  HANDCLASP_TIDY="${HANDCLASP_TIDY:-1}" "$root/deploy/lint.sh" "$build"
 fi
 
 (cd "$build" && ctest --output-on-failure -j"${HANDCLASP_JOBS:-2}" --timeout 600 "$@")

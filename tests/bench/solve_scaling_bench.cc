@@ -504,7 +504,7 @@ class Checker {
     std::snprintf(line, sizeof line, "%s: %.4g %s%.4g (README: %s)", figure.c_str(), value,
                   relation, bound, readme.c_str());
     std::printf("%s %s\n", pass ? "PASS" : "FAIL", line);
-    if (!pass) failures_.push_back(line);
+    if (!pass) failures_.emplace_back(line);
   }
   int checked_ = 0;
   std::vector<std::string> failures_;

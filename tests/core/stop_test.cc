@@ -51,7 +51,7 @@ Problem NoisyProblem(const char* model_name, int n, std::uint64_t seed) {
 }
 
 // A check that answers OK `allowed` times, then `stop_with` for ever.
-StopCheck FlipsAfter(int allowed, Status stop_with, std::shared_ptr<int> calls) {
+StopCheck FlipsAfter(int allowed, const Status& stop_with, const std::shared_ptr<int>& calls) {
   return [allowed, stop_with, calls] { return (*calls)++ < allowed ? Status::Ok() : stop_with; };
 }
 

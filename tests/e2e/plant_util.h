@@ -177,6 +177,7 @@ inline CommandResult RunCommand(const std::string& dir, const std::string& binar
   std::vector<std::string> all = {binary};
   all.insert(all.end(), args.begin(), args.end());
   std::vector<char*> argv;
+  argv.reserve(all.size() + 1);
   for (std::string& a : all) argv.push_back(a.data());
   argv.push_back(nullptr);
   const pid_t pid = fork();
