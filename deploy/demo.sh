@@ -13,22 +13,15 @@
 #        deploy/demo.sh [EXAMPLE.csv [MODEL]]
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-build="${HANDCLASP_BUILD_DIR:-$root/build}"
 points_arg="${1:-$root/deploy/examples/floor_wall_12.csv}"
 points="$(cd "$(dirname "$points_arg")" && pwd)/$(basename "$points_arg")"
 model="${2:-floor:wall}"
 mount1="${model%%:*}"
 mount2="${model#*:}"
 
-# The service targets need HANDCLASP_BUILD_SERVICE=ON (the default); a build
-# folder configured without it is switched on once.
-if [ -f "$build/CMakeCache.txt" ] &&
-  grep -q '^HANDCLASP_BUILD_SERVICE:BOOL=OFF' "$build/CMakeCache.txt"; then
-  cmake -S "$root" -B "$build" -DHANDCLASP_BUILD_SERVICE=ON >/dev/null
-fi
-"$root/deploy/build.sh" handclaspd handclasp
-handclaspd="$build/server/handclaspd"
-handclasp="$build/client/cli/handclasp"
+# shellcheck source=deploy/serve-common.sh
+. "$root/deploy/serve-common.sh"
+build_programs
 
 section() {
   printf '\n==== %s ====\n' "$1"
@@ -77,32 +70,9 @@ trap stop_server EXIT
 trap 'exit 130' INT
 trap 'exit 143' TERM
 
-"$handclaspd" --listen 127.0.0.1:0 --db "$db" >"$out" 2>"$log" &
-server_pid=$!
-server=""
-for _ in $(seq 1 300); do
-  server="$(sed -n 's/^listening on \(.*\)$/\1/p' "$out" | head -n 1)"
-  [ -n "$server" ] && break
-  if ! kill -0 "$server_pid" 2>/dev/null; then
-    echo "handclaspd did not start:" >&2
-    cat "$log" >&2
-    server_pid=""
-    exit 1
-  fi
-  sleep 0.1
-done
-if [ -z "$server" ]; then
-  echo "handclaspd did not print its address within 30 s (log: $log)" >&2
-  exit 1
-fi
-echo "handclaspd (pid $server_pid) listening on $server, database $db"
 export HANDCLASP_ACTOR="${HANDCLASP_ACTOR:-demo}"
-
-# Wait until it answers.
-for _ in $(seq 1 100); do
-  "$handclasp" --server "$server" --timeout 1 cell list >/dev/null 2>&1 && break
-  sleep 0.1
-done
+start_server "$out" "$log" --listen 127.0.0.1:0 --db "$db" || exit 1
+echo "handclaspd (pid $server_pid) listening on $server, database $db"
 
 hc cell create --cell demo --mount1 "$mount1" --mount2 "$mount2" \
   --model1 "robot 1" --model2 "robot 2"

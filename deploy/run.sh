@@ -32,17 +32,9 @@ while [ $# -gt 0 ]; do
       ;;
   esac
 done
-build="${HANDCLASP_BUILD_DIR:-$root/build}"
-
-# The service targets need HANDCLASP_BUILD_SERVICE=ON (the default); a build
-# folder configured without it is switched on once.
-if [ -f "$build/CMakeCache.txt" ] &&
-  grep -q '^HANDCLASP_BUILD_SERVICE:BOOL=OFF' "$build/CMakeCache.txt"; then
-  cmake -S "$root" -B "$build" -DHANDCLASP_BUILD_SERVICE=ON >/dev/null
-fi
-"$root/deploy/build.sh" handclaspd handclasp
-handclaspd="$build/server/handclaspd"
-handclasp="$build/client/cli/handclasp"
+# shellcheck source=deploy/serve-common.sh
+. "$root/deploy/serve-common.sh"
+build_programs
 config="$root/deploy/packaging/handclaspd.toml"
 
 var="$root/var"
@@ -82,27 +74,9 @@ trap 'exit 143' TERM
 
 # The packaged config; the flags put the database and the address here
 # (flags win over the file). `kill -HUP PID` re-reads it.
-"$handclaspd" --config "$config" --db "$db" --listen "$listen" >"$out" 2>>"$log" &
-server_pid=$!
-server=""
-for _ in $(seq 1 300); do
-  server="$(sed -n 's/^listening on \(.*\)$/\1/p' "$out" | head -n 1)"
-  [ -n "$server" ] && break
-  if ! kill -0 "$server_pid" 2>/dev/null; then
-    server_pid=""
-    echo "handclaspd did not start; the end of $log:" >&2
-    tail -n 5 "$log" >&2
-    exit 1
-  fi
-  sleep 0.1
-done
-[ -n "$server" ] || { echo "handclaspd printed no address within 30 s (log: $log)" >&2; exit 1; }
+start_server "$out" "$log" --config "$config" --db "$db" --listen "$listen" || exit 1
 export HANDCLASP_ACTOR="${HANDCLASP_ACTOR:-plant-operator}"
 hc() { "$handclasp" --server "$server" "$@"; }
-for _ in $(seq 1 100); do
-  hc --timeout 1 cell list >/dev/null 2>&1 && break
-  sleep 0.1
-done
 
 if [ "$first_start" = 1 ]; then
   echo "First start: loading the demo cell (deploy/examples/floor_wall_12.csv) ..."

@@ -27,6 +27,7 @@
 #include <vector>
 
 #include "tests/e2e/cli_process.h"
+#include "tests/e2e/server_fixture.h"
 #include "tests/e2e/server_process.h"
 
 #ifndef HANDCLASP_CLI_PATH
@@ -81,25 +82,9 @@ std::string RfcNow() {
   return std::string(text) + fraction;
 }
 
-class CliE2e : public ::testing::Test {
+class CliE2e : public testing::ServerFixture {
  protected:
-  void SetUp() override {
-    setenv("HANDCLASP_ACTOR", "cli-e2e", 1);
-    unsetenv("HANDCLASP_SERVER");
-    dir_ = testing::MakeTempDir();
-    ASSERT_FALSE(dir_.empty());
-    server_ = std::make_unique<ServerProcess>(dir_, dir_ + "/handclasp.db");
-    std::string error;
-    ASSERT_TRUE(server_->Start(&error)) << error;
-    ASSERT_TRUE(server_->WaitServing());
-  }
-  void TearDown() override {
-    if (server_ && server_->running()) {
-      EXPECT_EQ(server_->Terminate(), 0);
-    }
-    server_.reset();
-    testing::RemoveDir(dir_);
-  }
+  CliE2e() : ServerFixture("cli-e2e") {}
 
   // handclasp --server S --format json ARGS... (global flags first).
   RunResult Cli(const std::vector<std::string>& args) {
@@ -130,9 +115,6 @@ class CliE2e : public ::testing::Test {
     json session = Json({"session", "open", "--cell", "c1"});
     return session.value("session", "");
   }
-
-  std::string dir_;
-  std::unique_ptr<ServerProcess> server_;
 };
 
 void ExpectSameTransform(const json& a, const json& b, double tol) {

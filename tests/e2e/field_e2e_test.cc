@@ -23,6 +23,7 @@
 
 #include "core/conventions.h"
 #include "tests/e2e/cli_process.h"
+#include "tests/e2e/server_fixture.h"
 #include "tests/e2e/server_process.h"
 
 #ifndef HANDCLASP_CLI_PATH
@@ -60,25 +61,9 @@ Eigen::Vector3d TranslationOf(const json& calibration) {
   return {t[0].get<double>(), t[1].get<double>(), t[2].get<double>()};
 }
 
-class FieldE2e : public ::testing::Test {
+class FieldE2e : public testing::ServerFixture {
  protected:
-  void SetUp() override {
-    setenv("HANDCLASP_ACTOR", "field-e2e", 1);
-    unsetenv("HANDCLASP_SERVER");
-    dir_ = testing::MakeTempDir();
-    ASSERT_FALSE(dir_.empty());
-    server_ = std::make_unique<ServerProcess>(dir_, dir_ + "/handclasp.db");
-    std::string error;
-    ASSERT_TRUE(server_->Start(&error)) << error;
-    ASSERT_TRUE(server_->WaitServing());
-  }
-  void TearDown() override {
-    if (server_ && server_->running()) {
-      EXPECT_EQ(server_->Terminate(), 0);
-    }
-    server_.reset();
-    testing::RemoveDir(dir_);
-  }
+  FieldE2e() : ServerFixture("field-e2e") {}
 
   // handclasp --server S --format FORMAT ARGS...
   RunResult Cli(const std::vector<std::string>& args, const std::string& format = "json") {
@@ -109,9 +94,6 @@ class FieldE2e : public ::testing::Test {
     std::ofstream(path) << text;
     return path;
   }
-
-  std::string dir_;
-  std::unique_ptr<ServerProcess> server_;
 };
 
 // ---------------------------------------------------------------------------

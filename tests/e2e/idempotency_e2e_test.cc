@@ -31,6 +31,7 @@
 #include "tests/e2e/cli_process.h"
 #include "tests/e2e/lost_answer_proxy.h"
 #include "tests/e2e/reliability_util.h"
+#include "tests/e2e/server_fixture.h"
 #include "tests/e2e/server_process.h"
 
 namespace handclasp {
@@ -65,17 +66,12 @@ void AddPointsTo(v1::AddPointsRequest* request, int n, int salt) {
   }
 }
 
-class IdempotencyE2e : public ::testing::Test {
+class IdempotencyE2e : public testing::ServerFixture {
  protected:
+  IdempotencyE2e() : ServerFixture("idem-e2e", "var/handclasp.db") {}
   void SetUp() override {
-    setenv("HANDCLASP_ACTOR", "idem-e2e", 1);
-    unsetenv("HANDCLASP_SERVER");
-    dir_ = testing::MakeTempDir();
-    ASSERT_FALSE(dir_.empty());
-    server_ = std::make_unique<ServerProcess>(dir_, dir_ + "/var/handclasp.db");
-    std::string error;
-    ASSERT_TRUE(server_->Start(&error)) << error;
-    ASSERT_TRUE(server_->WaitServing()) << server_->stderr_text();
+    ServerFixture::SetUp();
+    if (HasFatalFailure()) return;
     client_ =
         testing::MakeQuickReconnectClient(server_->target(), "idem-e2e", std::chrono::seconds(10));
     proxy_ = std::make_unique<LostAnswerProxy>(server_->port());
@@ -88,11 +84,7 @@ class IdempotencyE2e : public ::testing::Test {
     proxied_.reset();
     proxy_.reset();
     client_.reset();
-    if (server_ && server_->running()) {
-      EXPECT_EQ(server_->Terminate(), 0);
-    }
-    server_.reset();
-    if (!HasFailure()) testing::RemoveDir(dir_);
+    ServerFixture::TearDown();
   }
 
   // Cell `cell` (floor:wall) and an open session with `n` points.
@@ -148,8 +140,6 @@ class IdempotencyE2e : public ::testing::Test {
     return testing::CliProcess(dir_, all).Wait(std::chrono::seconds(60));
   }
 
-  std::string dir_;
-  std::unique_ptr<ServerProcess> server_;
   std::unique_ptr<Client> client_;
   std::unique_ptr<LostAnswerProxy> proxy_;
   std::unique_ptr<Client> proxied_;

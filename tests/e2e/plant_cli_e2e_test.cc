@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "tests/e2e/cli_process.h"
+#include "tests/e2e/server_fixture.h"
 #include "tests/e2e/server_process.h"
 
 #ifndef HANDCLASP_EXAMPLE_CSV
@@ -74,25 +75,9 @@ double Number(const std::string& text) {
   return std::strtod(text.c_str(), nullptr);
 }
 
-class PlantCliE2e : public ::testing::Test {
+class PlantCliE2e : public testing::ServerFixture {
  protected:
-  void SetUp() override {
-    setenv("HANDCLASP_ACTOR", "plant-e2e", 1);
-    unsetenv("HANDCLASP_SERVER");
-    dir_ = testing::MakeTempDir();
-    ASSERT_FALSE(dir_.empty());
-    server_ = std::make_unique<ServerProcess>(dir_, dir_ + "/handclasp.db");
-    std::string error;
-    ASSERT_TRUE(server_->Start(&error)) << error;
-    ASSERT_TRUE(server_->WaitServing());
-  }
-  void TearDown() override {
-    if (server_ && server_->running()) {
-      EXPECT_EQ(server_->Terminate(), 0);
-    }
-    server_.reset();
-    if (!HasFailure()) testing::RemoveDir(dir_);
-  }
+  PlantCliE2e() : ServerFixture("plant-e2e") {}
 
   RunResult Cli(const std::vector<std::string>& args, const std::string& format = "json") {
     std::vector<std::string> all = {"--server", server_->target(), "--format", format};
@@ -116,9 +101,6 @@ class PlantCliE2e : public ::testing::Test {
     Json({"activate", "--cell", "c1", "--version", "1", "--reason", "commissioning"});
     return Json({"show", "--cell", "c1", "--version", "1"});
   }
-
-  std::string dir_;
-  std::unique_ptr<ServerProcess> server_;
 };
 
 Eigen::Matrix3d RotationOf(const json& c) {

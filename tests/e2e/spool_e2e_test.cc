@@ -21,6 +21,7 @@
 #include <vector>
 
 #include "tests/e2e/cli_process.h"
+#include "tests/e2e/server_fixture.h"
 #include "tests/e2e/server_process.h"
 
 #ifndef HANDCLASP_CLI_PATH
@@ -40,27 +41,14 @@ using testing::RunResult;
 using testing::ServerProcess;
 using Clock = std::chrono::steady_clock;
 
-class SpoolE2e : public ::testing::Test {
+class SpoolE2e : public testing::ServerFixture {
  protected:
+  SpoolE2e() : ServerFixture("spool-e2e") {}
   void SetUp() override {
-    setenv("HANDCLASP_ACTOR", "spool-e2e", 1);
-    unsetenv("HANDCLASP_SERVER");
-    unsetenv("HANDCLASP_SPOOL");
-    dir_ = testing::MakeTempDir();
-    ASSERT_FALSE(dir_.empty());
+    ServerFixture::SetUp();
+    if (HasFatalFailure()) return;
     spool_ = dir_ + "/spool";
-    server_ = std::make_unique<ServerProcess>(dir_, dir_ + "/handclasp.db");
-    std::string error;
-    ASSERT_TRUE(server_->Start(&error)) << error;
-    ASSERT_TRUE(server_->WaitServing());
     target_ = server_->target();
-  }
-  void TearDown() override {
-    if (server_ && server_->running()) {
-      EXPECT_EQ(server_->Terminate(), 0);
-    }
-    server_.reset();
-    testing::RemoveDir(dir_);
   }
 
   void StopServer() { ASSERT_EQ(server_->Terminate(), 0) << server_->stderr_text(); }
@@ -131,10 +119,8 @@ class SpoolE2e : public ::testing::Test {
     return path;
   }
 
-  std::string dir_;
   std::string spool_;
   std::string target_;
-  std::unique_ptr<ServerProcess> server_;
 };
 
 TEST_F(SpoolE2e, AddWhileDownIsSpooledAndFlushedExactlyOnce) {
