@@ -156,10 +156,11 @@ std::unique_ptr<Estimator> MakeEstimator(EstimatorKind kind) {
 }
 
 Status ValidateOptions(const SolveOptions& options) {
-  if (options.sigma_mm && !(std::isfinite(*options.sigma_mm) && *options.sigma_mm > 0 &&
-                            *options.sigma_mm <= tol::kMaxSigma_mm)) {
+  if (options.sigma_mm &&
+      !(std::isfinite(*options.sigma_mm) && *options.sigma_mm >= tol::kMinSigma_mm &&
+        *options.sigma_mm <= tol::kMaxSigma_mm)) {
     return InvalidArgument(ErrorKind::kBadOption,
-                           "--sigma-mm must be a positive number of millimetres (at most 1000)");
+                           "--sigma-mm must be a number of millimetres from 1e-6 to 1000");
   }
   if (options.tilt_sigma_deg && !(std::isfinite(*options.tilt_sigma_deg) &&
                                   *options.tilt_sigma_deg >= tol::kMinTiltSigma_deg &&

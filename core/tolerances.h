@@ -80,5 +80,9 @@ inline constexpr double kMinTiltSigma_deg = 1e-6;
 inline constexpr double kMaxTiltSigma_deg = 90.0;
 // An a-priori tool-tip error above a metre is a unit mistake, not a robot.
 inline constexpr double kMaxSigma_mm = 1000.0;
+// Nor one below a nanometre (1e-6 mm; the best laser trackers measure to
+// micrometres): the information matrix scales with 1 / sigma^2, and at 3e-126
+// mm (fuzz_solve_request) it overflowed, giving NaN and infinite intervals.
+inline constexpr double kMinSigma_mm = 1e-6;
 
 }  // namespace handclasp::tol

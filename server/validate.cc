@@ -218,17 +218,20 @@ grpc::Status CheckSolveSession(const v1::SolveSessionRequest& request, Estimator
     default:
       return InvalidArgumentError("unknown estimator " + std::to_string(options.estimator()));
   }
-  if (!std::isfinite(options.prior_sigma_mm()) || options.prior_sigma_mm() < 0 ||
-      options.prior_sigma_mm() > tol::kMaxSigma_mm) {
+  const double prior_mm = options.prior_sigma_mm();
+  if (!(prior_mm == 0 || (std::isfinite(prior_mm) && prior_mm >= tol::kMinSigma_mm &&
+                          prior_mm <= tol::kMaxSigma_mm))) {
     return InvalidArgumentError(
         "options.prior_sigma_mm must be 0 (estimate the scale from the residuals) or a "
-        "positive number of millimetres up to 1000");
+        "number of millimetres from 1e-6 to 1000");
   }
   if (options.has_tilt_sigma_deg()) {
     const double s_deg = options.tilt_sigma_deg();
-    if (!(std::isfinite(s_deg) && s_deg > 0 && s_deg <= tol::kMaxTiltSigma_deg)) {
+    if (!(std::isfinite(s_deg) && s_deg >= tol::kMinTiltSigma_deg &&
+          s_deg <= tol::kMaxTiltSigma_deg)) {
       return InvalidArgumentError(
-          "options.tilt_sigma_deg must be a positive number of degrees up to 90");
+          "options.tilt_sigma_deg must be a number of degrees from 1e-6 to 90 (a tilt known "
+          "better than that is the installation's exact constraint: leave the prior out)");
     }
     if (kind == EstimatorKind::kPaper) {
       return InvalidArgumentError(

@@ -189,7 +189,7 @@ TEST_F(HandclaspCli, SigmaMmGivesAPrioriIntervals) {
   EXPECT_TRUE(a_priori.at("rotation_ci95_deg").is_number());
   EXPECT_NE(a_priori["translation_ci95_mm"], from_residuals.at("translation_ci95_mm"));
 
-  for (const char* bad : {"-1", "0", "nan", "inf"}) {
+  for (const char* bad : {"-1", "0", "nan", "inf", "1e-9", "3e-126"}) {
     SCOPED_TRACE(bad);
     const RunResult r =
         Run({"solve", "--points", path, "--mount", "floor:wall", "--sigma-mm", bad});

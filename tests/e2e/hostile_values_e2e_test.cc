@@ -315,6 +315,27 @@ TEST_F(HostileTest, NonFiniteAndHugeSolveAndCompareOptions) {
                      },
                      StatusCode::kInvalidArgument, "workspace_radius_mm"});
   }
+  // Positive but below any physical meaning: 1 / sigma^2 overflowed the
+  // information matrix (fuzz_solve_request found 3e-126 mm: NaN intervals).
+  for (const double tiny : {3e-126, 1e-9}) {
+    const std::string label = std::to_string(tiny);
+    cases.push_back({"SolveSession options.prior_sigma_mm = " + label,
+                     [this, tiny] {
+                       v1::SolveSessionRequest r;
+                       r.set_name(s1_);
+                       r.mutable_options()->set_prior_sigma_mm(tiny);
+                       return client_->SolveSession(r).status();
+                     },
+                     StatusCode::kInvalidArgument, "prior_sigma_mm"});
+    cases.push_back({"SolveSession options.tilt_sigma_deg = " + label,
+                     [this, tiny] {
+                       v1::SolveSessionRequest r;
+                       r.set_name(s1_);
+                       r.mutable_options()->set_tilt_sigma_deg(tiny);
+                       return client_->SolveSession(r).status();
+                     },
+                     StatusCode::kInvalidArgument, "tilt_sigma_deg"});
+  }
   CheckAll(cases);
 }
 
