@@ -34,6 +34,105 @@ Status SqliteStore::Ping() {
   return OkStatus();
 }
 
+// --- group commit (see sqlite_store.h) -----------------------------------------
+
+Status SqliteStore::GroupCommit(PendingWrite* write) {
+  std::unique_lock<std::mutex> lock(group_mu_);
+  group_queue_.push_back(write);
+  while (!write->done) {
+    if (group_leader_) {
+      group_cv_.wait(lock);
+      continue;
+    }
+    // Lead the next group: everything queued, in order (this write may not
+    // be in it when more than kMaxGroupWrites wait; it then loops).
+    group_leader_ = true;
+    std::vector<PendingWrite*> group;
+    while (!group_queue_.empty() && group.size() < kMaxGroupWrites) {
+      group.push_back(group_queue_.front());
+      group_queue_.pop_front();
+    }
+    lock.unlock();
+    RunGroup(group);
+    lock.lock();
+    for (PendingWrite* w : group) w->done = true;
+    group_leader_ = false;
+    group_cv_.notify_all();
+  }
+  return write->outcome;
+}
+
+Status SqliteStore::EnsureWriter() {
+  if (writer_ != nullptr && !writer_->broken()) return OkStatus();
+  writer_.reset();
+  ConnectionOptions copts;
+  copts.busy_timeout_ms = options_.busy_timeout_ms;
+  copts.create_if_missing = false;
+  StatusOr<std::unique_ptr<Connection>> opened = Connection::Open(path_, copts);
+  if (!opened.ok()) return opened.status();
+  writer_ = std::move(*opened);
+  return OkStatus();
+}
+
+void SqliteStore::RunGroup(const std::vector<PendingWrite*>& group) {
+  std::lock_guard<std::mutex> lock(writer_mu_);
+  // Every write of the group that has succeeded so far, or not run yet,
+  // fails with `s`: its changes are gone with the transaction.
+  auto fail_succeeded = [&](const Status& s) {
+    for (PendingWrite* w : group) {
+      if (w->outcome.ok()) w->outcome = s;
+    }
+  };
+  if (Status s = EnsureWriter(); !s.ok()) {
+    fail_succeeded(s);
+    return;
+  }
+  Connection& c = *writer_;
+  StatusOr<Transaction> tx = Transaction::Begin(c, Transaction::Mode::kWrite);
+  if (!tx.ok()) {
+    fail_succeeded(tx.status());
+    return;
+  }
+  if (group.size() == 1) {  // alone: no savepoint needed
+    PendingWrite& w = *group.front();
+    w.outcome = w.run(c);
+    if (w.outcome.ok()) w.outcome = tx->Commit();
+    return;  // ~Transaction rolls back what was not committed
+  }
+  bool any_succeeded = false;
+  for (size_t i = 0; i < group.size(); ++i) {
+    PendingWrite& w = *group[i];
+    if (Status s = c.Exec("SAVEPOINT group_write", "group commit: savepoint"); !s.ok()) {
+      for (size_t j = i; j < group.size(); ++j) group[j]->outcome = s;
+      break;  // the writes before it still commit
+    }
+    w.outcome = w.run(c);
+    if (w.outcome.ok()) {
+      if (Status s = c.Exec("RELEASE group_write", "group commit: release"); !s.ok()) {
+        fail_succeeded(s);
+        return;
+      }
+      any_succeeded = true;
+      continue;
+    }
+    // Some errors (SQLITE_FULL, IOERR, NOMEM) make SQLite roll back the whole
+    // transaction by itself: the writes before this one are gone too.
+    if (sqlite3_get_autocommit(c.raw()) != 0) {
+      fail_succeeded(w.outcome);
+      return;
+    }
+    if (Status s = c.Exec("ROLLBACK TO group_write; RELEASE group_write",
+                          "group commit: rollback of one write");
+        !s.ok()) {
+      c.MarkBroken();
+      fail_succeeded(s);
+      return;
+    }
+  }
+  if (!any_succeeded) return;  // ~Transaction rolls back
+  if (Status commit = tx->Commit(); !commit.ok()) fail_succeeded(commit);
+}
+
 void SqliteStore::ReturnReader(std::unique_ptr<Connection> connection) {
   std::lock_guard<std::mutex> lock(readers_mu_);
   if (connection != nullptr && !connection->broken()) {

@@ -4,13 +4,25 @@
 // Connections: one writer connection, guarded by a mutex (SQLite has one
 // writer at a time anyway; the mutex keeps this process's writers from
 // spinning on the busy handler), and a pool of reader connections (WAL lets
-// them read beside the writer). A connection is leased to one thread for a
+// them read beside the writer).
+//
+// Group commit: concurrent writes share one transaction and one fsync. A
+// write queues itself; the first writer to find no commit under way becomes
+// the leader, takes everything queued (up to kMaxGroupWrites), runs each in
+// its own SAVEPOINT (a write that fails rolls back alone and gets its own
+// error), commits once, and only then wakes every writer of the group with
+// its outcome. Nothing is answered before its COMMIT returned, and a COMMIT
+// that fails fails every write of the group: a group is whole or absent.
+// While one group commits, the next one queues up, so the batch size follows
+// the load (1 when writes come one at a time). A connection is leased to one thread for a
 // whole transaction, so statements are never shared across threads; each
 // connection caches its prepared statements.
 #pragma once
 
 #include <condition_variable>
 #include <cstdint>
+#include <deque>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -137,21 +149,36 @@ class SqliteStore final : public Store {
 
   void ReturnReader(std::unique_ptr<Connection> connection);
 
-  // Runs body(connection) in a BEGIN IMMEDIATE transaction on the writer.
+  // Runs body(connection) on the writer inside a BEGIN IMMEDIATE
+  // transaction that it may share with other writes (group commit, above);
+  // returns once that transaction committed or failed.
   template <typename T, typename Body>
   StatusOr<T> Write(Body&& body) {
-    std::lock_guard<std::mutex> lock(writer_mu_);
-    if (writer_ == nullptr || writer_->broken()) {
-      writer_.reset();
-      ConnectionOptions copts;
-      copts.busy_timeout_ms = options_.busy_timeout_ms;
-      copts.create_if_missing = false;
-      StatusOr<std::unique_ptr<Connection>> opened = Connection::Open(path_, copts);
-      if (!opened.ok()) return opened.status();
-      writer_ = std::move(*opened);
-    }
-    return RunInTransaction<T>(*writer_, Transaction::Mode::kWrite, body);
+    std::optional<StatusOr<T>> result;
+    PendingWrite write;
+    write.run = [&](Connection& c) -> Status {
+      result.emplace(body(c));
+      return result->ok() ? OkStatus() : result->status();
+    };
+    if (Status s = GroupCommit(&write); !s.ok()) return s;
+    return std::move(*result);
   }
+
+  // One write of a group commit.
+  struct PendingWrite {
+    std::function<Status(Connection&)> run;  // the write's body
+    Status outcome;                          // set by the leader
+    bool done = false;                       // under group_mu_
+  };
+  // The most writes one transaction takes (a bound on the work one COMMIT
+  // waits for, and on the memory of a group's results).
+  static constexpr size_t kMaxGroupWrites = 256;
+  // Queues `write` and returns its outcome once its group is done.
+  Status GroupCommit(PendingWrite* write);
+  // The leader's part: one transaction for `group` on the writer.
+  void RunGroup(const std::vector<PendingWrite*>& group);
+  // The writer connection, opened again if it is missing or broken.
+  Status EnsureWriter();
 
   template <typename T, typename Body>
   static StatusOr<T> RunInTransaction(Connection& connection, Transaction::Mode mode, Body& body) {
@@ -233,6 +260,11 @@ class SqliteStore final : public Store {
 
   std::mutex writer_mu_;
   std::unique_ptr<Connection> writer_;  // guarded by writer_mu_
+
+  std::mutex group_mu_;
+  std::condition_variable group_cv_;
+  std::deque<PendingWrite*> group_queue_;  // guarded by group_mu_
+  bool group_leader_ = false;              // a group is being run; guarded by group_mu_
 
   std::mutex readers_mu_;
   std::condition_variable readers_cv_;
