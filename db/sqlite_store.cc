@@ -17,6 +17,7 @@ SqliteStore::SqliteStore(std::string path, SqliteOptions options,
     : path_(std::move(path)), options_(std::move(options)), writer_(std::move(writer)) {
   if (!options_.clock_us) options_.clock_us = SystemClockUs;
   if (options_.max_readers < 1) options_.max_readers = 1;
+  if (options_.max_group_writes < 1) options_.max_group_writes = 1;
 }
 
 std::string SqliteStore::Describe() const {
@@ -45,10 +46,11 @@ Status SqliteStore::GroupCommit(PendingWrite* write) {
       continue;
     }
     // Lead the next group: everything queued, in order (this write may not
-    // be in it when more than kMaxGroupWrites wait; it then loops).
+    // be in it when more than max_group_writes wait; it then loops).
     group_leader_ = true;
     std::vector<PendingWrite*> group;
-    while (!group_queue_.empty() && group.size() < kMaxGroupWrites) {
+    const auto most = static_cast<size_t>(options_.max_group_writes);
+    while (!group_queue_.empty() && group.size() < most) {
       group.push_back(group_queue_.front());
       group_queue_.pop_front();
     }
@@ -74,8 +76,20 @@ Status SqliteStore::EnsureWriter() {
   return OkStatus();
 }
 
+WriteStats SqliteStore::GetWriteStats() const {
+  WriteStats stats;
+  stats.transactions = group_transactions_.load();
+  stats.writes = group_writes_.load();
+  stats.largest_group = largest_group_.load();
+  return stats;
+}
+
 void SqliteStore::RunGroup(const std::vector<PendingWrite*>& group) {
   std::lock_guard<std::mutex> lock(writer_mu_);
+  const auto size = static_cast<int64_t>(group.size());
+  ++group_transactions_;
+  group_writes_ += size;
+  if (size > largest_group_.load()) largest_group_ = size;  // only the leader writes it
   // Every write of the group that has succeeded so far, or not run yet,
   // fails with `s`: its changes are gone with the transaction.
   auto fail_succeeded = [&](const Status& s) {

@@ -8,7 +8,8 @@
 //
 // Group commit: concurrent writes share one transaction and one fsync. A
 // write queues itself; the first writer to find no commit under way becomes
-// the leader, takes everything queued (up to kMaxGroupWrites), runs each in
+// the leader, takes everything queued (up to SqliteOptions::max_group_writes, a
+// bound on the work one COMMIT waits for), runs each in
 // its own SAVEPOINT (a write that fails rolls back alone and gets its own
 // error), commits once, and only then wakes every writer of the group with
 // its outcome. Nothing is answered before its COMMIT returned, and a COMMIT
@@ -19,6 +20,7 @@
 // connection caches its prepared statements.
 #pragma once
 
+#include <atomic>
 #include <condition_variable>
 #include <cstdint>
 #include <deque>
@@ -43,6 +45,7 @@ class SqliteStore final : public Store {
   std::string Describe() const override;
 
   Status Ping() override;
+  WriteStats GetWriteStats() const override;
   // --- cells ---------------------------------------------------------------
 
   StatusOr<Cell> CreateCell(const Cell& cell, const std::string& peer) override;
@@ -170,9 +173,6 @@ class SqliteStore final : public Store {
     Status outcome;                          // set by the leader
     bool done = false;                       // under group_mu_
   };
-  // The most writes one transaction takes (a bound on the work one COMMIT
-  // waits for, and on the memory of a group's results).
-  static constexpr size_t kMaxGroupWrites = 256;
   // Queues `write` and returns its outcome once its group is done.
   Status GroupCommit(PendingWrite* write);
   // The leader's part: one transaction for `group` on the writer.
@@ -265,6 +265,10 @@ class SqliteStore final : public Store {
   std::condition_variable group_cv_;
   std::deque<PendingWrite*> group_queue_;  // guarded by group_mu_
   bool group_leader_ = false;              // a group is being run; guarded by group_mu_
+  // GetWriteStats; updated by the leader.
+  std::atomic<int64_t> group_transactions_{0};
+  std::atomic<int64_t> group_writes_{0};
+  std::atomic<int64_t> largest_group_{0};
 
   std::mutex readers_mu_;
   std::condition_variable readers_cv_;

@@ -301,8 +301,19 @@ struct SqliteOptions {
   int max_readers = 8;
   // Create the file (and the schema) when it does not exist.
   bool create_if_missing = true;
+  // Group commit (sqlite_store.h): the most writes one transaction carries;
+  // 1 = a transaction (and an fsync) per write.
+  int max_group_writes = 256;
   // Microseconds since the Unix epoch, UTC. Default: the system clock.
   std::function<int64_t()> clock_us;
+};
+
+// How the writes were committed (group commit: sqlite_store.h), since the
+// store was opened.
+struct WriteStats {
+  int64_t transactions = 0;   // write transactions run (committed or not)
+  int64_t writes = 0;         // write calls they carried
+  int64_t largest_group = 0;  // the most writes one transaction carried
 };
 
 // ---------------------------------------------------------------------------
@@ -322,6 +333,9 @@ class Store {
   virtual std::string Describe() const = 0;
   // A trivial read; for the health service.
   virtual Status Ping() = 0;
+  // Counters of the write path (for metrics and tests); zeros when the
+  // engine does not count.
+  virtual WriteStats GetWriteStats() const { return {}; }
 
   // --- cells -------------------------------------------------------------
   // kInvalidArgument: bad id or empty mount. kAlreadyExists: id taken.

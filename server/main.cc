@@ -195,6 +195,13 @@ int main(int argc, char** argv) try {
   app.add_option("--max-threads", max_threads, "most calls served at once (watch streams count)")
       ->capture_default_str()
       ->check(CLI::Range(4, 100000));
+  // Group commit: concurrent writes share one transaction and one fsync
+  // (db/sqlite_store.h), at most this many; 1 commits each write alone.
+  int max_group_writes = 256;
+  app.add_option("--max-group-writes", max_group_writes,
+                 "most writes one database commit carries (1: a commit per write)")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 4096));
   std::string metrics_listen, log_format = "text";
   app.add_option("--metrics-listen", metrics_listen,
                  "serve Prometheus metrics on HOST:PORT (/metrics); off when not given");
@@ -321,7 +328,9 @@ int main(int argc, char** argv) try {
       return 1;
     }
   }
-  auto store = handclasp::db::Store::OpenSqlite(db_path);
+  handclasp::db::SqliteOptions store_options;
+  store_options.max_group_writes = max_group_writes;
+  auto store = handclasp::db::Store::OpenSqlite(db_path, store_options);
   if (!store.ok()) {
     spdlog::critical("cannot open the database {}: {}", db_path, store.status().ToString());
     return 1;

@@ -21,6 +21,7 @@ class MeteredStore final : public db::Store {
 
   std::string Describe() const override { return inner_->Describe(); }
   Status Ping() override { return inner_->Ping(); }
+  db::WriteStats GetWriteStats() const override { return inner_->GetWriteStats(); }
 
   StatusOr<db::Cell> CreateCell(const db::Cell& cell, const std::string& peer) override;
   StatusOr<db::Cell> GetCell(const std::string& cell_id) override {

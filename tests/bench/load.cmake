@@ -15,3 +15,22 @@ if(TARGET handclaspd AND TARGET handclasp_client)
   add_test(NAME bench.load_check COMMAND load_bench --check)
   set_tests_properties(bench.load_check PROPERTIES LABELS bench-check TIMEOUT 60)
 endif()
+# How durable writes scale with clients (group commit): 1-64 writers against
+# the RPC ceiling and the bare fsync rate: build/tests/e2e/write_scaling_bench.
+# Its --check mode (32 writers over 1 writer, about 15 s) is a ctest test.
+if(TARGET handclaspd AND TARGET handclasp_client)
+  add_executable(write_scaling_bench ${PROJECT_SOURCE_DIR}/tests/bench/write_scaling_bench.cc
+                 ${CMAKE_CURRENT_SOURCE_DIR}/server_process.cc)
+  target_include_directories(write_scaling_bench PRIVATE ${PROJECT_SOURCE_DIR})
+  target_link_libraries(write_scaling_bench PRIVATE handclasp_client handclasp_proto gRPC::grpc++
+                        Threads::Threads)
+  target_compile_definitions(write_scaling_bench PRIVATE
+                             HANDCLASPD_PATH="$<TARGET_FILE:handclaspd>")
+  add_dependencies(write_scaling_bench handclaspd)
+  handclasp_warnings(write_scaling_bench)
+  add_test(NAME bench.write_scaling_check COMMAND write_scaling_bench --check)
+  # RUN_SERIAL: a throughput ratio within one run, which other tests beside
+  # it would skew.
+  set_tests_properties(bench.write_scaling_check PROPERTIES LABELS bench-check TIMEOUT 120
+                       RUN_SERIAL TRUE)
+endif()

@@ -6,6 +6,7 @@ add_executable(db_store_test
   durability_test.cc
   audit_test.cc
   request_log_test.cc
+  group_commit_test.cc
 )
 target_link_libraries(db_store_test PRIVATE handclasp_db GTest::gtest_main)
 handclasp_warnings(db_store_test)
