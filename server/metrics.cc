@@ -69,6 +69,28 @@ class StoreGauges final : public prometheus::Collectable {
     size.metric.push_back(GaugeSample(FileBytes(db_path_ + "-wal"), {{"file", "wal"}}));
     out.push_back(std::move(size));
 
+    // Group commit: writes per transaction is the ratio of the two counters.
+    const db::WriteStats writes = store_->GetWriteStats();
+    auto counter = [](const char* name, const char* help, int64_t value) {
+      prometheus::MetricFamily family{name, help, prometheus::MetricType::Counter, {}};
+      prometheus::ClientMetric m;
+      m.counter.value = static_cast<double>(value);
+      family.metric.push_back(std::move(m));
+      return family;
+    };
+    out.push_back(counter("handclasp_store_write_transactions_total",
+                          "Write transactions the store committed or rolled back (group commit: "
+                          "one carries one or more writes).",
+                          writes.transactions));
+    out.push_back(counter("handclasp_store_writes_total",
+                          "Write calls the store ran inside those transactions.", writes.writes));
+    prometheus::MetricFamily largest{"handclasp_store_largest_write_group",
+                                     "The most writes one transaction carried since the start.",
+                                     prometheus::MetricType::Gauge,
+                                     {}};
+    largest.metric.push_back(GaugeSample(static_cast<double>(writes.largest_group), {}));
+    out.push_back(std::move(largest));
+
     prometheus::MetricFamily version{
         "handclasp_active_calibration_version",
         "Version of the cell's active calibration; 0 when none was ever activated.",

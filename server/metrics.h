@@ -21,6 +21,9 @@
 // computed at scrape time from the store (bounded: at most kMaxCellsScraped
 // cells, by id):
 //   handclasp_database_bytes{file="db"|"wal"}  size of the SQLite file and its WAL
+//   handclasp_store_write_transactions_total   write transactions (group commit)
+//   handclasp_store_writes_total               writes they carried
+//   handclasp_store_largest_write_group        the most writes in one of them
 //   handclasp_cells                            number of cells (all of them)
 //   handclasp_active_calibration_version{cell} the active version, 0 = none
 //   handclasp_active_calibration_age_seconds{cell}  since the active version

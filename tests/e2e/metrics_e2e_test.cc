@@ -112,6 +112,12 @@ TEST_F(MetricsE2eTest, CountsKnownCallsExactly) {
   EXPECT_FALSE(Value(s, "handclasp_active_calibration_age_seconds", {{"cell", "c1"}}));
   EXPECT_GT(*Value(s, "handclasp_database_bytes", {{"file", "db"}}), 0.0);
   EXPECT_EQ(Value(s, "handclasp_solve_queue_depth"), 0.0);
+  // Five writes (2 CreateCell, CreateSession, 2 AddPoints) one after the
+  // other: five transactions of one write each (group commit groups only
+  // concurrent writes).
+  EXPECT_EQ(Value(s, "handclasp_store_writes_total"), 5.0);
+  EXPECT_EQ(Value(s, "handclasp_store_write_transactions_total"), 5.0);
+  EXPECT_EQ(Value(s, "handclasp_store_largest_write_group"), 1.0);
 
   // A replayed batch is a call but not a stored batch.
   auto again = testing::PlantPoints(session->name(), 5, 2, "same-request");
