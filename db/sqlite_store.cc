@@ -85,7 +85,6 @@ WriteStats SqliteStore::GetWriteStats() const {
 }
 
 void SqliteStore::RunGroup(const std::vector<PendingWrite*>& group) {
-  std::lock_guard<std::mutex> lock(writer_mu_);
   const auto size = static_cast<int64_t>(group.size());
   ++group_transactions_;
   group_writes_ += size;

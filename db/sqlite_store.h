@@ -1,10 +1,10 @@
 // The SQLite engine behind db::Store (the class; its methods are defined in
 // sqlite_store.cc and in one sqlite_<resource>.cc per resource group).
 //
-// Connections: one writer connection, guarded by a mutex (SQLite has one
-// writer at a time anyway; the mutex keeps this process's writers from
-// spinning on the busy handler), and a pool of reader connections (WAL lets
-// them read beside the writer).
+// Connections: one writer connection, used only by the leader of the group
+// commit below, so by one thread at a time (SQLite has one writer at a time
+// anyway, and this process's writers never spin on the busy handler), and a
+// pool of reader connections (WAL lets them read beside the writer).
 //
 // Group commit: concurrent writes share one transaction and one fsync. A
 // write queues itself; the first writer to find no commit under way becomes
@@ -258,8 +258,8 @@ class SqliteStore final : public Store {
   const std::string path_;
   SqliteOptions options_;
 
-  std::mutex writer_mu_;
-  std::unique_ptr<Connection> writer_;  // guarded by writer_mu_
+  // Used by the group's leader only (group_leader_ makes it one at a time).
+  std::unique_ptr<Connection> writer_;
 
   std::mutex group_mu_;
   std::condition_variable group_cv_;

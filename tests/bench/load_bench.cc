@@ -62,6 +62,7 @@
 #include "client/lib/client.h"
 #include "core/rotation.h"
 #include "grpc/health/v1/health.grpc.pb.h"
+#include "tests/bench/quantile.h"
 #include "tests/e2e/server_process.h"
 
 namespace {
@@ -453,11 +454,8 @@ bool ParseFlags(int argc, char** argv, Flags* flags) {
   return flags->clients >= 1 && flags->clients <= 1000 && flags->seconds > 0;
 }
 
-double Quantile(const std::vector<double>& sorted, double q) {
-  if (sorted.empty()) return 0;
-  const size_t rank = static_cast<size_t>(std::ceil(q * static_cast<double>(sorted.size())));
-  return sorted[std::min(sorted.size() - 1, rank == 0 ? 0 : rank - 1)];
-}
+// The latency vectors are sorted once before the table is printed.
+using handclasp::testing::QuantileOfSorted;
 
 // A "VmHWM:   123456 kB" line of /proc/<pid>/status, in MiB; -1 if unreadable.
 double PeakMemoryMiB(pid_t pid) {
@@ -498,13 +496,13 @@ int64_t StoredPoints(Client& client, const std::vector<CellSpec>& cells, std::st
 int CheckRatios(const std::map<std::string, std::vector<double>>& latency_ms) {
   std::printf("\n");
   const auto check = latency_ms.find(kCheck);
-  const double check_p50 = check == latency_ms.end() ? 0 : Quantile(check->second, 0.50);
+  const double check_p50 = check == latency_ms.end() ? 0 : QuantileOfSorted(check->second, 0.50);
   int failed = 0;
   for (const std::string& method : kReadMethods) {
     const auto it = latency_ms.find(method);
     // A read that never ran (or no Check) fails: NaN is not <= the ceiling.
     const double ratio = it != latency_ms.end() && check_p50 > 0
-                             ? Quantile(it->second, 0.50) / check_p50
+                             ? QuantileOfSorted(it->second, 0.50) / check_p50
                              : std::nan("");
     const bool pass = ratio <= kCheckReadOverCheckCeiling;
     std::printf("%s %s p50 / Check p50: %.2f %s %.2f (README: reads p50 2-3x the Check)\n",
@@ -618,7 +616,7 @@ int main(int argc, char** argv) {
       static_cast<unsigned long long>(flags.seed), flags.target.c_str(),
       server ? " (handclaspd started here, fresh SQLite file)" : "");
   const std::vector<double>& check = all.latency_ms[kCheck];
-  const double check_p50 = Quantile(check, 0.50), check_p99 = Quantile(check, 0.99);
+  const double check_p50 = QuantileOfSorted(check, 0.50), check_p99 = QuantileOfSorted(check, 0.99);
   std::printf("%-26s %9s %7s %9s %9s %9s %10s %10s %9s\n", "method", "calls", "errors", "p50 ms",
               "p99 ms", "max ms", "p50/Check", "p99/Check", "calls/s");
   int64_t total_calls = 0, total_errors = 0;
@@ -629,7 +627,7 @@ int main(int argc, char** argv) {
     const int64_t errors = all.errors[method];
     total_calls += static_cast<int64_t>(v.size());
     total_errors += errors;
-    const double p50 = Quantile(v, 0.50), p99 = Quantile(v, 0.99);
+    const double p50 = QuantileOfSorted(v, 0.50), p99 = QuantileOfSorted(v, 0.99);
     std::printf("%-26s %9zu %7lld %9.2f %9.2f %9.2f %10.2f %10.2f %9.1f\n", method.c_str(),
                 v.size(), static_cast<long long>(errors), p50, p99, v.back(),
                 check_p50 > 0 ? p50 / check_p50 : 0.0, check_p99 > 0 ? p99 / check_p99 : 0.0,

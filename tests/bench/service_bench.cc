@@ -35,6 +35,7 @@
 
 #include "client/lib/client.h"
 #include "grpc/health/v1/health.grpc.pb.h"
+#include "tests/bench/quantile.h"
 #include "tests/e2e/server_process.h"
 
 namespace {
@@ -55,12 +56,8 @@ Stats Summarize(const std::string& name, std::vector<double> us, int failures) {
   stats.name = name;
   stats.failures = failures;
   std::sort(us.begin(), us.end());
-  auto quantile = [&](double q) {
-    const size_t index = static_cast<size_t>(std::ceil(q * static_cast<double>(us.size()))) - 1;
-    return us[std::min(index, us.size() - 1)];
-  };
-  stats.p50_us = quantile(0.50);
-  stats.p99_us = quantile(0.99);
+  stats.p50_us = handclasp::testing::QuantileOfSorted(us, 0.50);
+  stats.p99_us = handclasp::testing::QuantileOfSorted(us, 0.99);
   double sum = 0;
   for (double v : us) sum += v;
   stats.mean_us = sum / static_cast<double>(us.size());

@@ -35,6 +35,7 @@
 #include <vector>
 
 #include "client/lib/client.h"
+#include "tests/bench/quantile.h"
 #include "tests/e2e/server_process.h"
 
 namespace {
@@ -57,13 +58,6 @@ struct Row {
   double p99_ms = 0;
   int64_t errors = 0;
 };
-
-double Percentile(std::vector<double> v, double q) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  const auto i = static_cast<size_t>(q * static_cast<double>(v.size() - 1));
-  return v[i];
-}
 
 std::unique_ptr<Client> Connect(const std::string& target) {
   // One connection per client, as separate cell PCs have.
@@ -112,8 +106,8 @@ Row RunRow(const std::string& name, int clients, double seconds,
   Row row;
   row.name = name;
   row.calls_per_s = static_cast<double>(all.size()) / elapsed_s;
-  row.p50_ms = Percentile(all, 0.50);
-  row.p99_ms = Percentile(all, 0.99);
+  row.p50_ms = handclasp::testing::Quantile(all, 0.50);
+  row.p99_ms = handclasp::testing::Quantile(all, 0.99);
   row.errors = errors.load();
   return row;
 }
@@ -144,8 +138,8 @@ Row FsyncRow(const std::string& dir, double seconds) {
   close(fd);
   unlink(path.c_str());
   row.calls_per_s = static_cast<double>(ms.size()) / elapsed_s;
-  row.p50_ms = Percentile(ms, 0.5);
-  row.p99_ms = Percentile(ms, 0.99);
+  row.p50_ms = handclasp::testing::Quantile(ms, 0.5);
+  row.p99_ms = handclasp::testing::Quantile(ms, 0.99);
   return row;
 }
 

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <functional>
 #include <string>
 #include <thread>
 #include <vector>
@@ -42,6 +43,23 @@ class GroupCommitTest : public StoreTest {
     }
     return ids;
   }
+  // Runs write(w, i) for i = 0..kWritesEach-1 on kWriters threads at once
+  // (thread w writes to cell "w<w>"); the number of calls that returned false.
+  int RunWriters(const std::function<bool(const std::string& cell, int i)>& write) {
+    std::atomic<int> wrong{0};
+    std::vector<std::thread> writers;
+    writers.reserve(kWriters);
+    for (int w = 0; w < kWriters; ++w) {
+      writers.emplace_back([&, w] {
+        const std::string cell = "w" + std::to_string(w);
+        for (int i = 0; i < kWritesEach; ++i) {
+          if (!write(cell, i)) ++wrong;
+        }
+      });
+    }
+    for (auto& t : writers) t.join();
+    return wrong.load();
+  }
 };
 
 // 16 writers on their own cells: every acknowledged point is stored once,
@@ -50,21 +68,12 @@ class GroupCommitTest : public StoreTest {
 TEST_F(GroupCommitTest, ConcurrentWritesShareTransactionsAndAllLand) {
   MakeCells();
   const WriteStats before = store_->GetWriteStats();
-  std::atomic<int> failures{0};
-  std::vector<std::thread> writers;
-  writers.reserve(kWriters);
-  for (int w = 0; w < kWriters; ++w) {
-    writers.emplace_back([&, w] {
-      const std::string cell = "w" + std::to_string(w);
-      for (int i = 0; i < kWritesEach; ++i) {
-        auto r = store_->AddPoints(cell, 1, cell + "-" + std::to_string(i), MakePoints(1, i),
-                                   "alice", "test", "peer");
-        if (!r.ok() || r->point_ids.size() != 1) ++failures;
-      }
-    });
-  }
-  for (auto& t : writers) t.join();
-  EXPECT_EQ(failures.load(), 0);
+  const int failures = RunWriters([&](const std::string& cell, int i) {
+    auto r = store_->AddPoints(cell, 1, cell + "-" + std::to_string(i), MakePoints(1, i), "alice",
+                               "test", "peer");
+    return r.ok() && r->point_ids.size() == 1;
+  });
+  EXPECT_EQ(failures, 0);
 
   const WriteStats after = store_->GetWriteStats();
   const int64_t writes = after.writes - before.writes;
@@ -89,22 +98,13 @@ TEST_F(GroupCommitTest, ConcurrentWritesShareTransactionsAndAllLand) {
 // shows the same.
 TEST_F(GroupCommitTest, AFailingWriteFailsAloneInItsGroup) {
   MakeCells();
-  std::atomic<int> wrong{0};
-  std::vector<std::thread> writers;
-  writers.reserve(kWriters);
-  for (int w = 0; w < kWriters; ++w) {
-    writers.emplace_back([&, w] {
-      const std::string cell = "w" + std::to_string(w);
-      for (int i = 0; i < kWritesEach; ++i) {
-        const bool bad = i % 2 == 1;
-        auto r = store_->AddPoints(cell, bad ? 2 : 1, cell + "-" + std::to_string(i),
-                                   MakePoints(1, i), "alice", "test", "peer");
-        if (bad ? r.status().code() != StatusCode::kFailedPrecondition : !r.ok()) ++wrong;
-      }
-    });
-  }
-  for (auto& t : writers) t.join();
-  EXPECT_EQ(wrong.load(), 0);
+  const int wrong = RunWriters([&](const std::string& cell, int i) {
+    const bool bad = i % 2 == 1;
+    auto r = store_->AddPoints(cell, bad ? 2 : 1, cell + "-" + std::to_string(i), MakePoints(1, i),
+                               "alice", "test", "peer");
+    return bad ? r.status().code() == StatusCode::kFailedPrecondition : r.ok();
+  });
+  EXPECT_EQ(wrong, 0);
   EXPECT_GT(store_->GetWriteStats().largest_group, 1) << "no group had two writes";
 
   for (int pass = 0; pass < 2; ++pass) {

@@ -34,6 +34,7 @@
 #include "client/lib/client.h"
 #include "core/point_pair.h"
 #include "core/rotation.h"
+#include "tests/bench/quantile.h"
 #include "tests/e2e/server_process.h"
 
 namespace handclasp {
@@ -106,14 +107,8 @@ std::vector<SolveLogLine> SolveLogLines(const std::string& log) {
   return lines;
 }
 
-// The q-quantile (nearest rank) of a non-empty sample.
-double Quantile(std::vector<double> samples_ms, double q) {
-  std::sort(samples_ms.begin(), samples_ms.end());
-  const size_t rank = static_cast<size_t>(std::ceil(q * static_cast<double>(samples_ms.size())));
-  return samples_ms[std::min(std::max<size_t>(rank, 1), samples_ms.size()) - 1];
-}
-double P50(const std::vector<double>& samples_ms) { return Quantile(samples_ms, 0.50); }
-double P99(const std::vector<double>& samples_ms) { return Quantile(samples_ms, 0.99); }
+double P50(const std::vector<double>& samples_ms) { return testing::Quantile(samples_ms, 0.50); }
+double P99(const std::vector<double>& samples_ms) { return testing::Quantile(samples_ms, 0.99); }
 
 class SolvePoolE2eTest : public ::testing::Test {
  protected:
