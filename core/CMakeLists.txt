@@ -22,6 +22,10 @@ add_library(handclasp_core
   diagnostics.cc
   position_groups.cc
   advice.cc
+  tool_fit/profile.cc
+  tool_fit/search.cc
+  tool_fit/report.cc
+  tool_fit/solve.cc
 )
 target_include_directories(handclasp_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(handclasp_core PUBLIC handclasp_common Eigen3::Eigen Ceres::ceres)

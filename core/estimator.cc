@@ -20,6 +20,10 @@ std::string Num(double v) {
   return buf;
 }
 
+}  // namespace
+
+namespace internal {
+
 // The robust fit's outliers in plain words: one warning each when there are
 // few; else one summary against what chance alone leaves out at the
 // threshold (on a clean set of thousands of points the 99.5% threshold leaves
@@ -66,6 +70,10 @@ void WarnAboutOutliers(const Solution& solution, std::vector<std::string>& warni
   }
 }
 
+}  // namespace internal
+
+namespace {
+
 // Uncertainty, diagnostics and warnings, on the points the fit used. The
 // points passed the estimator's validation in Solve(); nothing here checks
 // them again.
@@ -88,7 +96,7 @@ Status Finish(const Problem& problem, Solution& solution, StopPoller& stop) {
 
   std::vector<bool> check_use;  // the installation check's points; see Diagnose
   if (solution.robust) {
-    WarnAboutOutliers(solution, solution.warnings);
+    internal::WarnAboutOutliers(solution, solution.warnings);
     if (problem.model.family.kind != FamilyKind::kFree) {
       Model free_model = problem.model;
       free_model.family = RotationFamily::Free();

@@ -41,6 +41,7 @@
 #include "core/point_pair.h"
 #include "core/status.h"
 #include "core/stop_poller.h"
+#include "core/tool_estimate.h"
 #include "core/uncertainty.h"
 
 namespace handclasp {
@@ -132,6 +133,9 @@ struct Solution {
   bool tilt_prior = false;
   Uncertainty uncertainty;
   Diagnostics diagnostics;
+  // One entry per tool offset estimated with the base frame (core/tool_fit.h),
+  // robot 1's first; empty for the base-only problem.
+  std::vector<ToolEstimate> tools;
   // Plain-words warnings: outliers, installation, geometry, redundancy.
   std::vector<std::string> warnings;
 };

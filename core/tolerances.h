@@ -85,4 +85,27 @@ inline constexpr double kMaxSigma_mm = 1000.0;
 // mm (fuzz_solve_request) it overflowed, giving NaN and infinite intervals.
 inline constexpr double kMinSigma_mm = 1e-6;
 
+// Tool offsets estimated with the base frame (core/tool_fit.h).
+// A direction of the offsets whose information (sum over the points of the
+// squared change of the centred flange rotations along it, unit 1 per point
+// for a 60 deg spread) is below this times n is not observable: exactly
+// shared axes give ~1e-16, a spread of 0.01 deg (controller rounding) 3e-8.
+inline constexpr double kToolNullSpace = 1e-10;
+// An offset component whose standard deviation from the data exceeds this
+// times the per-coordinate point error is "weakly determined".
+inline constexpr double kWeakToolFactor = 2.0;
+// Tool prior standard deviations below a micrometre are a fixed offset.
+inline constexpr double kMinToolSigma_mm = 1e-3;
+// Global search of the joint profile: grid points per angle (1-DOF, 2-DOF
+// families; the free family uses a cube of rotation vectors), the best this
+// many grid basins polished, and the polish's iteration cap.
+inline constexpr int kToolGrid1 = 360;
+inline constexpr int kToolGrid2 = 72;
+inline constexpr int kToolGrid3 = 20;
+inline constexpr int kToolBasins = 8;
+inline constexpr int kToolPolishIterations = 60;
+// Robust joint fit: leave-one-out starts up to this many (seeded random
+// choices of the point to leave out beyond).
+inline constexpr int kToolRobustStarts = 64;
+
 }  // namespace handclasp::tol

@@ -2,6 +2,8 @@
 #pragma once
 
 #include <memory>
+#include <string>
+#include <vector>
 
 #include "core/estimator.h"
 #include "core/stop_poller.h"
@@ -33,6 +35,12 @@ struct ProblemView {
 StatusOr<Solution> SolveOptimal(const ProblemView& problem, StopPoller& stop);
 StatusOr<Solution> SolvePaper(const ProblemView& problem, StopPoller& stop);
 StatusOr<Solution> SolveRobust(const ProblemView& problem, StopPoller& stop);
+// The robust fit's bookkeeping, shared with the joint fit of core/tool_fit:
+// RobustInfo's chance figures and worst outliers from solution.outliers and
+// residuals_mm, and the outlier warnings in plain words.
+void SummariseOutliers(const Solution& solution, RobustInfo& info);
+void WarnAboutOutliers(const Solution& solution, std::vector<std::string>& warnings);
+
 StatusOr<Solution> SolveValidated(EstimatorKind kind, const ProblemView& problem, StopPoller& stop);
 
 }  // namespace handclasp::internal

@@ -113,6 +113,8 @@ PointPairs ScoringSample(const PointPairs& points) {
   return sample;
 }
 
+}  // namespace
+
 // What chance alone leaves out, and the worst outliers (RobustInfo).
 void SummariseOutliers(const Solution& solution, RobustInfo& info) {
   const int n = static_cast<int>(solution.residuals_mm.size());
@@ -132,6 +134,8 @@ void SummariseOutliers(const Solution& solution, RobustInfo& info) {
   worst.resize(keep);
   info.worst_outliers = std::move(worst);
 }
+
+namespace {
 
 class RobustEstimator final : public Estimator {
  public:

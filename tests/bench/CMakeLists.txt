@@ -20,3 +20,13 @@ target_link_libraries(solve_scaling_bench PRIVATE handclasp_core benchmark::benc
 handclasp_warnings(solve_scaling_bench)
 add_test(NAME bench.solve_scaling_check COMMAND solve_scaling_bench --check)
 set_tests_properties(bench.solve_scaling_check PROPERTIES LABELS bench-check TIMEOUT 300 COST 500)
+
+# The base frame estimated with the tool offsets against the nominal-offset fit,
+# the Cramer-Rao bound and degenerate orientation sets: run
+# build/tests/bench/tool_fit_bench. Its --check mode (the issue's targets at a
+# reduced size) is a ctest test.
+add_executable(tool_fit_bench tool_fit_bench.cc)
+target_link_libraries(tool_fit_bench PRIVATE handclasp_sim)
+handclasp_warnings(tool_fit_bench)
+add_test(NAME bench.tool_fit_check COMMAND tool_fit_bench --check)
+set_tests_properties(bench.tool_fit_check PROPERTIES LABELS bench-check TIMEOUT 600 COST 800)

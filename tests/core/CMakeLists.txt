@@ -1,6 +1,6 @@
 # Unit and property tests of core/, one foo_test.cc per core/foo.cc.
 foreach(name rotation conventions model validation estimator metrics resource_names
-             linear_checks stop outlier_report large_sets)
+             linear_checks stop outlier_report large_sets tool_fit)
   add_executable(core_${name}_test ${name}_test.cc)
   target_link_libraries(core_${name}_test PRIVATE handclasp_core GTest::gtest_main)
   handclasp_warnings(core_${name}_test)
