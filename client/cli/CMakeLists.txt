@@ -4,6 +4,7 @@ add_library(handclasp_cli_lib STATIC
   advise_command.cc
   commands.cc
   offline_solve.cc
+  pose_input.cc
   report_html.cc
   report_all_html.cc
   robot_formats.cc
@@ -25,7 +26,7 @@ else()
 endif()
 # The field-workflow commands (export, pose input, recalibrate; field_commands.h).
 if(TARGET handclasp_client)
-  target_sources(handclasp_cli_lib PRIVATE field_commands.cc export_command.cc pose_input.cc
+  target_sources(handclasp_cli_lib PRIVATE field_commands.cc export_command.cc pose_proto.cc
     recalibrate_command.cc bundle_commands.cc)
   find_package(OpenSSL REQUIRED)  # SHA-256 of a bundle's point set
   target_link_libraries(handclasp_cli_lib PUBLIC OpenSSL::Crypto)

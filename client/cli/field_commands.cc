@@ -186,23 +186,13 @@ int LoadImportFile(const std::string& path, const PointPoseFlags& defaults,
   }
   std::ostringstream text;
   text << in.rdbuf();
-  if (!CsvHasPoseColumns(text.str())) {
-    // Bare points: the CSV reader of `solve --points`.
-    auto file = io::ParsePointsCsv(text.str(), path);
-    if (!file.ok()) {
-      PrintError(file.status().message());
-      return ExitCodeFor(file.status().code());
-    }
-    static_cast<io::PointsFile&>(*out) = std::move(*file);
-    out->pose[0].assign(out->points.size(), std::nullopt);
-    out->pose[1].assign(out->points.size(), std::nullopt);
-    return kExitOk;
-  }
   Eigen::Vector3d tools[2] = {Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero()};
-  if (defaults.robot[0].tool.empty() || defaults.robot[1].tool.empty()) {
+  // The session's offsets are the default of pose rows only (bare points need none).
+  if (CsvHasPoseColumns(text.str()) &&
+      (defaults.robot[0].tool.empty() || defaults.robot[1].tool.empty())) {
     if (int code = SessionTools(session_name, global, tools); code != kExitOk) return code;
   }
-  auto file = ParsePosePointsCsv(text.str(), path, defaults, tools);
+  auto file = ParsePointsOrPosesCsv(text.str(), path, defaults, tools);
   if (!file.ok()) {
     PrintError(file.status().message());
     return ExitCodeFor(file.status().code());

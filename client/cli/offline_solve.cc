@@ -1,5 +1,6 @@
 #include "client/cli/offline_solve.h"
 
+#include <array>
 #include <cmath>
 #include <iostream>
 #include <optional>
@@ -8,6 +9,7 @@
 #include "client/cli/exit_codes.h"
 #include "client/cli/text_format.h"
 #include "core/model.h"
+#include "core/tolerances.h"
 
 namespace handclasp::cli {
 
@@ -39,6 +41,14 @@ void AddOfflineSolveFlags(CLI::App& command, OfflineSolveFlags& flags) {
       "--tilt-sigma-deg", flags.tilt_sigma_deg,
       "treat the installation tilt as a soft prior of this standard deviation, degrees, "
       "instead of a hard constraint (optimal and robust methods)");
+  AddImportPoseOptions(&command, &flags.poses, "0,0,0");
+  command.add_option("--estimate-tools", flags.estimate_tools,
+                     "estimate these robots' tool offsets with the base frame: 1, 2 or 1,2 "
+                     "(needs flange poses in the file: pose1_*/pose2_* columns)");
+  flags.tool_sigma_option = command.add_option(
+      "--tool-sigma-mm", flags.tool_sigma_mm,
+      "with --estimate-tools: the nominal offsets are known to this standard deviation per "
+      "axis, mm (a prior); without it the offsets are estimated freely");
 }
 
 std::string DescribeCoreError(const Status& status, const io::PointsFile& file) {
@@ -51,6 +61,102 @@ std::string DescribeCoreError(const Status& status, const io::PointsFile& file) 
   if (status.kind() == ErrorKind::kBadOption) return status.message();
   return file.source + ": " + status.message();
 }
+
+namespace {
+
+Status Invalid(const std::string& message) {
+  return InvalidArgument(ErrorKind::kBadOption, message);
+}
+
+Status ParseEstimateTools(const OfflineSolveFlags& flags, std::array<bool, 2>& estimate) {
+  if (flags.estimate_tools.empty()) {
+    if (flags.tool_sigma_option->count() > 0) {
+      return Invalid("--tool-sigma-mm is the prior of estimated tool offsets: give "
+                     "--estimate-tools 1, 2 or 1,2 with it");
+    }
+    return Status::Ok();
+  }
+  auto list = ParseNumberList(flags.estimate_tools, "--estimate-tools");
+  if (!list.ok()) return list.status();
+  for (double robot : *list) {
+    if (robot != 1 && robot != 2) {
+      return Invalid("--estimate-tools \"" + flags.estimate_tools +
+                     "\": name the robots whose tool offsets to estimate: 1, 2 or 1,2");
+    }
+    estimate[static_cast<int>(robot) - 1] = true;
+  }
+  if (flags.tool_sigma_option->count() > 0 &&
+      !(std::isfinite(flags.tool_sigma_mm) && flags.tool_sigma_mm >= tol::kMinToolSigma_mm &&
+        flags.tool_sigma_mm <= tol::kMaxSigma_mm)) {
+    return Invalid("--tool-sigma-mm must be a number of millimetres from 0.001 to 1000");
+  }
+  return Status::Ok();
+}
+
+// The points file: tip points, or flange poses (pose_input.h) whose tips use
+// the nominal offsets. Estimated offsets need the poses of their robot.
+StatusOr<PosePointsFile> ReadSolveFile(const OfflineSolveFlags& flags,
+                                       const std::array<bool, 2>& estimate) {
+  StatusOr<std::string> text = io::ReadTextFile(flags.points_path);
+  if (!text.ok()) return text.status();
+  const Eigen::Vector3d no_tool[2] = {Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero()};
+  auto file = ParsePointsOrPosesCsv(*text, flags.points_path, flags.poses, no_tool);
+  if (!file.ok()) return file.status();
+  for (int k = 0; k < 2; ++k) {
+    if (estimate[k] && !file->has_pose[k]) {
+      const std::string n = std::to_string(k + 1);
+      return Invalid(flags.points_path + ": --estimate-tools " + n +
+                     " needs the flange poses of robot " + n + ", but the file gives its tool " +
+                     "tips (p" + n + "_x,p" + n + "_y,p" + n + "_z): give pose" + n + "_x,pose" +
+                     n + "_y,pose" + n + "_z and the orientation (e.g. pose" + n + "_a,pose" + n +
+                     "_b,pose" + n + "_c with --convention" + n + " kuka) instead");
+    }
+  }
+  return file;
+}
+
+// The joint problem of a pose file. A robot given by tip points has the
+// identity as its "flange" and a zero offset (fixed); an estimated robot's
+// nominal offset is the one its rows used, which must be the same on every row.
+StatusOr<ToolProblem> MakeToolProblem(const PosePointsFile& file,
+                                      const std::array<bool, 2>& estimate,
+                                      const OfflineSolveFlags& flags, const Model& model,
+                                      const SolveOptions& options) {
+  ToolProblem problem;
+  problem.model = model;
+  problem.options = options;
+  for (size_t i = 0; i < file.points.size(); ++i) {
+    FlangePoses poses;
+    for (int k = 0; k < 2; ++k) {
+      Pose& flange = k == 0 ? poses.b1_flange : poses.b2_flange;
+      const Eigen::Vector3d& tip = k == 0 ? file.points[i].b1_p_mm : file.points[i].b2_p_mm;
+      if (file.has_pose[k] && file.pose[k][i]) {
+        flange = *file.pose[k][i];
+      } else {
+        flange.position_mm = tip;
+      }
+      const Eigen::Vector3d tool = flange.rotation.transpose() * (tip - flange.position_mm);
+      if (i == 0) {
+        problem.tools[k].nominal_mm = tool;
+      } else if (estimate[k] && (tool - problem.tools[k].nominal_mm).norm() > 1e-6) {
+        const std::string n = std::to_string(k + 1);
+        return Invalid(file.Where(static_cast<int>(i)) + ": tool" + n +
+                       "_x,_y,_z differ from the first row's: estimating robot " + n +
+                       "'s tool offset needs one nominal offset for the whole file");
+      }
+    }
+    problem.poses.push_back(poses);
+  }
+  for (int k = 0; k < 2; ++k) {
+    problem.tools[k].estimate = estimate[k];
+    if (estimate[k] && flags.tool_sigma_option->count() > 0) {
+      problem.tools[k].prior_sigma_mm = flags.tool_sigma_mm;
+    }
+  }
+  return problem;
+}
+
+}  // namespace
 
 int RunOfflineSolve(const OfflineSolveFlags& flags, OfflineSolve& out) {
   if (flags.mount_option->count() == 0) {
@@ -88,16 +194,30 @@ int RunOfflineSolve(const OfflineSolveFlags& flags, OfflineSolve& out) {
     return ExitCodeFor(s.code());
   }
 
-  StatusOr<io::PointsFile> file = io::ReadPointsCsv(flags.points_path);
+  std::array<bool, 2> estimate = {false, false};
+  if (Status s = ParseEstimateTools(flags, estimate); !s.ok()) {
+    PrintError(s.message());
+    return ExitCodeFor(s.code());
+  }
+  StatusOr<PosePointsFile> file = ReadSolveFile(flags, estimate);
   if (!file.ok()) {
     PrintError(file.status().message());
     return ExitCodeFor(file.status().code());
   }
 
-  out.file = std::move(*file);
+  out.file = *file;
   out.problem = Problem{out.file.points, *model, options};
   out.request = SolveRequestInfo{*estimator, options};
-  StatusOr<Solution> solution = Solve(out.problem, *estimator);
+  if (estimate[0] || estimate[1]) {
+    auto tool_problem = MakeToolProblem(*file, estimate, flags, *model, options);
+    if (!tool_problem.ok()) {
+      PrintError(tool_problem.status().message());
+      return ExitCodeFor(tool_problem.status().code());
+    }
+    out.tool_problem = std::move(*tool_problem);
+  }
+  StatusOr<Solution> solution = out.tool_problem ? SolveWithTools(*out.tool_problem, *estimator)
+                                                 : Solve(out.problem, *estimator);
   if (!solution.ok()) {
     PrintError(DescribeCoreError(solution.status(), out.file));
     return ExitCodeFor(solution.status().code());

@@ -1,18 +1,24 @@
 // The offline solve pipeline shared by `handclasp solve --points` and
 // `handclasp advise`: the flags that describe a problem (--points, --mount,
-// --method, --tilt-deg, --sigma-mm, --tilt-sigma-deg), their checks, reading
-// the CSV file, the core solve and the mapping of core errors to messages
-// and exit statuses (exit_codes.h).
+// --method, --tilt-deg, --sigma-mm, --tilt-sigma-deg; with flange poses in
+// the file --convention1/2, --tool1/2 and --estimate-tools, --tool-sigma-mm),
+// their checks, reading the CSV file (tool-tip points, or flange poses as in
+// pose_input.h), the core solve (core/estimator.h, or core/tool_fit.h when
+// tool offsets are estimated) and the mapping of core errors to messages and
+// exit statuses (exit_codes.h).
 #pragma once
 
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 
+#include "client/cli/pose_input.h"
 #include "client/cli/solution_json.h"
 #include "client/io/points_csv.h"
 #include "core/estimator.h"
 #include "core/status.h"
+#include "core/tool_fit.h"
 
 namespace handclasp::cli {
 
@@ -24,11 +30,17 @@ struct OfflineSolveFlags {
   double tilt_deg = 0;
   double sigma_mm = 0;
   double tilt_sigma_deg = 0;
+  // Flange poses in the file: file-wide conventions and nominal tool offsets.
+  PointPoseFlags poses;
+  // "1", "2" or "1,2": the tool offsets estimated with the base frame.
+  std::string estimate_tools;
+  double tool_sigma_mm = 0;
   CLI::Option* points_option = nullptr;
   CLI::Option* mount_option = nullptr;
   CLI::Option* tilt_option = nullptr;
   CLI::Option* sigma_option = nullptr;
   CLI::Option* tilt_sigma_option = nullptr;
+  CLI::Option* tool_sigma_option = nullptr;
 };
 
 // Adds the flags above to `command`.
@@ -36,8 +48,10 @@ void AddOfflineSolveFlags(CLI::App& command, OfflineSolveFlags& flags);
 
 // Everything an offline solve produced.
 struct OfflineSolve {
-  io::PointsFile file;
+  io::PointsFile file;  // with flange poses: the tips of the nominal offsets
   Problem problem;
+  // Set when tool offsets were estimated (--estimate-tools).
+  std::optional<ToolProblem> tool_problem;
   SolveRequestInfo request;
   Solution solution;
 };

@@ -9,6 +9,7 @@
 
 #include "client/cli/global_options.h"
 #include "client/cli/pose_input.h"
+#include "client/cli/pose_proto.h"
 #include "handclasp/v1/handclasp.pb.h"
 
 namespace handclasp::cli {

@@ -81,7 +81,8 @@ void AddPointPoseOptions(CLI::App* command, PointPoseFlags* flags,
   }
 }
 
-void AddImportPoseOptions(CLI::App* command, PointPoseFlags* flags) {
+void AddImportPoseOptions(CLI::App* command, PointPoseFlags* flags,
+                          const std::string& tool_default) {
   for (int k = 0; k < 2; ++k) {
     const std::string n = std::to_string(k + 1);
     command->add_option("--convention" + n, flags->robot[k].convention,
@@ -91,7 +92,7 @@ void AddImportPoseOptions(CLI::App* command, PointPoseFlags* flags) {
                             n + " column: abb|kuka|fanuc|yaskawa|zyz");
     command->add_option("--tool" + n, flags->robot[k].tool,
                         "robot " + n + " tool-tip offset DX,DY,DZ mm when the file has no tool" +
-                            n + "_* columns (default: the session's)");
+                            n + "_* columns (default: " + tool_default + ")");
   }
 }
 
@@ -158,6 +159,19 @@ bool CsvHasPoseColumns(const std::string& text) {
     return false;
   }
   return false;
+}
+
+StatusOr<PosePointsFile> ParsePointsOrPosesCsv(const std::string& text, const std::string& source,
+                                               const PointPoseFlags& defaults,
+                                               const Eigen::Vector3d session_tool[2]) {
+  if (CsvHasPoseColumns(text)) return ParsePosePointsCsv(text, source, defaults, session_tool);
+  auto plain = io::ParsePointsCsv(text, source);
+  if (!plain.ok()) return plain.status();
+  PosePointsFile file;
+  static_cast<io::PointsFile&>(file) = std::move(*plain);
+  file.pose[0].assign(file.points.size(), std::nullopt);
+  file.pose[1].assign(file.points.size(), std::nullopt);
+  return file;
 }
 
 StatusOr<PosePointsFile> ParsePosePointsCsv(const std::string& text, const std::string& source,
@@ -297,23 +311,6 @@ StatusOr<PosePointsFile> ParsePosePointsCsv(const std::string& text, const std::
                    std::to_string(file.header_line));
   }
   return file;
-}
-
-void SetVector3(const Eigen::Vector3d& v, v1::Vector3* out) {
-  out->set_x(v.x());
-  out->set_y(v.y());
-  out->set_z(v.z());
-}
-
-Eigen::Vector3d FromVector3(const v1::Vector3& v) { return {v.x(), v.y(), v.z()}; }
-
-void SetPose(const Pose& pose, v1::Pose* out) {
-  SetVector3(pose.position_mm, out->mutable_position_mm());
-  const Eigen::Vector4d q = QuaternionWxyzFromMatrix(pose.rotation);
-  out->mutable_orientation_wxyz()->set_w(q[0]);
-  out->mutable_orientation_wxyz()->set_x(q[1]);
-  out->mutable_orientation_wxyz()->set_y(q[2]);
-  out->mutable_orientation_wxyz()->set_z(q[3]);
 }
 
 }  // namespace handclasp::cli

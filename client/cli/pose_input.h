@@ -46,7 +46,6 @@
 #include "client/io/points_csv.h"
 #include "core/conventions.h"
 #include "core/status.h"
-#include "handclasp/v1/handclasp.pb.h"
 
 namespace handclasp::cli {
 
@@ -64,7 +63,8 @@ struct PointPoseFlags {
 void AddPointPoseOptions(CLI::App* command, PointPoseFlags* flags,
                          const std::string& tool_default = "the session's");
 // Adds only --convention1/2 and --tool1/2 (file-wide defaults of an import).
-void AddImportPoseOptions(CLI::App* command, PointPoseFlags* flags);
+void AddImportPoseOptions(CLI::App* command, PointPoseFlags* flags,
+                          const std::string& tool_default = "the session's");
 
 // "1,2,3" -> {1, 2, 3}: comma-separated finite numbers (spaces allowed).
 StatusOr<std::vector<double>> ParseNumberList(const std::string& text, const std::string& what);
@@ -96,14 +96,13 @@ struct PosePointsFile : io::PointsFile {
 StatusOr<PosePointsFile> ParsePosePointsCsv(const std::string& text, const std::string& source,
                                             const PointPoseFlags& defaults,
                                             const Eigen::Vector3d session_tool[2]);
+// ParsePosePointsCsv when the header names pose columns, else the plain
+// points reader (io::ParsePointsCsv) with no poses.
+StatusOr<PosePointsFile> ParsePointsOrPosesCsv(const std::string& text, const std::string& source,
+                                               const PointPoseFlags& defaults,
+                                               const Eigen::Vector3d session_tool[2]);
 // True when the CSV header names any posek_* column (then the session's tool
 // offsets may be needed).
 bool CsvHasPoseColumns(const std::string& text);
-
-// Proto conversions.
-void SetVector3(const Eigen::Vector3d& v, v1::Vector3* out);
-Eigen::Vector3d FromVector3(const v1::Vector3& v);
-// position + quaternion (w >= 0).
-void SetPose(const Pose& pose, v1::Pose* out);
 
 }  // namespace handclasp::cli

@@ -59,6 +59,46 @@ nlohmann::json DiagnosticsJson(const Diagnostics& d) {
   };
 }
 
+const char* ObservabilityName(Observability o) {
+  switch (o) {
+    case Observability::kGood:
+      return "good";
+    case Observability::kWeak:
+      return "weak";
+    case Observability::kNotObservable:
+      return "not observable";
+  }
+  return "?";
+}
+
+nlohmann::json ToolsJson(const std::vector<ToolEstimate>& tools) {
+  nlohmann::json out = nlohmann::json::array();
+  for (const ToolEstimate& t : tools) {
+    nlohmann::json directions = nlohmann::json::array();
+    for (const ToolDirection& d : t.directions) {
+      directions.push_back({{"axis_flange", Vector3Json(d.axis_flange)},
+                            {"sigma_mm", FiniteOrNull(d.sigma_mm)},
+                            {"spread_deg", FiniteOrNull(d.spread_deg)},
+                            {"observability", ObservabilityName(d.observability)}});
+    }
+    nlohmann::json unobservable = nlohmann::json::array();
+    for (const Eigen::Vector3d& a : t.unobservable_axes) unobservable.push_back(Vector3Json(a));
+    out.push_back({
+        {"robot", t.robot},
+        {"nominal_mm", Vector3Json(t.nominal_mm)},
+        {"offset_mm", Vector3Json(t.offset_mm)},
+        {"correction_mm", Vector3Json(t.offset_mm - t.nominal_mm)},
+        {"ci95_mm", Vector3Json(t.ci95_mm)},
+        {"prior_sigma_mm",
+         t.prior_sigma_mm ? FiniteOrNull(*t.prior_sigma_mm) : nlohmann::json(nullptr)},
+        {"orientation_spread_deg", FiniteOrNull(t.orientation_spread_deg)},
+        {"directions", directions},
+        {"unobservable_axes", unobservable},
+    });
+  }
+  return out;
+}
+
 }  // namespace
 
 nlohmann::json SolutionToJson(const Solution& solution, const SolveRequestInfo& request) {
@@ -139,6 +179,7 @@ nlohmann::json SolutionToJson(const Solution& solution, const SolveRequestInfo& 
   j["uncertainty"] = UncertaintyJson(u);
   j["warnings"] = solution.warnings;
   j["diagnostics"] = DiagnosticsJson(solution.diagnostics);
+  j["tools"] = ToolsJson(solution.tools);
   j["tilt_prior_sigma_deg"] = solution.tilt_prior && request.options.tilt_sigma_deg
                                   ? FiniteOrNull(*request.options.tilt_sigma_deg)
                                   : nlohmann::json(nullptr);

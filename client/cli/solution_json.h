@@ -39,6 +39,17 @@
 //                    estimated_tilt_deg, ci95_deg, consistent})}
 //   tilt_prior_sigma_deg  sigma of the soft tilt prior when one replaced the
 //                         hard constraint, deg; null otherwise
+//   tools            [] unless tool offsets were estimated with the base frame
+//                    (core/tool_fit.h); then one entry per estimated offset:
+//                    {robot (1|2), nominal_mm, offset_mm, correction_mm
+//                    (offset - nominal), ci95_mm (95% half-widths along the
+//                    flange x, y, z; 0 where not observable), prior_sigma_mm
+//                    (null: free), orientation_spread_deg, directions
+//                    [{axis_flange, sigma_mm, spread_deg, observability
+//                    ("good" | "weak" | "not observable")}] weakest first,
+//                    unobservable_axes [[x, y, z], ...] (kept at nominal)}.
+//                    With tools, residuals are those of the joint model and
+//                    free_parameters counts the observable offset components.
 //
 // Callers add context keys of their own (the offline solve adds `input`,
 // `outlier_lines` and `line` in each robust.outliers entry). Doubles are

@@ -176,7 +176,7 @@ StatusOr<PointsFile> ParsePointsCsv(std::string_view text, std::string_view sour
   return file;
 }
 
-StatusOr<PointsFile> ReadPointsCsv(const std::string& path) {
+StatusOr<std::string> ReadTextFile(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) {
     const int err = errno;
@@ -188,7 +188,13 @@ StatusOr<PointsFile> ReadPointsCsv(const std::string& path) {
   if (in.bad()) {
     return Invalid("cannot read " + path);
   }
-  return ParsePointsCsv(content.str(), path);
+  return content.str();
+}
+
+StatusOr<PointsFile> ReadPointsCsv(const std::string& path) {
+  StatusOr<std::string> text = ReadTextFile(path);
+  if (!text.ok()) return text.status();
+  return ParsePointsCsv(*text, path);
 }
 
 }  // namespace handclasp::io

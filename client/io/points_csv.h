@@ -55,4 +55,7 @@ StatusOr<PointsFile> ParsePointsCsv(std::string_view text, std::string_view sour
 // ("cannot open points.csv: No such file or directory").
 StatusOr<PointsFile> ReadPointsCsv(const std::string& path);
 
+// The whole file as text; the same errors as ReadPointsCsv.
+StatusOr<std::string> ReadTextFile(const std::string& path);
+
 }  // namespace handclasp::io

@@ -329,7 +329,7 @@ StatusOr<Solution> SolveWithTools(const ToolProblem& problem, EstimatorKind kind
     solution.summary.method = "least-median start over leave-one-out fits + chi(3) threshold on "
                               "a median scale + " + solution.summary.method + " on the inliers";
   }
-  solution.summary.iterations = fit.evaluations;
+  solution.summary.iterations = 0;  // no Ceres: the profile's evaluations are in the report
   solution.summary.report = std::to_string(fit.evaluations) + " profile evaluations";
   solution.summary.final_cost = 0.5 * solution.rss_mm2;
 

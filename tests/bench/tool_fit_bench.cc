@@ -23,7 +23,7 @@
 //   3. degenerate orientation sets (robot 1 turning about one flange axis
 //      only, or not at all): how often the solution flags it;
 //   4. time per joint solve against the base-only solve (ratio).
-// --check runs a reduced size (seed 1) and checks the targets:
+// --check runs a reduced grid (200 sets per cell, seed 1) and checks the targets:
 //   free within 1.05x of the CRB (RMS over the sets, at 400 sets per row, a
 //   Monte-Carlo error of ~2.5%); at 2 mm TCP error and >= 30 deg spread the
 //   median translation error of `free` at least 2.5x lower than `nominal`;
@@ -282,6 +282,6 @@ int main(int argc, char** argv) {
       return 2;
     }
   }
-  if (check) trials = 100;
+  if (check) trials = 200;
   return handclasp::sim::Run(trials, seed, check);
 }

@@ -9,7 +9,7 @@ gtest_discover_tests(cli_points_csv_test TEST_PREFIX "cli.")
 # The real `handclasp` binary, run as a child process (the fixture:
 # handclasp_cli_fixture.h).
 add_executable(cli_handclasp_test handclasp_cli_solve_test.cc handclasp_cli_errors_test.cc
-  handclasp_cli_estimators_test.cc handclasp_cli_advise_test.cc)
+  handclasp_cli_estimators_test.cc handclasp_cli_advise_test.cc handclasp_cli_tools_test.cc)
 target_include_directories(cli_handclasp_test PRIVATE ${PROJECT_SOURCE_DIR})
 target_link_libraries(cli_handclasp_test PRIVATE
   Eigen3::Eigen nlohmann_json::nlohmann_json GTest::gtest_main)

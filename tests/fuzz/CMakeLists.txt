@@ -39,6 +39,7 @@ if(TARGET handclasp_proto)
   # client library into the (cold, sanitized) fuzz build.
   handclasp_fuzz_target(NAME fuzz_pose
     SOURCES fuzz_pose.cc ${PROJECT_SOURCE_DIR}/client/cli/pose_input.cc
+            ${PROJECT_SOURCE_DIR}/client/cli/pose_proto.cc
     LIBS handclasp_core handclasp_io handclasp_proto CLI11::CLI11)
 endif()
 

@@ -26,6 +26,7 @@
 #include <vector>
 
 #include "client/cli/pose_input.h"
+#include "client/cli/pose_proto.h"
 #include "core/conventions.h"
 #include "core/rotation.h"
 #include "core/tolerances.h"
