@@ -390,8 +390,14 @@ CREATE TRIGGER request_log_no_delete BEFORE DELETE ON request_log BEGIN
 END;
 )sql";
 
+// 6: the tool offsets estimated with the base frame (JSON, NULL when none).
+constexpr const char* kMigration6 = R"sql(
+ALTER TABLE calibrations ADD COLUMN tool_offsets TEXT
+  CHECK (tool_offsets IS NULL OR json_valid(tool_offsets));
+)sql";
+
 constexpr const char* kMigrations[] = {kMigration1, kMigration2, kMigration3, kMigration4,
-                                       kMigration5};
+                                       kMigration5, kMigration6};
 static_assert(sizeof(kMigrations) / sizeof(kMigrations[0]) == kLatestSchemaVersion);
 
 StatusOr<int64_t> QueryInt(sqlite3* db, const char* sql) {

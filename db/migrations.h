@@ -14,7 +14,7 @@ namespace handclasp::db::internal {
 // 3: calibrations.label and sessions.description
 // 4: the append-only audit_events table, back-filled from the history
 // 5: the append-only request_log (exactly-once of the retryable writes)
-inline constexpr int kLatestSchemaVersion = 5;
+inline constexpr int kLatestSchemaVersion = 6;
 
 // PRAGMA application_id of a handclasp file ("HCLP").
 inline constexpr int kApplicationId = 0x48434C50;

@@ -30,6 +30,7 @@ StatusOr<Calibration> SqliteStore::InsertCalibration(const Calibration& record,
         {&r.residuals_json, "residuals_json"},
         {&r.uncertainty_json, "uncertainty_json"},
         {&r.diagnostics_json, "diagnostics_json"},
+        {&r.tool_offsets_json, "tool_offsets_json"},
     };
     for (const auto& [text, field] : json_fields) {
       Status json = CheckJson(c, *text, field);
@@ -63,9 +64,9 @@ StatusOr<Calibration> SqliteStore::InsertCalibration(const Calibration& record,
         "euler_z1_deg, euler_y_deg, euler_z2_deg, model, estimator, "
         "options, point_ids, point_count, point_set_sha256, residuals, "
         "uncertainty, diagnostics, solver_summary, label, author, "
-        "create_time) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, "
+        "create_time, tool_offsets) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, "
         "?12, ?13, ?14, ?15, ?16, ?17, ?18, ?19, ?20, ?21, ?22, ?23, ?24, "
-        "?25, ?26, ?27, ?28, ?29, ?30, ?31, ?32, ?33, ?34, ?35)");
+        "?25, ?26, ?27, ?28, ?29, ?30, ?31, ?32, ?33, ?34, ?35, ?36)");
     if (!st.ok()) return st.status();
     const auto& m = r.b1_R_b2;
     const auto& t = r.b1_t_b2_mm;
@@ -76,7 +77,8 @@ StatusOr<Calibration> SqliteStore::InsertCalibration(const Calibration& record,
         t[0], t[1], t[2], q[0], q[1], q[2], q[3], e[0], e[1], e[2], r.model, r.estimator,
         TextOrNull{r.options_json}, ids_json, static_cast<int64_t>(r.point_ids.size()),
         r.point_set_sha256, TextOrNull{r.residuals_json}, TextOrNull{r.uncertainty_json},
-        TextOrNull{r.diagnostics_json}, r.solver_summary, r.label, r.author, now);
+        TextOrNull{r.diagnostics_json}, r.solver_summary, r.label, r.author, now,
+        TextOrNull{r.tool_offsets_json});
     if (!bound.ok()) return bound;
     Status run = (*st)->Run();
     if (!run.ok()) {

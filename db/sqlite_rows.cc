@@ -98,6 +98,7 @@ StatusOr<Calibration> ReadCalibration(internal::Statement& st) {
   c.label = st.Text(31);
   c.author = st.Text(32);
   c.create_time_us = st.Int64(33);
+  c.tool_offsets_json = st.Text(38);
   switch (st.Int64(37)) {
     case 2:
       c.state = CalibrationState::kActive;

@@ -174,6 +174,8 @@ struct Calibration {
   std::string residuals_json;
   std::string uncertainty_json;
   std::string diagnostics_json;
+  // The tool offsets estimated with the base frame: a JSON array, empty = none.
+  std::string tool_offsets_json;
   std::string solver_summary;  // free text
   std::string label;           // short free text, e.g. "after crash repair"
   std::string author;

@@ -53,8 +53,12 @@ grpc::Status HandclaspServiceImpl::SolveSession(ServerContext* context,
     if (auto s = RefuseIfFull(*solve_pool_, context); !s.ok()) return s;  // before the big read
     auto all_points = store_->GetAllPoints(cell_id, session_id);
     if (!all_points.ok()) return ToGrpcStatus(all_points.status());
-    const SolveInput input =
-        MakeSolveInput(cell_id, session_id, *all_points, model, request->options(), kind);
+    SolveInput input;
+    if (auto s = MakeSolveInput(cell_id, session_id, *all_points, model, request->options(), kind,
+                                &input);
+        !s.ok()) {
+      return s;
+    }
     if (context->IsCancelled()) return Cancelled();
 
     // On the bounded solve pool (solve_pool.h): refused at once when it is
@@ -66,9 +70,15 @@ grpc::Status HandclaspServiceImpl::SolveSession(ServerContext* context,
     const Status pooled = solve_pool_->Run(
         stop,
         [&](const StopCheck& pool_stop) {
-          Problem problem = input.problem;  // input is const; the copy carries the hook
-          problem.stop = pool_stop;
-          solved = MeteredSolve(problem, input.kind);
+          if (input.tool_problem) {
+            ToolProblem problem = *input.tool_problem;  // the copy carries the hook
+            problem.stop = pool_stop;
+            solved = MeteredToolSolve(problem, input.kind);
+          } else {
+            Problem problem = input.problem;  // the copy carries the hook
+            problem.stop = pool_stop;
+            solved = MeteredSolve(problem, input.kind);
+          }
           return pool_stop();  // a solve that ended past its deadline counts as stopped
         },
         &retry_after);

@@ -205,6 +205,12 @@ v1::Calibration ToProto(const db::Calibration& c) {
   if (!c.diagnostics_json.empty()) {
     JsonToMessage(c.diagnostics_json, out.mutable_diagnostics());
   }
+  if (!c.tool_offsets_json.empty()) {
+    const nlohmann::json tools = nlohmann::json::parse(c.tool_offsets_json, nullptr, false);
+    if (tools.is_array()) {
+      for (const auto& t : tools) JsonToMessage(t.dump(), out.add_tool_offsets());
+    }
+  }
   if (!c.solver_summary.empty()) {
     // Stored as protobuf JSON of the summary plus the fit statistics.
     const nlohmann::json summary = nlohmann::json::parse(c.solver_summary, nullptr, false);
@@ -362,6 +368,42 @@ v1::AddPointsResponse AddPointsResponseOf(const v1::AddPointsRequest& request,
   }
   response.set_replayed(added.replayed);
   return response;
+}
+
+v1::ToolOffsetEstimate ToProto(const ToolEstimate& t) {
+  v1::ToolOffsetEstimate out;
+  out.set_robot(t.robot);
+  const auto set = [](const Eigen::Vector3d& v, v1::Vector3* to) {
+    to->set_x(v.x());
+    to->set_y(v.y());
+    to->set_z(v.z());
+  };
+  set(t.nominal_mm, out.mutable_nominal_mm());
+  set(t.offset_mm, out.mutable_offset_mm());
+  for (int i = 0; i < 3; ++i) out.add_ci95_mm(t.ci95_mm[i]);
+  out.set_prior_sigma_mm(t.prior_sigma_mm.value_or(0.0));
+  out.set_orientation_spread_deg(t.orientation_spread_deg);
+  for (const ToolDirection& d : t.directions) {
+    v1::ToolDirection* dir = out.add_directions();
+    set(d.axis_flange, dir->mutable_axis_flange());
+    dir->set_sigma_mm(d.sigma_mm);
+    dir->set_spread_deg(d.spread_deg);
+    dir->set_observability(d.observability == Observability::kGood   ? "good"
+                           : d.observability == Observability::kWeak ? "weak"
+                                                                     : "not observable");
+  }
+  return out;
+}
+
+std::string ToolOffsetsToJson(const std::vector<ToolEstimate>& tools) {
+  if (tools.empty()) return "";
+  std::string json = "[";
+  for (size_t i = 0; i < tools.size(); ++i) {
+    if (i > 0) json += ",";
+    const std::string one = MessageToJsonOrEmpty(ToProto(tools[i]));
+    json += one.empty() ? "{}" : one;
+  }
+  return json + "]";
 }
 
 v1::Uncertainty ToProto(const Uncertainty& u) {

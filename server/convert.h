@@ -60,5 +60,9 @@ v1::Uncertainty ToProto(const Uncertainty& uncertainty);
 v1::Diagnostics DiagnosticsToProto(const Solution& solution,
                                    const std::vector<std::string>& point_names);
 v1::SolverSummary ToProto(const SolverSummary& summary);
+v1::ToolOffsetEstimate ToProto(const ToolEstimate& tool);
+// db::Calibration::tool_offsets_json: a JSON array of ToolOffsetEstimate
+// messages (protobuf JSON); "" when no offset was estimated.
+std::string ToolOffsetsToJson(const std::vector<ToolEstimate>& tools);
 
 }  // namespace handclasp::server

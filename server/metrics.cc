@@ -315,18 +315,32 @@ void ObserveStoredBatch(size_t points) {
   if (Metrics::Impl* m = g_metrics.load()) m->commit_points.Observe(static_cast<double>(points));
 }
 
-StatusOr<Solution> MeteredSolve(const Problem& problem, EstimatorKind kind) {
+namespace {
+
+template <typename SolveFn>
+StatusOr<Solution> TimedSolve(const RotationFamily& family, EstimatorKind kind,
+                              const SolveFn& solve) {
   const auto start = std::chrono::steady_clock::now();
-  StatusOr<Solution> solution = Solve(problem, kind);
+  StatusOr<Solution> solution = solve();
   if (Metrics::Impl* m = g_metrics.load()) {
     const EstimatorKind ran = solution.ok() ? solution->estimator : kind;
     m->solve_seconds
         .Add({{"estimator", std::string(EstimatorName(ran))},
-              {"family", std::string(FamilyLabel(problem.model.family.kind))}},
+              {"family", std::string(FamilyLabel(family.kind))}},
              kSolveBuckets_s)
         .Observe(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
   }
   return solution;
+}
+
+}  // namespace
+
+StatusOr<Solution> MeteredSolve(const Problem& problem, EstimatorKind kind) {
+  return TimedSolve(problem.model.family, kind, [&] { return Solve(problem, kind); });
+}
+
+StatusOr<Solution> MeteredToolSolve(const ToolProblem& problem, EstimatorKind kind) {
+  return TimedSolve(problem.model.family, kind, [&] { return SolveWithTools(problem, kind); });
 }
 
 void SetSolveQueueDepth(int depth) {

@@ -42,6 +42,7 @@
 
 #include "core/estimator.h"
 #include "core/status.h"
+#include "core/tool_fit.h"
 #include "db/store.h"
 
 namespace handclasp::server {
@@ -92,6 +93,8 @@ void ObserveStoreCommit(std::string_view operation, double seconds);
 void ObserveStoredBatch(size_t points);
 // core::Solve, timed and observed in handclasp_solve_seconds.
 StatusOr<Solution> MeteredSolve(const Problem& problem, EstimatorKind kind);
+// The same for the joint fit with tool offsets (core/tool_fit.h).
+StatusOr<Solution> MeteredToolSolve(const ToolProblem& problem, EstimatorKind kind);
 // Hook for a solve pool: the number of solves waiting for a solver.
 void SetSolveQueueDepth(int depth);
 

@@ -3,6 +3,7 @@
 #include <Eigen/Core>
 #include <charconv>
 #include <nlohmann/json.hpp>
+#include <array>
 #include <optional>
 #include <system_error>
 #include <utility>
@@ -93,12 +94,79 @@ grpc::Status SessionModel(const db::Session& session, const v1::SolveOptions& op
   return grpc::Status::OK;
 }
 
-SolveInput MakeSolveInput(const std::string& cell_id, int64_t session_id,
-                          const std::vector<db::Point>& points, const Model& model,
-                          const v1::SolveOptions& options, EstimatorKind kind) {
+namespace {
+
+// The flange pose stored with a point (Point.robotk_pose), if any.
+std::optional<Pose> StoredPose(const std::string& raw_pose_json) {
+  if (raw_pose_json.empty()) return std::nullopt;
+  v1::Pose proto;
+  JsonToMessage(raw_pose_json, &proto);
+  if (!proto.has_position_mm() || !proto.has_orientation_wxyz()) return std::nullopt;
+  const auto& q = proto.orientation_wxyz();
+  Pose pose;
+  pose.position_mm = Eigen::Vector3d(proto.position_mm().x(), proto.position_mm().y(),
+                                     proto.position_mm().z());
+  pose.rotation = MatrixFromQuaternionWxyz(Eigen::Vector4d(q.w(), q.x(), q.y(), q.z()));
+  return pose;
+}
+
+// The joint problem of the solved points: an estimated robot's flange poses
+// and the nominal offset its tips were computed with (the same on every
+// point); a robot taken as exact keeps its tips (identity "flange", no offset).
+grpc::Status MakeToolProblem(const std::vector<const db::Point*>& solved,
+                             const std::vector<std::string>& names, const Model& model,
+                             const SolveOptions& core_options, const v1::SolveOptions& options,
+                             ToolProblem* out) {
+  out->model = model;
+  out->options = core_options;
+  for (int k = 0; k < 2; ++k) {
+    const v1::ToolEstimation& tool = k == 0 ? options.robot1_tool() : options.robot2_tool();
+    out->tools[k].estimate = tool.estimate();
+    if (tool.prior_sigma_mm() > 0) out->tools[k].prior_sigma_mm = tool.prior_sigma_mm();
+  }
+  for (size_t i = 0; i < solved.size(); ++i) {
+    const db::Point& p = *solved[i];
+    FlangePoses poses;
+    for (int k = 0; k < 2; ++k) {
+      const std::array<double, 3>& tip_mm = k == 0 ? p.p1_mm : p.p2_mm;
+      const Eigen::Vector3d tip(tip_mm[0], tip_mm[1], tip_mm[2]);
+      Pose& flange = k == 0 ? poses.b1_flange : poses.b2_flange;
+      flange.position_mm = tip;
+      if (!out->tools[k].estimate) continue;
+      const std::string robot = std::to_string(k + 1);
+      const std::optional<Pose> stored = StoredPose(k == 0 ? p.raw_pose1_json : p.raw_pose2_json);
+      if (!stored) {
+        return FailedPreconditionError(
+            "options.robot" + robot + "_tool.estimate needs robot " + robot +
+            "'s flange pose on every solved point, and " + names[i] + " has no robot" + robot +
+            "_pose: push the points with their poses (handclasp point add --pose" + robot +
+            ") or exclude it");
+      }
+      flange = *stored;
+      const Eigen::Vector3d tool_mm = flange.rotation.transpose() * (tip - flange.position_mm);
+      if (i == 0) {
+        out->tools[k].nominal_mm = tool_mm;
+      } else if ((tool_mm - out->tools[k].nominal_mm).norm() > 1e-6) {
+        return FailedPreconditionError(
+            "options.robot" + robot + "_tool.estimate needs one nominal tool offset, but " +
+            names[i] + "'s tip was computed with another robot " + robot +
+            " offset than the first point's: solve the points of one tool at a time");
+      }
+    }
+    out->poses.push_back(poses);
+  }
+  return grpc::Status::OK;
+}
+
+}  // namespace
+
+grpc::Status MakeSolveInput(const std::string& cell_id, int64_t session_id,
+                            const std::vector<db::Point>& points, const Model& model,
+                            const v1::SolveOptions& options, EstimatorKind kind, SolveInput* out) {
   PointPairs pairs;
   std::vector<int64_t> ids;
   std::vector<std::string> names;
+  std::vector<const db::Point*> solved;
   for (const db::Point& p : points) {
     if (p.excluded) continue;
     PointPair pair;
@@ -107,11 +175,30 @@ SolveInput MakeSolveInput(const std::string& cell_id, int64_t session_id,
     pairs.push_back(pair);
     ids.push_back(p.id);
     names.push_back(PointName(cell_id, session_id, p.id));
+    solved.push_back(&p);
   }
   Problem problem{pairs, model, {}};
   if (options.prior_sigma_mm() > 0) problem.options.sigma_mm = options.prior_sigma_mm();
   if (options.has_tilt_sigma_deg()) problem.options.tilt_sigma_deg = options.tilt_sigma_deg();
-  return SolveInput{std::move(problem), kind, std::move(ids), std::move(names)};
+  *out = SolveInput{std::move(problem), std::nullopt, kind, std::move(ids), std::move(names)};
+  if (options.robot1_tool().estimate() || options.robot2_tool().estimate()) {
+    ToolProblem tools;
+    if (auto s = MakeToolProblem(solved, out->point_names, model, out->problem.options, options,
+                                 &tools);
+        !s.ok()) {
+      return s;
+    }
+    out->tool_problem = std::move(tools);
+  }
+  return grpc::Status::OK;
+}
+
+PointPairs SolvedTips(const SolveInput& input, const Solution& solution) {
+  if (!input.tool_problem) return input.problem.points;
+  Eigen::Vector3d offset_mm[2] = {input.tool_problem->tools[0].nominal_mm,
+                                  input.tool_problem->tools[1].nominal_mm};
+  for (const ToolEstimate& t : solution.tools) offset_mm[t.robot - 1] = t.offset_mm;
+  return TipPoints(input.tool_problem->poses, offset_mm[0], offset_mm[1]);
 }
 
 grpc::Status SolveFailure(const StatusOr<Solution>& solution, const SolveInput& input) {
@@ -152,7 +239,8 @@ db::Calibration CalibrationRecord(const std::string& cell_id, int64_t session_id
   record.options_json = MessageToJsonOrEmpty(stored_options);
   record.point_ids = input.point_ids;
   record.point_set_sha256 = Sha256Hex(PointSetContent(names, pairs));
-  record.residuals_json = ResidualsToJson(Residuals(names, pairs, sol));
+  record.residuals_json = ResidualsToJson(Residuals(names, SolvedTips(input, sol), sol));
+  record.tool_offsets_json = ToolOffsetsToJson(sol.tools);
   if (sol.uncertainty.available) {
     record.uncertainty_json = MessageToJsonOrEmpty(ToProto(sol.uncertainty));
   }

@@ -7,12 +7,14 @@
 #include <grpcpp/grpcpp.h>
 
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "core/estimator.h"
 #include "core/model.h"
 #include "core/status.h"
+#include "core/tool_fit.h"
 #include "db/store.h"
 #include "handclasp/v1/handclasp.pb.h"
 
@@ -28,15 +30,23 @@ grpc::Status SessionModel(const db::Session& session, const v1::SolveOptions& op
 
 // What the core solves: the session's non-excluded points in store order,
 // with their ids and resource names (parallel to problem.points).
+// With SolveOptions.robot1_tool / robot2_tool estimated, tool_problem holds
+// the points' flange poses (core/tool_fit.h) and is what is solved.
 struct SolveInput {
   Problem problem;
+  std::optional<ToolProblem> tool_problem;
   EstimatorKind kind = EstimatorKind::kOptimal;
   std::vector<int64_t> point_ids;
   std::vector<std::string> point_names;
 };
-SolveInput MakeSolveInput(const std::string& cell_id, int64_t session_id,
-                          const std::vector<db::Point>& points, const Model& model,
-                          const v1::SolveOptions& options, EstimatorKind kind);
+// FAILED_PRECONDITION when a tool offset is to be estimated and a point lacks
+// that robot's pose, or the points were pushed with different offsets.
+grpc::Status MakeSolveInput(const std::string& cell_id, int64_t session_id,
+                            const std::vector<db::Point>& points, const Model& model,
+                            const v1::SolveOptions& options, EstimatorKind kind, SolveInput* out);
+// The tool-tip points of the solution: the stored ones, or with estimated
+// tool offsets the tips of the flange poses with those offsets.
+PointPairs SolvedTips(const SolveInput& input, const Solution& solution);
 
 // A failed solve as the API reports it: the point's name appended when the
 // core names a row; FAILED_PRECONDITION when there were no points to solve.

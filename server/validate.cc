@@ -239,6 +239,30 @@ grpc::Status CheckSolveSession(const v1::SolveSessionRequest& request, Estimator
           "PAPER (the paper's constraint is exact)");
     }
   }
+  for (int k = 0; k < 2; ++k) {
+    const v1::ToolEstimation& tool = k == 0 ? options.robot1_tool() : options.robot2_tool();
+    const std::string field = "options.robot" + std::to_string(k + 1) + "_tool";
+    const double sigma_mm = tool.prior_sigma_mm();
+    if (!(sigma_mm == 0 || (std::isfinite(sigma_mm) && sigma_mm >= tol::kMinToolSigma_mm &&
+                            sigma_mm <= tol::kMaxSigma_mm))) {
+      return InvalidArgumentError(field +
+                                  ".prior_sigma_mm must be 0 (no prior) or a number of "
+                                  "millimetres from 0.001 to 1000");
+    }
+    if (sigma_mm != 0 && !tool.estimate()) {
+      return InvalidArgumentError(field + ".prior_sigma_mm is the prior of an estimated offset: "
+                                  "set " + field + ".estimate too");
+    }
+    if (!tool.estimate()) continue;
+    if (kind == EstimatorKind::kPaper) {
+      return InvalidArgumentError(field + ".estimate works with the OPTIMAL, ROBUST and AUTO "
+                                  "estimators, not PAPER (the paper's model has no tool offsets)");
+    }
+    if (options.has_tilt_sigma_deg()) {
+      return InvalidArgumentError(field + ".estimate and options.tilt_sigma_deg cannot be "
+                                  "combined: leave out the tilt prior (the tilt is then exact)");
+    }
+  }
   if (auto s = CheckText(request.label(), "label", kMaxShortText); !s.ok()) {
     return s;
   }

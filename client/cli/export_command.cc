@@ -23,6 +23,7 @@ struct ExportFlags {
   std::string parent_frame = "robot1_base", child_frame = "robot2_base";
   int64_t version = 0;
   bool active = false;
+  int tool = 0;  // --tool K: robot K's estimated tool offset instead of the base frame
   CLI::Option* version_option = nullptr;
 };
 
@@ -41,6 +42,69 @@ std::string ScreenName(Convention c) {
       return "ZYZ Euler (paper): X Y Z (mm), phi theta psi (deg)";
   }
   return "";
+}
+
+// Where a tool offset goes on the controller. A handclasp is a point, so only
+// the tool centre point's position is estimated; the tool frame's orientation
+// stays what the controller has.
+std::string ToolScreenName(Convention c) {
+  switch (c) {
+    case Convention::kAbb:
+      return "ABB tooldata tframe.trans: x y z (mm); keep tframe.rot";
+    case Convention::kKuka:
+      return "KUKA TOOL_DATA: X Y Z (mm); keep A B C";
+    case Convention::kFanuc:
+      return "FANUC UTOOL (tool frame): X Y Z (mm); keep W P R";
+    case Convention::kYaskawa:
+      return "Yaskawa tool file: X Y Z (mm); keep Rx Ry Rz";
+    case Convention::kZyz:
+      return "tool centre point in the flange frame: X Y Z (mm)";
+  }
+  return "";
+}
+
+// `export --tool K`: robot K's tool offset estimated with the calibration.
+int EmitToolOffset(const v1::Calibration& calibration, int robot, Convention convention,
+                   const GlobalOptions& global) {
+  const v1::ToolOffsetEstimate* tool = nullptr;
+  for (const auto& t : calibration.tool_offsets()) {
+    if (t.robot() == robot) tool = &t;
+  }
+  const std::string k = std::to_string(robot);
+  if (tool == nullptr) {
+    PrintError(calibration.name() + " has no estimated tool " + k +
+               " offset: solve with --estimate-tools " + k + " (flange poses needed)");
+    return kExitFailedPrecondition;
+  }
+  const double values[3] = {tool->offset_mm().x(), tool->offset_mm().y(), tool->offset_mm().z()};
+  const double nominal[3] = {tool->nominal_mm().x(), tool->nominal_mm().y(),
+                             tool->nominal_mm().z()};
+  const std::vector<std::string> all_names = ConventionValueNames(convention);
+  const std::vector<std::string> names(all_names.begin(), all_names.begin() + 3);
+  nlohmann::json json = {{"convention", std::string(ConventionName(convention))},
+                         {"robot", robot},
+                         {"names", names},
+                         {"values", {values[0], values[1], values[2]}},
+                         {"nominal", {nominal[0], nominal[1], nominal[2]}},
+                         {"ci95_mm", std::vector<double>(tool->ci95_mm().begin(),
+                                                         tool->ci95_mm().end())},
+                         {"orientation", "unchanged: only the tool centre point is estimated"},
+                         {"version", calibration.version()},
+                         {"name", calibration.name()},
+                         {"state", StateName(calibration.state())}};
+  std::vector<std::vector<std::string>> rows;
+  for (int i = 0; i < 3; ++i) {
+    const double ci = i < tool->ci95_mm_size() ? tool->ci95_mm(i) : 0.0;
+    rows.push_back({names[i], Fixed(values[i], 3), "mm", Fixed(values[i] - nominal[i], 3),
+                    Fixed(ci, 3)});
+  }
+  const std::string table =
+      calibration.name() + " (" + StateName(calibration.state()) + "): robot " + k +
+      "'s tool centre point, estimated with the base frame\n" + ToolScreenName(convention) +
+      "\n\n" +
+      FormatTable({"field", "value", "unit", "change", "95% +-"}, rows,
+                  {false, true, false, true, true});
+  return Emit(global, json, table);
 }
 
 int RunExport(const ExportFlags& f, const GlobalOptions& global) {
@@ -63,11 +127,21 @@ int RunExport(const ExportFlags& f, const GlobalOptions& global) {
       return kExitInvalidArgument;
     }
   }
+  if (f.tool != 0 && f.tool != 1 && f.tool != 2) {
+    PrintError("--tool " + std::to_string(f.tool) + ": the robot whose tool offset to print, 1 or 2");
+    return kExitInvalidArgument;
+  }
+  if (f.tool != 0 && robot_format) {
+    PrintError("--tool prints a controller's tool data: use --convention abb, kuka, fanuc, "
+               "yaskawa or zyz with it");
+    return kExitInvalidArgument;
+  }
   const std::string name =
       CalibrationName(f.cell, by_version ? std::to_string(f.version) : "active");
   client::Client client(Connection(global));
   auto calibration = client.GetCalibration(name);
   if (!calibration.ok()) return ReportServiceError("export " + name, calibration.status(), global);
+  if (f.tool != 0) return EmitToolOffset(*calibration, f.tool, *convention, global);
   const auto& m = calibration->b1_r_b2().matrix_row_major();
   if (m.size() != 9) {
     PrintError(calibration->name() + " has no rotation matrix (" + std::to_string(m.size()) +
@@ -130,6 +204,10 @@ void AddExportCommand(CLI::App& app, GlobalOptions& global, int& exit_code) {
   command->add_option("--cell", f->cell, "cell id")->required();
   f->version_option = command->add_option("--version", f->version, "version number 1, 2, ...");
   command->add_flag("--active", f->active, "the active calibration");
+  command->add_option("--tool", f->tool,
+                      "print robot 1's or 2's tool centre point estimated with the calibration "
+                      "(solve --estimate-tools) as the controller's tool data, instead of the "
+                      "base frame");
   command
       ->add_option("--convention", f->convention,
                    "abb (x y z q1..q4), kuka (X Y Z A B C), fanuc (X Y Z W P R), "

@@ -68,6 +68,8 @@ Status Invalid(const std::string& message) {
   return InvalidArgument(ErrorKind::kBadOption, message);
 }
 
+}  // namespace
+
 Status ParseEstimateTools(const OfflineSolveFlags& flags, std::array<bool, 2>& estimate) {
   if (flags.estimate_tools.empty()) {
     if (flags.tool_sigma_option->count() > 0) {
@@ -92,6 +94,8 @@ Status ParseEstimateTools(const OfflineSolveFlags& flags, std::array<bool, 2>& e
   }
   return Status::Ok();
 }
+
+namespace {
 
 // The points file: tip points, or flange poses (pose_input.h) whose tips use
 // the nominal offsets. Estimated offsets need the poses of their robot.

@@ -10,6 +10,7 @@
 
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
+#include <array>
 #include <optional>
 #include <string>
 
@@ -45,6 +46,10 @@ struct OfflineSolveFlags {
 
 // Adds the flags above to `command`.
 void AddOfflineSolveFlags(CLI::App& command, OfflineSolveFlags& flags);
+
+// --estimate-tools (and --tool-sigma-mm's range): which robots' offsets to
+// estimate. kInvalidArgument naming the flag on a bad value.
+Status ParseEstimateTools(const OfflineSolveFlags& flags, std::array<bool, 2>& estimate);
 
 // Everything an offline solve produced.
 struct OfflineSolve {

@@ -41,6 +41,13 @@ int RunServiceSolve(const ServiceSolveArgs& args, const GlobalOptions& global) {
   if (args.tilt_deg) request.mutable_options()->set_tilt_deg_override(*args.tilt_deg);
   if (args.sigma_mm) request.mutable_options()->set_prior_sigma_mm(*args.sigma_mm);
   if (args.tilt_sigma_deg) request.mutable_options()->set_tilt_sigma_deg(*args.tilt_sigma_deg);
+  for (int k = 0; k < 2; ++k) {
+    if (!args.estimate_tools[k]) continue;
+    v1::ToolEstimation* tool = k == 0 ? request.mutable_options()->mutable_robot1_tool()
+                                      : request.mutable_options()->mutable_robot2_tool();
+    tool->set_estimate(true);
+    if (args.tool_sigma_mm) tool->set_prior_sigma_mm(*args.tool_sigma_mm);
+  }
   client::Client client(Connection(global));
   auto calibration = client.SolveSession(request);
   if (!calibration.ok()) {

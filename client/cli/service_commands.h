@@ -33,6 +33,7 @@
 #pragma once
 
 #include <CLI/CLI.hpp>
+#include <array>
 #include <optional>
 #include <string>
 
@@ -48,6 +49,9 @@ struct ServiceSolveArgs {
   std::optional<double> tilt_deg;        // SolveOptions.tilt_deg_override
   std::optional<double> sigma_mm;        // SolveOptions.prior_sigma_mm
   std::optional<double> tilt_sigma_deg;  // SolveOptions.tilt_sigma_deg
+  // SolveOptions.robot1_tool / robot2_tool: estimate, and the prior (mm).
+  std::array<bool, 2> estimate_tools = {false, false};
+  std::optional<double> tool_sigma_mm;
   bool validate_only = false;
   std::string label;
   std::string request_id;  // SolveSessionRequest.request_id; empty: random

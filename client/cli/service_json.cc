@@ -95,6 +95,30 @@ std::string StateName(v1::CalibrationState state) {
   }
 }
 
+ToolEstimate ToolFromProto(const v1::ToolOffsetEstimate& t) {
+  ToolEstimate out;
+  out.robot = t.robot();
+  out.nominal_mm = ToEigen(t.nominal_mm());
+  out.offset_mm = ToEigen(t.offset_mm());
+  for (int i = 0; i < 3 && i < t.ci95_mm_size(); ++i) out.ci95_mm[i] = t.ci95_mm(i);
+  if (t.prior_sigma_mm() > 0) out.prior_sigma_mm = t.prior_sigma_mm();
+  out.orientation_spread_deg = t.orientation_spread_deg();
+  for (const v1::ToolDirection& d : t.directions()) {
+    ToolDirection dir;
+    dir.axis_flange = ToEigen(d.axis_flange());
+    dir.sigma_mm = d.sigma_mm();
+    dir.spread_deg = d.spread_deg();
+    dir.observability = d.observability() == "weak"             ? Observability::kWeak
+                        : d.observability() == "not observable" ? Observability::kNotObservable
+                                                                : Observability::kGood;
+    if (dir.observability == Observability::kNotObservable) {
+      out.unobservable_axes.push_back(dir.axis_flange);
+    }
+    out.directions.push_back(dir);
+  }
+  return out;
+}
+
 Solution SolutionFromCalibration(const v1::Calibration& c) {
   Solution s;
   const auto& m = c.b1_r_b2().matrix_row_major();
@@ -104,6 +128,7 @@ Solution SolutionFromCalibration(const v1::Calibration& c) {
     }
   }
   s.b1_t_b2_mm = ToEigen(c.b1_t_b2_mm());
+  for (const v1::ToolOffsetEstimate& t : c.tool_offsets()) s.tools.push_back(ToolFromProto(t));
   for (const auto& r : c.residuals()) s.residuals_mm.push_back(r.norm_mm());
   s.rss_mm2 = c.rss_mm2();
   s.rms_mm = c.rms_mm();

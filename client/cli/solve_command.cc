@@ -315,7 +315,16 @@ void AddSolveCommand(CLI::App& app, GlobalOptions& global, int& exit_code) {
       return;
     }
     if (!flags->cell.empty() || !flags->session.empty()) {
-      exit_code = RunServiceSolve(ServiceSolveArgsFrom(*flags), global);
+      ServiceSolveArgs args = ServiceSolveArgsFrom(*flags);
+      if (Status s = ParseEstimateTools(flags->offline, args.estimate_tools); !s.ok()) {
+        PrintError(s.message());
+        exit_code = kExitInvalidArgument;
+        return;
+      }
+      if (flags->offline.tool_sigma_option->count() > 0) {
+        args.tool_sigma_mm = flags->offline.tool_sigma_mm;
+      }
+      exit_code = RunServiceSolve(args, global);
       return;
     }
     PrintError(

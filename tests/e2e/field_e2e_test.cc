@@ -9,6 +9,7 @@
 #include <unistd.h>
 
 #include <Eigen/Core>
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -621,6 +622,82 @@ TEST_F(FieldE2e, RecalibrateErrorsUseTheCommonExitStatuses) {
             3);
   EXPECT_EQ(Cli({"recalibrate", "--cell", "nope", "--session", "1"}).exit_code, 4);
   EXPECT_EQ(Json({"history", "--cell", "c1"})["calibrations"].size(), 0u);
+}
+
+
+Eigen::Vector3d Array3(const json& v) {
+  return {v[0].get<double>(), v[1].get<double>(), v[2].get<double>()};
+}
+
+// Tool offsets estimated with the base frame on the server: points pushed as
+// flange poses with the cell's (wrong by 2-3 mm) tool offsets, solved with
+// both offsets estimated; the stored version carries the estimates, and
+// `export --tool` prints them in the controller's tool-data form.
+TEST_F(FieldE2e, ToolOffsetsAreEstimatedStoredAndExportedAsToolData) {
+  const Eigen::Vector3d tool1(6.0, -2.0, 181.0), tool2(-1.0, 3.0, 214.0);
+  const std::string sid = CellWithSession("t1", {"--tool1", "8,-2,179", "--tool2", "-1,6,216"});
+  // floor:wall truth, Rz(150) Ry(90) Rz(-120), t = (1303.3, -102.3, 1386.3) mm.
+  const double d = 3.14159265358979323846 / 180;
+  const Eigen::Matrix3d b1_R_b2 =
+      (Eigen::AngleAxisd(150 * d, Eigen::Vector3d::UnitZ()) *
+       Eigen::AngleAxisd(90 * d, Eigen::Vector3d::UnitY()) *
+       Eigen::AngleAxisd(-120 * d, Eigen::Vector3d::UnitZ()))
+          .toRotationMatrix();
+  const Eigen::Vector3d b1_t_b2(1303.3, -102.3, 1386.3);
+  std::string csv =
+      "point,pose1_x,pose1_y,pose1_z,pose1_a,pose1_b,pose1_c,pose2_x,pose2_y,pose2_z,pose2_a,"
+      "pose2_b,pose2_c\n";
+  for (int i = 0; i < 10; ++i) {
+    const double s = i;
+    const Eigen::Vector3d p1(700 + 60 * s, -300 + 70 * ((i * 7) % 10), 400 + 50 * ((i * 3) % 10));
+    const Eigen::Vector3d p2 = b1_R_b2.transpose() * (p1 - b1_t_b2);
+    const std::vector<double> k1 = {0, 0, 0, 37 * s, 20 * std::sin(s), 180 - 25 * std::cos(s)};
+    const std::vector<double> k2 = {0, 0, 0, -29 * s, 15 * std::cos(2 * s), 170 + 20 * std::sin(s)};
+    const Pose r1 = *PoseFromController(Convention::kKuka, k1);
+    const Pose r2 = *PoseFromController(Convention::kKuka, k2);
+    const Eigen::Vector3d f1 = p1 - r1.rotation * tool1, f2 = p2 - r2.rotation * tool2;
+    csv += std::to_string(i + 1) + "," +
+           Join({f1.x(), f1.y(), f1.z(), k1[3], k1[4], k1[5], f2.x(), f2.y(), f2.z(), k2[3], k2[4],
+                 k2[5]}) +
+           "\n";
+  }
+  const std::string path = WriteFile("tool_poses.csv", csv);
+  Json({"point", "import", "--cell", "t1", "--session", sid, path, "--convention1", "kuka",
+        "--convention2", "kuka"});
+
+  const json nominal = Json({"solve", "--cell", "t1", "--session", sid, "--method", "optimal"});
+  EXPECT_GT(nominal["rms_residual_mm"].get<double>(), 1.0);
+  EXPECT_TRUE(nominal["tools"].empty());
+  const json joint = Json({"solve", "--cell", "t1", "--session", sid, "--method", "optimal",
+                           "--estimate-tools", "1,2", "--label", "tools"});
+  ASSERT_EQ(joint["tools"].size(), 2u) << joint.dump();
+  EXPECT_LT((Array3(joint["tools"][0]["offset_mm"]) - tool1).cwiseAbs().maxCoeff(), 1e-6);
+  EXPECT_LT((Array3(joint["tools"][1]["offset_mm"]) - tool2).cwiseAbs().maxCoeff(), 1e-6);
+  EXPECT_LT((Array3(joint["tools"][0]["nominal_mm"]) - Eigen::Vector3d(8, -2, 179)).norm(), 1e-9);
+  EXPECT_LT((TranslationOf(joint) - b1_t_b2).cwiseAbs().maxCoeff(), 1e-6);
+  EXPECT_LT(joint["max_residual_mm"].get<double>(), 1e-6);
+  const int version = joint["version"].get<int>();
+
+  // Stored: read back through the history, exported as KUKA TOOL_DATA.
+  const json stored = Json({"show", "--cell", "t1", "--version", std::to_string(version)});
+  ASSERT_EQ(stored["tools"].size(), 2u) << stored.dump();
+  EXPECT_LT((Array3(stored["tools"][1]["offset_mm"]) - tool2).cwiseAbs().maxCoeff(), 1e-6);
+  const json exported = Json({"export", "--cell", "t1", "--version", std::to_string(version),
+                              "--tool", "1", "--convention", "kuka"});
+  EXPECT_EQ(exported["names"], json({"X", "Y", "Z"}));
+  EXPECT_LT((Array3(exported["values"]) - tool1).cwiseAbs().maxCoeff(), 1e-6);
+  const RunResult table = Cli({"export", "--cell", "t1", "--version", std::to_string(version),
+                               "--tool", "2", "--convention", "abb"},
+                              "table");
+  EXPECT_EQ(table.exit_code, 0) << table.err;
+  EXPECT_NE(table.out.find("ABB tooldata tframe.trans"), std::string::npos) << table.out;
+
+  // The calibration without estimates has none to export: exit 3, and says why.
+  const RunResult none = Cli({"export", "--cell", "t1", "--version",
+                              std::to_string(nominal["version"].get<int>()), "--tool", "1",
+                              "--convention", "kuka"});
+  EXPECT_EQ(none.exit_code, 3);
+  EXPECT_NE(none.err.find("--estimate-tools 1"), std::string::npos) << none.err;
 }
 
 }  // namespace

@@ -284,17 +284,17 @@ TEST_F(HostileTest, NonFiniteAndHugeSolveAndCompareOptions) {
   std::vector<Case> cases;
   auto numbers = kBadNumbers;
   numbers.emplace_back("-1", -1.0);
-  for (const auto& [label, value] : numbers) {
-    // Stored solves (not validate_only): a wrongly accepted option would
-    // show up as a new calibration.
-    auto solve = [this](const std::function<void(v1::SolveOptions*)>& set) {
-      return [this, set] {
-        v1::SolveSessionRequest r;
-        r.set_name(s1_);
-        set(r.mutable_options());
-        return client_->SolveSession(r).status();
-      };
+  // Stored solves (not validate_only): a wrongly accepted option would show
+  // up as a new calibration.
+  auto solve = [this](const std::function<void(v1::SolveOptions*)>& set) {
+    return [this, set] {
+      v1::SolveSessionRequest r;
+      r.set_name(s1_);
+      set(r.mutable_options());
+      return client_->SolveSession(r).status();
     };
+  };
+  for (const auto& [label, value] : numbers) {
     cases.push_back(
         {"SolveSession options.tilt_deg_override = " + label,
          solve([value = value](v1::SolveOptions* o) { o->set_tilt_deg_override(value); }),
@@ -305,6 +305,12 @@ TEST_F(HostileTest, NonFiniteAndHugeSolveAndCompareOptions) {
     cases.push_back({"SolveSession options.tilt_sigma_deg = " + label,
                      solve([value = value](v1::SolveOptions* o) { o->set_tilt_sigma_deg(value); }),
                      StatusCode::kInvalidArgument, "tilt_sigma_deg"});
+    cases.push_back({"SolveSession options.robot1_tool.prior_sigma_mm = " + label,
+                     solve([value = value](v1::SolveOptions* o) {
+                       o->mutable_robot1_tool()->set_estimate(true);
+                       o->mutable_robot1_tool()->set_prior_sigma_mm(value);
+                     }),
+                     StatusCode::kInvalidArgument, "options.robot1_tool.prior_sigma_mm"});
     cases.push_back({"CompareCalibrations workspace_radius_mm = " + label,
                      [this, value = value] {
                        v1::CompareCalibrationsRequest r;
@@ -336,6 +342,30 @@ TEST_F(HostileTest, NonFiniteAndHugeSolveAndCompareOptions) {
                      },
                      StatusCode::kInvalidArgument, "tilt_sigma_deg"});
   }
+  // Tool estimation that cannot be combined, or lacks what it needs: the
+  // error names the field and changes nothing.
+  cases.push_back({"SolveSession robot2_tool.estimate with PAPER",
+                   solve([](v1::SolveOptions* o) {
+                     o->set_estimator(v1::PAPER);
+                     o->mutable_robot2_tool()->set_estimate(true);
+                   }),
+                   StatusCode::kInvalidArgument, "options.robot2_tool.estimate"});
+  cases.push_back({"SolveSession robot1_tool.estimate with tilt_sigma_deg",
+                   solve([](v1::SolveOptions* o) {
+                     o->set_tilt_sigma_deg(2);
+                     o->mutable_robot1_tool()->set_estimate(true);
+                   }),
+                   StatusCode::kInvalidArgument, "options.tilt_sigma_deg"});
+  cases.push_back({"SolveSession robot1_tool.prior_sigma_mm without estimate",
+                   solve([](v1::SolveOptions* o) {
+                     o->mutable_robot1_tool()->set_prior_sigma_mm(2);
+                   }),
+                   StatusCode::kInvalidArgument, "options.robot1_tool.estimate"});
+  cases.push_back({"SolveSession robot1_tool.estimate on points without poses",
+                   solve([](v1::SolveOptions* o) {
+                     o->mutable_robot1_tool()->set_estimate(true);
+                   }),
+                   StatusCode::kFailedPrecondition, "robot1_pose"});
   CheckAll(cases);
 }
 
