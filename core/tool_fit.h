@@ -27,6 +27,7 @@
 #include <Eigen/Core>
 #include <array>
 #include <optional>
+#include <string>
 #include <vector>
 
 #include "core/conventions.h"
@@ -75,6 +76,11 @@ PointPairs TipPoints(const FlangePoseList& poses, const Eigen::Vector3d& tool1_m
 // Solution::tools has one entry per estimated offset; residuals, uncertainty
 // (marginal over the offsets) and diagnostics are those of the joint model.
 StatusOr<Solution> SolveWithTools(const ToolProblem& problem, EstimatorKind kind);
+
+// For `advise`: how to orient the wrists at the next handclasps so that the
+// estimated offsets become well determined, one sentence per estimated
+// offset (which flange axis to turn about and why, or that it is fine).
+std::vector<std::string> AdviseToolOrientations(const std::vector<ToolEstimate>& tools);
 
 // Fewest handclasps for the joint problem: the base-only minimum, and enough
 // equations for the unknowns plus one degree of freedom.

@@ -114,6 +114,12 @@ std::string FormatAdviceTable(const OfflineSolve& solve, const Advice& advice,
     out << PadRight(labels[i], label_width) << PadLeft(Interval(advice.current, i), w_current)
         << "  " << PadLeft(Interval(advice.predicted, i), w_predicted) << "\n";
   }
+  if (!solution.tools.empty()) {
+    out << "\ntool offsets (estimated with the base frame):\n";
+    for (const std::string& line : AdviseToolOrientations(solution.tools)) {
+      out << "  " << line << "\n";
+    }
+  }
   if (!solution.warnings.empty()) {
     out << "\n";
     for (const std::string& warning : solution.warnings) out << "warning: " << warning << "\n";
@@ -140,6 +146,7 @@ nlohmann::json AdviceJson(const OfflineSolve& solve, const Advice& advice, int c
   j["suggestions"] = suggestions;
   j["current"] = IntervalsJson(advice.current);
   j["predicted"] = IntervalsJson(advice.predicted);
+  j["tool_orientations"] = AdviseToolOrientations(solve.solution.tools);
   j["warnings"] = solve.solution.warnings;
   return j;
 }

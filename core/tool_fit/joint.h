@@ -45,4 +45,12 @@ void ReportJoint(const JointData& data, const std::vector<char>& use, const Unkn
                  const JointFit& fit, double rss_mm2, std::optional<double> sigma_mm,
                  Solution& solution);
 
+// Plain-words helpers of the reports: a number ("%.2f" unless told), a unit
+// axis as "(x, y, z)" with its larger component positive, and the flange axis
+// to turn the wrist about so that `axis` moves most (the one most nearly
+// perpendicular to it, x first on a tie).
+std::string Num(double v, const char* format = "%.2f");
+std::string AxisText(const Eigen::Vector3d& axis);
+const char* WristAxisFor(const Eigen::Vector3d& axis);
+
 }  // namespace handclasp::tool_fit

@@ -28,15 +28,8 @@
 #include "core/uncertainty.h"
 
 namespace handclasp::tool_fit {
-namespace {
 
-Eigen::Matrix3d Skew(const Eigen::Vector3d& v) {
-  Eigen::Matrix3d s;
-  s << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
-  return s;
-}
-
-std::string Num(double v, const char* format = "%.2f") {
+std::string Num(double v, const char* format) {
   char buf[48];
   std::snprintf(buf, sizeof buf, format, v);
   return buf;
@@ -53,12 +46,18 @@ std::string AxisText(const Eigen::Vector3d& a) {
   return "(" + c(v.x()) + ", " + c(v.y()) + ", " + c(v.z()) + ")";
 }
 
-// The flange axis to rotate the wrist about so that `axis` moves most: the
-// one most nearly perpendicular to it (x first on a tie).
 const char* WristAxisFor(const Eigen::Vector3d& axis) {
   const Eigen::Vector3d c = axis.cwiseAbs();
   if (c.x() <= c.y() + 1e-9 && c.x() <= c.z() + 1e-9) return "x";
   return c.y() <= c.z() + 1e-9 ? "y" : "z";
+}
+
+namespace {
+
+Eigen::Matrix3d Skew(const Eigen::Vector3d& v) {
+  Eigen::Matrix3d s;
+  s << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
+  return s;
 }
 
 // The flange orientations of the points used, their mean (projected) and
@@ -312,3 +311,35 @@ void ReportJoint(const JointData& data, const std::vector<char>& use, const Unkn
 }
 
 }  // namespace handclasp::tool_fit
+
+namespace handclasp {
+
+std::vector<std::string> AdviseToolOrientations(const std::vector<ToolEstimate>& tools) {
+  std::vector<std::string> advice;
+  for (const ToolEstimate& t : tools) {
+    const std::string robot = "robot " + std::to_string(t.robot);
+    std::string turn;
+    for (const ToolDirection& d : t.directions) {  // weakest first
+      if (d.observability == Observability::kGood) continue;
+      if (!turn.empty()) turn += "; ";
+      turn += std::string("turn the wrist about its flange ") +
+              tool_fit::WristAxisFor(d.axis_flange) + " axis by 30 deg or more (the offset " +
+              "along " + tool_fit::AxisText(d.axis_flange) + " is " +
+              (d.observability == Observability::kWeak ? "weakly determined: sd " +
+                                                             tool_fit::Num(d.sigma_mm) + " mm"
+                                                       : std::string("not observable")) +
+              ")";
+    }
+    if (turn.empty()) {
+      advice.push_back(robot + ": its flange orientations determine the tool offset (95% +- " +
+                       tool_fit::Num(t.ci95_mm.maxCoeff()) +
+                       " mm at most); keep turning the wrist by 30 deg or more between "
+                       "handclasps");
+    } else {
+      advice.push_back(robot + ": at the next handclasps " + turn);
+    }
+  }
+  return advice;
+}
+
+}  // namespace handclasp

@@ -357,7 +357,7 @@ TEST_F(StoreTest, VersionIsUniquePerCellEvenBehindTheStoresBack) {
       "r13, r21, r22, r23, r31, r32, r33, tx, ty, tz, qw, qx, qy, qz, "
       "euler_z1_deg, euler_y_deg, euler_z2_deg, model, estimator, options, "
       "point_ids, point_count, point_set_sha256, residuals, uncertainty, "
-      "diagnostics, solver_summary, author, create_time, label "
+      "diagnostics, solver_summary, author, create_time, label, tool_offsets "
       "FROM calibrations WHERE version = 1";
   auto with_version = [&](const char* v) {
     std::string sql = copy;
