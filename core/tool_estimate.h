@@ -21,7 +21,7 @@ struct ToolDirection {
 };
 
 struct ToolEstimate {
-  int robot = 1;  // 1 or 2
+  int robot = 1;                                         // 1 or 2
   Eigen::Vector3d nominal_mm = Eigen::Vector3d::Zero();  // flange frame
   Eigen::Vector3d offset_mm = Eigen::Vector3d::Zero();   // flange frame
   // 95% half-widths along the flange x, y, z axes; components that are not

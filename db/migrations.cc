@@ -396,8 +396,8 @@ ALTER TABLE calibrations ADD COLUMN tool_offsets TEXT
   CHECK (tool_offsets IS NULL OR json_valid(tool_offsets));
 )sql";
 
-constexpr const char* kMigrations[] = {kMigration1, kMigration2, kMigration3, kMigration4,
-                                       kMigration5, kMigration6};
+constexpr const char* kMigrations[] = {kMigration1, kMigration2, kMigration3,
+                                       kMigration4, kMigration5, kMigration6};
 static_assert(sizeof(kMigrations) / sizeof(kMigrations[0]) == kLatestSchemaVersion);
 
 StatusOr<int64_t> QueryInt(sqlite3* db, const char* sql) {

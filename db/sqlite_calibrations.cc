@@ -26,10 +26,8 @@ StatusOr<Calibration> SqliteStore::InsertCalibration(const Calibration& record,
     if (!earlier.ok()) return earlier.status();
     if (earlier->has_value()) return SelectCalibration(c, r.cell_id, (*earlier)->result_key);
     const std::pair<const std::string*, const char*> json_fields[] = {
-        {&r.options_json, "options_json"},
-        {&r.residuals_json, "residuals_json"},
-        {&r.uncertainty_json, "uncertainty_json"},
-        {&r.diagnostics_json, "diagnostics_json"},
+        {&r.options_json, "options_json"},           {&r.residuals_json, "residuals_json"},
+        {&r.uncertainty_json, "uncertainty_json"},   {&r.diagnostics_json, "diagnostics_json"},
         {&r.tool_offsets_json, "tool_offsets_json"},
     };
     for (const auto& [text, field] : json_fields) {

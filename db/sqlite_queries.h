@@ -45,7 +45,8 @@ namespace handclasp::db::internal {
   "CASE WHEN ?3 THEN c.diagnostics END, "                                    \
   "CASE WHEN ?3 THEN c.solver_summary ELSE '' END, c.label, c.author, "      \
   "c.create_time, r.reject_time, r.actor, r.reason, " HC_CALIBRATION_STATE   \
-  ", c.tool_offsets FROM calibrations c LEFT JOIN rejections r ON r.cell_id = c.cell_id "    \
+  ", c.tool_offsets "                                                        \
+  "FROM calibrations c LEFT JOIN rejections r ON r.cell_id = c.cell_id "     \
   "AND r.version = c.version "
 
 #define HC_ACTIVATION_COLUMNS \

@@ -1,9 +1,9 @@
 #include "server/solve.h"
 
 #include <Eigen/Core>
+#include <array>
 #include <charconv>
 #include <nlohmann/json.hpp>
-#include <array>
 #include <optional>
 #include <system_error>
 #include <utility>
@@ -104,8 +104,8 @@ std::optional<Pose> StoredPose(const std::string& raw_pose_json) {
   if (!proto.has_position_mm() || !proto.has_orientation_wxyz()) return std::nullopt;
   const auto& q = proto.orientation_wxyz();
   Pose pose;
-  pose.position_mm = Eigen::Vector3d(proto.position_mm().x(), proto.position_mm().y(),
-                                     proto.position_mm().z());
+  pose.position_mm =
+      Eigen::Vector3d(proto.position_mm().x(), proto.position_mm().y(), proto.position_mm().z());
   pose.rotation = MatrixFromQuaternionWxyz(Eigen::Vector4d(q.w(), q.x(), q.y(), q.z()));
   return pose;
 }
@@ -183,8 +183,8 @@ grpc::Status MakeSolveInput(const std::string& cell_id, int64_t session_id,
   *out = SolveInput{std::move(problem), std::nullopt, kind, std::move(ids), std::move(names)};
   if (options.robot1_tool().estimate() || options.robot2_tool().estimate()) {
     ToolProblem tools;
-    if (auto s = MakeToolProblem(solved, out->point_names, model, out->problem.options, options,
-                                 &tools);
+    if (auto s =
+            MakeToolProblem(solved, out->point_names, model, out->problem.options, options, &tools);
         !s.ok()) {
       return s;
     }

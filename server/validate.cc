@@ -250,16 +250,20 @@ grpc::Status CheckSolveSession(const v1::SolveSessionRequest& request, Estimator
                                   "millimetres from 0.001 to 1000");
     }
     if (sigma_mm != 0 && !tool.estimate()) {
-      return InvalidArgumentError(field + ".prior_sigma_mm is the prior of an estimated offset: "
-                                  "set " + field + ".estimate too");
+      return InvalidArgumentError(field +
+                                  ".prior_sigma_mm is the prior of an estimated offset: "
+                                  "set " +
+                                  field + ".estimate too");
     }
     if (!tool.estimate()) continue;
     if (kind == EstimatorKind::kPaper) {
-      return InvalidArgumentError(field + ".estimate works with the OPTIMAL, ROBUST and AUTO "
+      return InvalidArgumentError(field +
+                                  ".estimate works with the OPTIMAL, ROBUST and AUTO "
                                   "estimators, not PAPER (the paper's model has no tool offsets)");
     }
     if (options.has_tilt_sigma_deg()) {
-      return InvalidArgumentError(field + ".estimate and options.tilt_sigma_deg cannot be "
+      return InvalidArgumentError(field +
+                                  ".estimate and options.tilt_sigma_deg cannot be "
                                   "combined: leave out the tilt prior (the tilt is then exact)");
     }
   }

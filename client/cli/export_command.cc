@@ -81,29 +81,29 @@ int EmitToolOffset(const v1::Calibration& calibration, int robot, Convention con
                              tool->nominal_mm().z()};
   const std::vector<std::string> all_names = ConventionValueNames(convention);
   const std::vector<std::string> names(all_names.begin(), all_names.begin() + 3);
-  nlohmann::json json = {{"convention", std::string(ConventionName(convention))},
-                         {"robot", robot},
-                         {"names", names},
-                         {"values", {values[0], values[1], values[2]}},
-                         {"nominal", {nominal[0], nominal[1], nominal[2]}},
-                         {"ci95_mm", std::vector<double>(tool->ci95_mm().begin(),
-                                                         tool->ci95_mm().end())},
-                         {"orientation", "unchanged: only the tool centre point is estimated"},
-                         {"version", calibration.version()},
-                         {"name", calibration.name()},
-                         {"state", StateName(calibration.state())}};
+  nlohmann::json json = {
+      {"convention", std::string(ConventionName(convention))},
+      {"robot", robot},
+      {"names", names},
+      {"values", {values[0], values[1], values[2]}},
+      {"nominal", {nominal[0], nominal[1], nominal[2]}},
+      {"ci95_mm", std::vector<double>(tool->ci95_mm().begin(), tool->ci95_mm().end())},
+      {"orientation", "unchanged: only the tool centre point is estimated"},
+      {"version", calibration.version()},
+      {"name", calibration.name()},
+      {"state", StateName(calibration.state())}};
   std::vector<std::vector<std::string>> rows;
   for (int i = 0; i < 3; ++i) {
     const double ci = i < tool->ci95_mm_size() ? tool->ci95_mm(i) : 0.0;
-    rows.push_back({names[i], Fixed(values[i], 3), "mm", Fixed(values[i] - nominal[i], 3),
-                    Fixed(ci, 3)});
+    rows.push_back(
+        {names[i], Fixed(values[i], 3), "mm", Fixed(values[i] - nominal[i], 3), Fixed(ci, 3)});
   }
-  const std::string table =
-      calibration.name() + " (" + StateName(calibration.state()) + "): robot " + k +
-      "'s tool centre point, estimated with the base frame\n" + ToolScreenName(convention) +
-      "\n\n" +
-      FormatTable({"field", "value", "unit", "change", "95% +-"}, rows,
-                  {false, true, false, true, true});
+  const std::string table = calibration.name() + " (" + StateName(calibration.state()) +
+                            "): robot " + k +
+                            "'s tool centre point, estimated with the base frame\n" +
+                            ToolScreenName(convention) + "\n\n" +
+                            FormatTable({"field", "value", "unit", "change", "95% +-"}, rows,
+                                        {false, true, false, true, true});
   return Emit(global, json, table);
 }
 
@@ -128,12 +128,14 @@ int RunExport(const ExportFlags& f, const GlobalOptions& global) {
     }
   }
   if (f.tool != 0 && f.tool != 1 && f.tool != 2) {
-    PrintError("--tool " + std::to_string(f.tool) + ": the robot whose tool offset to print, 1 or 2");
+    PrintError("--tool " + std::to_string(f.tool) +
+               ": the robot whose tool offset to print, 1 or 2");
     return kExitInvalidArgument;
   }
   if (f.tool != 0 && robot_format) {
-    PrintError("--tool prints a controller's tool data: use --convention abb, kuka, fanuc, "
-               "yaskawa or zyz with it");
+    PrintError(
+        "--tool prints a controller's tool data: use --convention abb, kuka, fanuc, "
+        "yaskawa or zyz with it");
     return kExitInvalidArgument;
   }
   const std::string name =

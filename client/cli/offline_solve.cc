@@ -73,8 +73,9 @@ Status Invalid(const std::string& message) {
 Status ParseEstimateTools(const OfflineSolveFlags& flags, std::array<bool, 2>& estimate) {
   if (flags.estimate_tools.empty()) {
     if (flags.tool_sigma_option->count() > 0) {
-      return Invalid("--tool-sigma-mm is the prior of estimated tool offsets: give "
-                     "--estimate-tools 1, 2 or 1,2 with it");
+      return Invalid(
+          "--tool-sigma-mm is the prior of estimated tool offsets: give "
+          "--estimate-tools 1, 2 or 1,2 with it");
     }
     return Status::Ok();
   }

@@ -200,21 +200,22 @@ std::string FormatSolutionTable(const Solution& solution, const io::PointsFile* 
     const double ci[3] = {tool.ci95_mm.x(), tool.ci95_mm.y(), tool.ci95_mm.z()};
     row("tool " + k + " offset (mm)", LabeledValues(xyz, offset, 3));
     row("  correction (mm)", LabeledValues(xyz, correction, 3) + "  (against the nominal)");
-    row("  95% +- (mm)", LabeledValues(xyz, ci, 3) +
-                             (tool.prior_sigma_mm ? "  (prior sigma " +
-                                                        Short(*tool.prior_sigma_mm) + " mm)"
-                                                  : std::string()));
+    row("  95% +- (mm)",
+        LabeledValues(xyz, ci, 3) + (tool.prior_sigma_mm
+                                         ? "  (prior sigma " + Short(*tool.prior_sigma_mm) + " mm)"
+                                         : std::string()));
     std::string determined;
     for (const ToolDirection& dir : tool.directions) {
       if (dir.observability == Observability::kGood) continue;
       if (!determined.empty()) determined += "; ";
-      determined += std::string(dir.observability == Observability::kWeak ? "weak" : "not observable") +
-                    " along (" + Fixed(dir.axis_flange.x(), 2) + ", " + Fixed(dir.axis_flange.y(), 2) +
-                    ", " + Fixed(dir.axis_flange.z(), 2) + ")";
+      determined +=
+          std::string(dir.observability == Observability::kWeak ? "weak" : "not observable") +
+          " along (" + Fixed(dir.axis_flange.x(), 2) + ", " + Fixed(dir.axis_flange.y(), 2) + ", " +
+          Fixed(dir.axis_flange.z(), 2) + ")";
     }
-    row("  orientation spread", Fixed(tool.orientation_spread_deg, 1) + " deg" +
-                                    (determined.empty() ? ", every component determined"
-                                                        : ": " + determined));
+    row("  orientation spread",
+        Fixed(tool.orientation_spread_deg, 1) + " deg" +
+            (determined.empty() ? ", every component determined" : ": " + determined));
   }
   if (!solution.tools.empty()) out << "\n";
 

@@ -113,7 +113,8 @@ SmallVector SolveSmall(const Small& n_matrix, const SmallVector& g, int points) 
   SmallVector x = SmallVector::Zero(g.size());
   for (int k = 0; k < g.size(); ++k) {
     const double lambda = eig.eigenvalues()[k];
-    if (lambda > floor) x += eig.eigenvectors().col(k) * (eig.eigenvectors().col(k).dot(g) / lambda);
+    if (lambda > floor)
+      x += eig.eigenvectors().col(k) * (eig.eigenvectors().col(k).dot(g) / lambda);
   }
   return x;
 }
@@ -133,13 +134,11 @@ ProfilePoint Profile::Evaluate(const Eigen::Matrix3d& b1_R_b2) const {
     SmallVector g = SmallVector::Zero(m);
     const int o1 = 0, o2 = unknowns_.estimate[0] ? 3 : 0;
     if (unknowns_.estimate[0]) {
-      n_matrix.block<3, 3>(o1, o1) =
-          pp_ + unknowns_.prior_weight[0] * Eigen::Matrix3d::Identity();
+      n_matrix.block<3, 3>(o1, o1) = pp_ + unknowns_.prior_weight[0] * Eigen::Matrix3d::Identity();
       g.segment<3>(o1) = pu_ - prv_ * r;
     }
     if (unknowns_.estimate[1]) {
-      n_matrix.block<3, 3>(o2, o2) =
-          qq_ + unknowns_.prior_weight[1] * Eigen::Matrix3d::Identity();
+      n_matrix.block<3, 3>(o2, o2) = qq_ + unknowns_.prior_weight[1] * Eigen::Matrix3d::Identity();
       g.segment<3>(o2) = qv_ - qru_ * r;
     }
     if (unknowns_.estimate[0] && unknowns_.estimate[1]) {
@@ -154,8 +153,7 @@ ProfilePoint Profile::Evaluate(const Eigen::Matrix3d& b1_R_b2) const {
     if (unknowns_.estimate[0]) out.d_mm[0] = d.segment<3>(o1);
     if (unknowns_.estimate[1]) out.d_mm[1] = d.segment<3>(o2);
   }
-  out.b1_t_b2_mm =
-      q1_bar_ + r1_bar_ * out.d_mm[0] - b1_R_b2 * (q2_bar_ + r2_bar_ * out.d_mm[1]);
+  out.b1_t_b2_mm = q1_bar_ + r1_bar_ * out.d_mm[0] - b1_R_b2 * (q2_bar_ + r2_bar_ * out.d_mm[1]);
   return out;
 }
 

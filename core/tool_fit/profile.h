@@ -61,8 +61,8 @@ class Profile {
   int n_ = 0;
   Eigen::Vector3d q1_bar_ = Eigen::Vector3d::Zero(), q2_bar_ = Eigen::Vector3d::Zero();
   Eigen::Matrix3d r1_bar_ = Eigen::Matrix3d::Zero(), r2_bar_ = Eigen::Matrix3d::Zero();
-  double uu_ = 0, vv_ = 0;              // sum |u|^2, sum |v|^2
-  Row9 uv_ = Row9::Zero();              // vec(sum u v^T)^T: sum a^2 = uu + vv - 2 uv r
+  double uu_ = 0, vv_ = 0;  // sum |u|^2, sum |v|^2
+  Row9 uv_ = Row9::Zero();  // vec(sum u v^T)^T: sum a^2 = uu + vv - 2 uv r
   Eigen::Matrix3d pp_ = Eigen::Matrix3d::Zero(), qq_ = Eigen::Matrix3d::Zero();
   Eigen::Matrix<double, 9, 9> pq_ = Eigen::Matrix<double, 9, 9>::Zero();  // vec(sum P^T R Q)
   Eigen::Vector3d pu_ = Eigen::Vector3d::Zero(), qv_ = Eigen::Vector3d::Zero();

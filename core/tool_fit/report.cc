@@ -14,12 +14,12 @@
 // parameter marginalised.
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
-#include <vector>
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <limits>
 #include <string>
+#include <vector>
 
 #include "core/rotation.h"
 #include "core/stats.h"
@@ -199,7 +199,8 @@ void ReportJoint(const JointData& data, const std::vector<char>& use, const Unkn
 
   const double dof = 3.0 * n - p;
   const bool known_sigma = sigma_mm.has_value();
-  const double s = known_sigma ? std::sqrt(2.0) * *sigma_mm : (dof > 0 ? std::sqrt(rss_mm2 / dof) : 0);
+  const double s =
+      known_sigma ? std::sqrt(2.0) * *sigma_mm : (dof > 0 ? std::sqrt(rss_mm2 / dof) : 0);
   const double nu = known_sigma ? std::numeric_limits<double>::infinity() : dof;
   if (known_sigma || dof > 0) {
     solution.uncertainty = IntervalsFromInformation(family, r, Marginal(h, 0, a + 3), s, nu,
@@ -325,9 +326,9 @@ std::vector<std::string> AdviseToolOrientations(const std::vector<ToolEstimate>&
       turn += std::string("turn the wrist about its flange ") +
               tool_fit::WristAxisFor(d.axis_flange) + " axis by 30 deg or more (the offset " +
               "along " + tool_fit::AxisText(d.axis_flange) + " is " +
-              (d.observability == Observability::kWeak ? "weakly determined: sd " +
-                                                             tool_fit::Num(d.sigma_mm) + " mm"
-                                                       : std::string("not observable")) +
+              (d.observability == Observability::kWeak
+                   ? "weakly determined: sd " + tool_fit::Num(d.sigma_mm) + " mm"
+                   : std::string("not observable")) +
               ")";
     }
     if (turn.empty()) {

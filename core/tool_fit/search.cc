@@ -9,12 +9,11 @@
 // lowest minimum kept. A basin narrower than the grid spacing would be missed;
 // the tests compare against a search four times denser in every angle on
 // small problems (tests/core/tool_fit_test.cc).
+#include <Eigen/Cholesky>
 #include <algorithm>
 #include <cmath>
 #include <utility>
 #include <vector>
-
-#include <Eigen/Cholesky>
 
 #include "core/rotation.h"
 #include "core/tolerances.h"
@@ -85,8 +84,8 @@ std::vector<GridPoint> EvaluateGrid(const Profile& profile, const RotationFamily
         for (int j = 0; j < g; ++j) {
           for (int k = 0; k < g; ++k) {
             const Eigen::Vector3d w =
-                kPi * (Eigen::Vector3d(i + 0.5, j + 0.5, k + 0.5) * (2.0 / g) -
-                       Eigen::Vector3d::Ones());
+                kPi *
+                (Eigen::Vector3d(i + 0.5, j + 0.5, k + 0.5) * (2.0 / g) - Eigen::Vector3d::Ones());
             if (w.norm() <= kPi) add(w);
           }
         }

@@ -141,8 +141,8 @@ StatusOr<double> PointErrorForPriors(const ToolProblem& problem, const JointData
   const Eigen::Matrix3d start = NominalRotation(data, use, family);
   auto fit = tool_fit::GlobalJointFit(data, use, free, family, &start, stop);
   if (!fit.ok()) return fit.status();
-  const int n = use.empty() ? data.size()
-                            : static_cast<int>(std::count(use.begin(), use.end(), char{1}));
+  const int n =
+      use.empty() ? data.size() : static_cast<int>(std::count(use.begin(), use.end(), char{1}));
   const double dof = 3.0 * n - family.free_parameters() - free.count();
   if (dof > 0) return std::sqrt(ResidualSumOfSquares(data, use, *fit) / dof);
   Unknowns none;
@@ -219,9 +219,9 @@ StatusOr<RobustJointFit> RobustFit(const ToolProblem& problem, const JointData& 
   std::vector<std::vector<char>> seen;
   for (int it = 0; it < tol::kRobustMaxIterations; ++it) {
     if (Status s = stop.Tick(n); !s.ok()) return s;
-    const double scale =
-        std::max(tol::kMinRobustScale_mm,
-                 Median(residuals) / chi3_median * std::sqrt(3.0 * n / std::max(1.0, 3.0 * n - k_params)));
+    const double scale = std::max(
+        tol::kMinRobustScale_mm,
+        Median(residuals) / chi3_median * std::sqrt(3.0 * n / std::max(1.0, 3.0 * n - k_params)));
     const double threshold = chi3_cut * scale;
     std::vector<char> next(n);
     int kept = 0;
@@ -276,8 +276,8 @@ StatusOr<Solution> SolveWithTools(const ToolProblem& problem, EstimatorKind kind
                ? EstimatorKind::kRobust
                : EstimatorKind::kOptimal;
   }
-  const JointData data =
-      tool_fit::MakeJointData(problem.poses, problem.tools[0].nominal_mm, problem.tools[1].nominal_mm);
+  const JointData data = tool_fit::MakeJointData(problem.poses, problem.tools[0].nominal_mm,
+                                                 problem.tools[1].nominal_mm);
 
   Solution solution;
   solution.model = problem.model;
@@ -319,15 +319,18 @@ StatusOr<Solution> SolveWithTools(const ToolProblem& problem, EstimatorKind kind
     solution.points_used = n - static_cast<int>(solution.outliers.size());
     solution.rms_mm = std::sqrt(solution.rss_mm2 / solution.points_used);
   }
-  std::string tools_text = estimated == 2 ? "both tool offsets"
+  std::string tools_text = estimated == 2     ? "both tool offsets"
                            : free.estimate[0] ? "tool 1's offset"
                                               : "tool 2's offset";
   solution.summary.method = "joint fit of the base frame and " + tools_text +
                             ": exact linear profile over t and the offsets, global grid "
-                            "search over " + family.Describe() + " + damped Newton polish";
+                            "search over " +
+                            family.Describe() + " + damped Newton polish";
   if (kind == EstimatorKind::kRobust) {
-    solution.summary.method = "least-median start over leave-one-out fits + chi(3) threshold on "
-                              "a median scale + " + solution.summary.method + " on the inliers";
+    solution.summary.method =
+        "least-median start over leave-one-out fits + chi(3) threshold on "
+        "a median scale + " +
+        solution.summary.method + " on the inliers";
   }
   solution.summary.iterations = 0;  // no Ceres: the profile's evaluations are in the report
   solution.summary.report = std::to_string(fit.evaluations) + " profile evaluations";
@@ -342,9 +345,9 @@ StatusOr<Solution> SolveWithTools(const ToolProblem& problem, EstimatorKind kind
   if (!diagnostics.ok()) return diagnostics.status();
   solution.diagnostics = std::move(diagnostics).value();
   const double s_for_priors =
-      solution.robust ? solution.robust->scale_mm
-                      : (problem.options.sigma_mm ? std::sqrt(2.0) * *problem.options.sigma_mm
-                                                  : 0.0);
+      solution.robust
+          ? solution.robust->scale_mm
+          : (problem.options.sigma_mm ? std::sqrt(2.0) * *problem.options.sigma_mm : 0.0);
   Unknowns unknowns = free;
   if (problem.tools[0].prior_sigma_mm || problem.tools[1].prior_sigma_mm) {
     // The weights the fit used: recover them from the fit's own point error.

@@ -102,8 +102,7 @@ class Checks {
     Report(what, value, bound, value >= bound, ">=");
   }
   int Finish() const {
-    std::printf("\n%d figures checked, %d failed%s\n", checked_, failed_,
-                failed_ ? "" : ": PASS");
+    std::printf("\n%d figures checked, %d failed%s\n", checked_, failed_, failed_ ? "" : ": PASS");
     return failed_ ? 1 : 0;
   }
 
@@ -126,13 +125,14 @@ double Rms(const std::vector<double>& v) {
 
 int Run(int trials, std::uint64_t seed, bool check) {
   Checks checks;
-  const std::vector<double> spreads = check ? std::vector<double>{5, 30, 45}
-                                            : std::vector<double>{5, 15, 30, 45};
-  const std::vector<double> tcps = check ? std::vector<double>{0, 2, 3}
-                                         : std::vector<double>{0, 1, 2, 3};
-  std::printf("1. Median translation error, mm (12 handclasps, flange noise 0.3 mm, %d sets per "
-              "cell; same sets for the three)\n\n",
-              trials);
+  const std::vector<double> spreads =
+      check ? std::vector<double>{5, 30, 45} : std::vector<double>{5, 15, 30, 45};
+  const std::vector<double> tcps =
+      check ? std::vector<double>{0, 2, 3} : std::vector<double>{0, 1, 2, 3};
+  std::printf(
+      "1. Median translation error, mm (12 handclasps, flange noise 0.3 mm, %d sets per "
+      "cell; same sets for the three)\n\n",
+      trials);
   std::printf("%-14s %6s %6s %9s %9s %9s %12s %12s %14s\n", "family", "spread", "tcp", "nominal",
               "free", "prior", "nominal/free", "tool1 (free)", "prior/best rms");
   for (Family f : AllFamilies()) {
@@ -149,9 +149,9 @@ int Run(int trials, std::uint64_t seed, bool check) {
                     FamilyText(f).c_str(), spread, tcp, m[0], m[1], m[2], m[0] / m[1],
                     Median(c.tool_err_free), rms[2] / std::min(rms[0], rms[1]),
                     c.failures ? "  (failures!)" : "");
-        const std::string cell =
-            FamilyText(f) + " spread " + std::to_string(static_cast<int>(spread)) + " deg tcp " +
-            std::to_string(tcp).substr(0, 3) + " mm";
+        const std::string cell = FamilyText(f) + " spread " +
+                                 std::to_string(static_cast<int>(spread)) + " deg tcp " +
+                                 std::to_string(tcp).substr(0, 3) + " mm";
         if (check) {
           checks.AtMost("solver failures, " + cell, c.failures, 0);
           if (tcp == 2 && spread >= 30) {
@@ -164,8 +164,9 @@ int Run(int trials, std::uint64_t seed, bool check) {
     }
   }
 
-  std::printf("\n2. Efficiency of the joint fit (both offsets free): RMS translation error / "
-              "sqrt(mean CRB), spread 30 deg, TCP error 2 mm\n\n");
+  std::printf(
+      "\n2. Efficiency of the joint fit (both offsets free): RMS translation error / "
+      "sqrt(mean CRB), spread 30 deg, TCP error 2 mm\n\n");
   std::printf("%-14s %6s %6s %12s %12s %8s\n", "family", "points", "noise", "RMS mm", "CRB mm",
               "ratio");
   const int crb_trials = check ? 400 : std::max(trials, 1000);
@@ -193,8 +194,8 @@ int Run(int trials, std::uint64_t seed, bool check) {
         std::printf("%-14s %6d %6.1f %12.4f %12.4f %8.3f\n", FamilyText(f).c_str(), n, noise, rms,
                     bound, rms / bound);
         if (check) {
-          checks.AtMost("free RMS / CRB, " + FamilyText(f) + " n " + std::to_string(n) +
-                            " noise " + std::to_string(noise).substr(0, 3),
+          checks.AtMost("free RMS / CRB, " + FamilyText(f) + " n " + std::to_string(n) + " noise " +
+                            std::to_string(noise).substr(0, 3),
                         rms / bound, 1.05);
         }
       }
@@ -237,7 +238,8 @@ int Run(int trials, std::uint64_t seed, bool check) {
     }
   }
 
-  std::printf("\n4. Time per solve (12 handclasps, spread 30 deg), joint (both free) / base-only\n\n");
+  std::printf(
+      "\n4. Time per solve (12 handclasps, spread 30 deg), joint (both free) / base-only\n\n");
   std::printf("%-14s %12s %12s %8s\n", "family", "base us", "joint us", "ratio");
   for (Family f : AllFamilies()) {
     ToolScenario s;

@@ -22,8 +22,9 @@ class HandclaspToolsCli : public HandclaspCli {
   std::string PoseCsv() {
     std::mt19937 rng(5);
     std::uniform_real_distribution<double> u(0, 1);
-    std::string csv = "point,pose1_x,pose1_y,pose1_z,pose1_phi,pose1_theta,pose1_psi,"
-                      "pose2_x,pose2_y,pose2_z,pose2_phi,pose2_theta,pose2_psi\n";
+    std::string csv =
+        "point,pose1_x,pose1_y,pose1_z,pose1_phi,pose1_theta,pose1_psi,"
+        "pose2_x,pose2_y,pose2_z,pose2_phi,pose2_theta,pose2_psi\n";
     for (int i = 0; i < 10; ++i) {
       const Eigen::Vector3d p1(600 + 600 * u(rng), -400 + 800 * u(rng), 300 + 500 * u(rng));
       const Eigen::Vector3d p2 = kR.transpose() * (p1 - kT);
@@ -49,10 +50,10 @@ class HandclaspToolsCli : public HandclaspCli {
 TEST_F(HandclaspToolsCli, RecoversTheBaseFrameAndBothOffsetsFromFlangePoses) {
   const std::string path = WriteFile("poses.csv", PoseCsv());
   // Nominal offsets 2-3 mm off the true ones.
-  const nlohmann::json j = RunJson({"solve", "--points", path, "--mount", "floor:floor",
-                                    "--convention1", "zyz", "--convention2", "zyz", "--tool1",
-                                    "7,-3,178", "--tool2", "-2,6,217", "--estimate-tools", "1,2",
-                                    "--method", "optimal", "--format", "json"});
+  const nlohmann::json j =
+      RunJson({"solve", "--points", path, "--mount", "floor:floor", "--convention1", "zyz",
+               "--convention2", "zyz", "--tool1", "7,-3,178", "--tool2", "-2,6,217",
+               "--estimate-tools", "1,2", "--method", "optimal", "--format", "json"});
   ASSERT_TRUE(j.is_object());
   for (int i = 0; i < 3; ++i) {
     EXPECT_NEAR(j["translation_mm"][i].get<double>(), kT[i], 1e-6);
@@ -68,10 +69,10 @@ TEST_F(HandclaspToolsCli, RecoversTheBaseFrameAndBothOffsetsFromFlangePoses) {
   EXPECT_LT(j["max_residual_mm"].get<double>(), 1e-6);
 
   // The same without estimating: the nominal offsets leave mm residuals.
-  const nlohmann::json nominal = RunJson({"solve", "--points", path, "--mount", "floor:floor",
-                                          "--convention1", "zyz", "--convention2", "zyz",
-                                          "--tool1", "7,-3,178", "--tool2", "-2,6,217",
-                                          "--method", "optimal", "--format", "json"});
+  const nlohmann::json nominal =
+      RunJson({"solve", "--points", path, "--mount", "floor:floor", "--convention1", "zyz",
+               "--convention2", "zyz", "--tool1", "7,-3,178", "--tool2", "-2,6,217", "--method",
+               "optimal", "--format", "json"});
   EXPECT_GT(nominal["rms_residual_mm"].get<double>(), 1.0);
   EXPECT_TRUE(nominal["tools"].empty());
 }
@@ -91,20 +92,20 @@ TEST_F(HandclaspToolsCli, TheTableShowsTheOffsetsAndTheirCorrection) {
 TEST_F(HandclaspToolsCli, APointsFileWithoutPosesIsAClearError) {
   const std::string path =
       WriteFile("points.csv", "p1_x,p1_y,p1_z,p2_x,p2_y,p2_z\n1,2,3,4,5,6\n2,3,4,5,6,8\n");
-  const RunResult r = Run({"solve", "--points", path, "--mount", "floor:floor",
-                           "--estimate-tools", "2"});
+  const RunResult r =
+      Run({"solve", "--points", path, "--mount", "floor:floor", "--estimate-tools", "2"});
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.err.find("--estimate-tools 2 needs the flange poses of robot 2"), std::string::npos)
       << r.err;
   EXPECT_NE(r.err.find("pose2_x,pose2_y,pose2_z"), std::string::npos) << r.err;
 
-  const RunResult bad = Run({"solve", "--points", path, "--mount", "floor:floor",
-                             "--estimate-tools", "3"});
+  const RunResult bad =
+      Run({"solve", "--points", path, "--mount", "floor:floor", "--estimate-tools", "3"});
   EXPECT_EQ(bad.exit_code, 2);
   EXPECT_NE(bad.err.find("1, 2 or 1,2"), std::string::npos) << bad.err;
 
-  const RunResult sigma = Run({"solve", "--points", path, "--mount", "floor:floor",
-                               "--tool-sigma-mm", "2"});
+  const RunResult sigma =
+      Run({"solve", "--points", path, "--mount", "floor:floor", "--tool-sigma-mm", "2"});
   EXPECT_EQ(sigma.exit_code, 2);
   EXPECT_NE(sigma.err.find("--estimate-tools"), std::string::npos) << sigma.err;
 }

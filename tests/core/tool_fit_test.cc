@@ -40,8 +40,8 @@ Case MakeCase(const RotationFamily& family, int n, double spread_deg, double noi
               std::mt19937_64& rng) {
   Case c;
   c.b1_R_b2 = FamilyMember(family, rng);
-  c.b1_t_b2_mm = Eigen::Vector3d(Uniform(rng, 800, 2000), Uniform(rng, -500, 500),
-                                 Uniform(rng, -300, 300));
+  c.b1_t_b2_mm =
+      Eigen::Vector3d(Uniform(rng, 800, 2000), Uniform(rng, -500, 500), Uniform(rng, -300, 300));
   c.tool_mm[0] = Eigen::Vector3d(Uniform(rng, -20, 20), Uniform(rng, -20, 20), 180);
   c.tool_mm[1] = Eigen::Vector3d(Uniform(rng, -20, 20), Uniform(rng, -20, 20), 220);
   std::normal_distribution<double> noise(0, noise_mm);
@@ -86,8 +86,7 @@ TEST(ToolFitProfile, MatchesADirectLeastSquaresSolve) {
   for (const char* name : kModels) {
     const Model model = *ParseModel(name);
     const Case c = MakeCase(model.family, 9, 25, 0.5, rng);
-    const tool_fit::JointData data =
-        tool_fit::MakeJointData(c.poses, c.tool_mm[0], c.tool_mm[1]);
+    const tool_fit::JointData data = tool_fit::MakeJointData(c.poses, c.tool_mm[0], c.tool_mm[1]);
     tool_fit::Unknowns unknowns;
     unknowns.estimate = {true, true};
     const tool_fit::Profile profile(data, {}, unknowns);
@@ -187,8 +186,8 @@ TEST(ToolFit, GlobalSearchIsNeverBeatenByADenserSearch) {
                         [](const auto& a, const auto& b) { return a.first < b.first; });
       double dense = INFINITY;
       for (int i = 0; i < 32; ++i) {
-        dense = std::min(dense,
-                         tool_fit::PolishJointFit(profile, family, grid[i].second).at.cost_mm2);
+        dense =
+            std::min(dense, tool_fit::PolishJointFit(profile, family, grid[i].second).at.cost_mm2);
       }
       EXPECT_LE(fit->at.cost_mm2, dense * (1 + 1e-9) + 1e-9)
           << name << " trial " << trial << ": the search missed the global minimum";
@@ -200,8 +199,8 @@ TEST(ToolFit, WithNoOffsetEstimatedItIsTheBaseOnlySolve) {
   std::mt19937_64 rng(7);
   const Case c = MakeCase(ParseModel("floor:wall")->family, 12, 30, 0.3, rng);
   const ToolProblem p = ProblemOf(c, "floor:wall", Eigen::Vector3d(1, 1, 1), false, false);
-  for (EstimatorKind kind : {EstimatorKind::kOptimal, EstimatorKind::kRobust,
-                             EstimatorKind::kPaper, EstimatorKind::kAuto}) {
+  for (EstimatorKind kind : {EstimatorKind::kOptimal, EstimatorKind::kRobust, EstimatorKind::kPaper,
+                             EstimatorKind::kAuto}) {
     auto joint = SolveWithTools(p, kind);
     Problem base(TipPoints(p.poses, p.tools[0].nominal_mm, p.tools[1].nominal_mm), p.model);
     auto alone = Solve(base, kind);

@@ -624,7 +624,6 @@ TEST_F(FieldE2e, RecalibrateErrorsUseTheCommonExitStatuses) {
   EXPECT_EQ(Json({"history", "--cell", "c1"})["calibrations"].size(), 0u);
 }
 
-
 Eigen::Vector3d Array3(const json& v) {
   return {v[0].get<double>(), v[1].get<double>(), v[2].get<double>()};
 }
@@ -638,11 +637,10 @@ TEST_F(FieldE2e, ToolOffsetsAreEstimatedStoredAndExportedAsToolData) {
   const std::string sid = CellWithSession("t1", {"--tool1", "8,-2,179", "--tool2", "-1,6,216"});
   // floor:wall truth, Rz(150) Ry(90) Rz(-120), t = (1303.3, -102.3, 1386.3) mm.
   const double d = 3.14159265358979323846 / 180;
-  const Eigen::Matrix3d b1_R_b2 =
-      (Eigen::AngleAxisd(150 * d, Eigen::Vector3d::UnitZ()) *
-       Eigen::AngleAxisd(90 * d, Eigen::Vector3d::UnitY()) *
-       Eigen::AngleAxisd(-120 * d, Eigen::Vector3d::UnitZ()))
-          .toRotationMatrix();
+  const Eigen::Matrix3d b1_R_b2 = (Eigen::AngleAxisd(150 * d, Eigen::Vector3d::UnitZ()) *
+                                   Eigen::AngleAxisd(90 * d, Eigen::Vector3d::UnitY()) *
+                                   Eigen::AngleAxisd(-120 * d, Eigen::Vector3d::UnitZ()))
+                                      .toRotationMatrix();
   const Eigen::Vector3d b1_t_b2(1303.3, -102.3, 1386.3);
   std::string csv =
       "point,pose1_x,pose1_y,pose1_z,pose1_a,pose1_b,pose1_c,pose2_x,pose2_y,pose2_z,pose2_a,"
@@ -693,9 +691,9 @@ TEST_F(FieldE2e, ToolOffsetsAreEstimatedStoredAndExportedAsToolData) {
   EXPECT_NE(table.out.find("ABB tooldata tframe.trans"), std::string::npos) << table.out;
 
   // The calibration without estimates has none to export: exit 3, and says why.
-  const RunResult none = Cli({"export", "--cell", "t1", "--version",
-                              std::to_string(nominal["version"].get<int>()), "--tool", "1",
-                              "--convention", "kuka"});
+  const RunResult none =
+      Cli({"export", "--cell", "t1", "--version", std::to_string(nominal["version"].get<int>()),
+           "--tool", "1", "--convention", "kuka"});
   EXPECT_EQ(none.exit_code, 3);
   EXPECT_NE(none.err.find("--estimate-tools 1"), std::string::npos) << none.err;
 }

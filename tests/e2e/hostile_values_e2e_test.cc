@@ -344,8 +344,7 @@ TEST_F(HostileTest, NonFiniteAndHugeSolveAndCompareOptions) {
   }
   // Tool estimation that cannot be combined, or lacks what it needs: the
   // error names the field and changes nothing.
-  cases.push_back({"SolveSession robot2_tool.estimate with PAPER",
-                   solve([](v1::SolveOptions* o) {
+  cases.push_back({"SolveSession robot2_tool.estimate with PAPER", solve([](v1::SolveOptions* o) {
                      o->set_estimator(v1::PAPER);
                      o->mutable_robot2_tool()->set_estimate(true);
                    }),
@@ -356,15 +355,12 @@ TEST_F(HostileTest, NonFiniteAndHugeSolveAndCompareOptions) {
                      o->mutable_robot1_tool()->set_estimate(true);
                    }),
                    StatusCode::kInvalidArgument, "options.tilt_sigma_deg"});
-  cases.push_back({"SolveSession robot1_tool.prior_sigma_mm without estimate",
-                   solve([](v1::SolveOptions* o) {
-                     o->mutable_robot1_tool()->set_prior_sigma_mm(2);
-                   }),
-                   StatusCode::kInvalidArgument, "options.robot1_tool.estimate"});
+  cases.push_back(
+      {"SolveSession robot1_tool.prior_sigma_mm without estimate",
+       solve([](v1::SolveOptions* o) { o->mutable_robot1_tool()->set_prior_sigma_mm(2); }),
+       StatusCode::kInvalidArgument, "options.robot1_tool.estimate"});
   cases.push_back({"SolveSession robot1_tool.estimate on points without poses",
-                   solve([](v1::SolveOptions* o) {
-                     o->mutable_robot1_tool()->set_estimate(true);
-                   }),
+                   solve([](v1::SolveOptions* o) { o->mutable_robot1_tool()->set_estimate(true); }),
                    StatusCode::kFailedPrecondition, "robot1_pose"});
   CheckAll(cases);
 }

@@ -3,13 +3,14 @@
 // interval coverage, the gain over the nominal offsets and its reversal when
 // the orientations do not vary, degenerate orientation sets flagged, and a bad
 // handclasp found by the robust joint fit. tool_fit_bench prints the full grid.
+#include "core/tool_fit.h"
+
 #include <gtest/gtest.h>
 
 #include <algorithm>
 #include <cmath>
 #include <string>
 
-#include "core/tool_fit.h"
 #include "tests/sim/tool_simulation.h"
 
 namespace handclasp::sim {

@@ -38,7 +38,8 @@ ToolTrial MakeToolTrial(const ToolScenario& scenario, std::mt19937_64& rng) {
   const std::vector<Eigen::Vector3d> tips =
       MakeLayout(RandomBoxLayout(scenario.points), WorkspaceCentre(trial.truth), rng);
   // Tools pointing down at the workspace, robot 2 turned by 90 deg about its flange z.
-  const Eigen::Matrix3d base1 = Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitX()).toRotationMatrix();
+  const Eigen::Matrix3d base1 =
+      Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitX()).toRotationMatrix();
   const Eigen::Matrix3d base2 =
       base1 * Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitZ()).toRotationMatrix();
   std::uniform_real_distribution<double> unit(0.0, 1.0);
@@ -71,8 +72,7 @@ ToolTrial MakeToolTrial(const ToolScenario& scenario, std::mt19937_64& rng) {
   return trial;
 }
 
-double TranslationCrb_mm2(const ToolTrial& trial, bool estimate1, bool estimate2,
-                          double sigma_mm) {
+double TranslationCrb_mm2(const ToolTrial& trial, bool estimate1, bool estimate2, double sigma_mm) {
   const Eigen::Matrix3d& r = trial.truth.b1_R_b2;
   // Tangent directions of the family at the truth (left perturbations).
   Eigen::MatrixXd g;

@@ -33,9 +33,9 @@ enum class OrientationSet {
 struct ToolScenario {
   Family family = Family::kFloorFloor;
   int points = 12;
-  double noise_mm = 0.3;       // per coordinate of each flange position
-  double tcp_error_mm = 2.0;   // |nominal - true| of each tool
-  double spread_deg = 30.0;    // orientation spread
+  double noise_mm = 0.3;      // per coordinate of each flange position
+  double tcp_error_mm = 2.0;  // |nominal - true| of each tool
+  double spread_deg = 30.0;   // orientation spread
   OrientationSet orientations = OrientationSet::kSpread;
   Eigen::Vector3d tool1_mm{10.0, -5.0, 180.0};  // true offsets, flange frame
   Eigen::Vector3d tool2_mm{-8.0, 12.0, 220.0};
@@ -54,8 +54,7 @@ ToolTrial MakeToolTrial(const ToolScenario& scenario, std::mt19937_64& rng);
 // the joint model with the given offsets estimated, at the truth, for
 // per-coordinate flange noise sigma_mm on both robots. Computed here from the
 // model's Jacobian, independently of core/tool_fit's own.
-double TranslationCrb_mm2(const ToolTrial& trial, bool estimate1, bool estimate2,
-                          double sigma_mm);
+double TranslationCrb_mm2(const ToolTrial& trial, bool estimate1, bool estimate2, double sigma_mm);
 
 // Errors of a solution against the truth.
 double TranslationError_mm(const ToolTrial& trial, const handclasp::Solution& solution);
