@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <string>
 
 #include "tests/sim/tool_simulation.h"
@@ -64,9 +65,10 @@ double MedianOf(std::vector<double> v) {
 }
 
 // The case: 12 handclasps, 0.3 mm flange noise, both TCPs 2 mm off,
-// orientations 30 deg apart. tool_fit_bench: the median translation error
-// falls 3.8-3.9x (2.61-2.71 mm -> 0.67-0.75 mm) and the offsets come out to
-// ~0.5 mm; the bounds sit just under those figures.
+// orientations 30 deg from their centre. tool_fit_bench (200 sets per
+// family): the median translation error falls 3.5-3.7x (2.55-2.69 mm ->
+// 0.71-0.73 mm) and robot 1's offset comes out to 0.51-0.55 mm; here, at 100
+// sets, 3.8-3.9x and ~0.5 mm; the bounds sit just under those figures.
 TEST(ToolFitStatistics, EstimatingTheOffsetsBeatsTheNominalOnesWhenTheWristTurns) {
   for (Family f : AllFamilies()) {
     std::vector<double> nominal, joint, tool;
@@ -110,18 +112,30 @@ TEST(ToolFitStatistics, WithoutOrientationChangeTheFreeFitIsWorseAndWarns) {
   EXPECT_EQ(warned, 60);
 }
 
+// Both offsets estimated on set i of robot 1's degenerate orientations `o`.
+struct DegenerateRun {
+  ToolTrial trial;
+  StatusOr<Solution> solution = Status(StatusCode::kInternal, "not solved");
+};
+DegenerateRun SolveDegenerate(Family f, OrientationSet o, std::uint64_t seed, int i) {
+  ToolScenario s;
+  s.family = f;
+  s.orientations = o;
+  std::mt19937_64 rng(TrialSeed(seed, i));
+  DegenerateRun run;
+  run.trial = MakeToolTrial(s, rng);
+  run.solution = SolveWithTools(ProblemOf(run.trial, true), EstimatorKind::kOptimal);
+  return run;
+}
+
 // Robot 1 turning about its flange z axis only: the offset along z cannot be
 // seen. Every set says so, names the axis, keeps that component at nominal,
 // and tells the operator which way to turn the wrist.
 TEST(ToolFitStatistics, ASharedAxisIsFlaggedNamedAndKeptAtNominal) {
   for (Family f : AllFamilies()) {
     for (int i = 0; i < 25; ++i) {
-      ToolScenario s;
-      s.family = f;
-      s.orientations = OrientationSet::kSharedAxis;
-      std::mt19937_64 rng(TrialSeed(3, i));
-      const ToolTrial trial = MakeToolTrial(s, rng);
-      auto sol = SolveWithTools(ProblemOf(trial, true), EstimatorKind::kOptimal);
+      const DegenerateRun run = SolveDegenerate(f, OrientationSet::kSharedAxis, 3, i);
+      const StatusOr<Solution>& sol = run.solution;
       ASSERT_TRUE(sol.ok()) << sol.status().ToString();
       const ToolEstimate& t1 = sol->tools.at(0);
       ASSERT_EQ(t1.unobservable_axes.size(), 1U) << f << " set " << i;
@@ -146,15 +160,11 @@ TEST(ToolFitStatistics, ASharedAxisIsFlaggedNamedAndKeptAtNominal) {
 TEST(ToolFitStatistics, IdenticalOrientationsAreFlagged) {
   for (Family f : AllFamilies()) {
     for (int i = 0; i < 25; ++i) {
-      ToolScenario s;
-      s.family = f;
-      s.orientations = OrientationSet::kIdentical;
-      std::mt19937_64 rng(TrialSeed(4, i));
-      const ToolTrial trial = MakeToolTrial(s, rng);
-      auto sol = SolveWithTools(ProblemOf(trial, true), EstimatorKind::kOptimal);
+      const DegenerateRun run = SolveDegenerate(f, OrientationSet::kIdentical, 4, i);
+      const StatusOr<Solution>& sol = run.solution;
       ASSERT_TRUE(sol.ok()) << sol.status().ToString();
       EXPECT_EQ(sol->tools.at(0).unobservable_axes.size(), 3U);
-      EXPECT_EQ(sol->tools.at(0).offset_mm, trial.nominal_tool_mm[0]);
+      EXPECT_EQ(sol->tools.at(0).offset_mm, run.trial.nominal_tool_mm[0]);
       const bool told = std::any_of(sol->warnings.begin(), sol->warnings.end(), [](auto& w) {
         return w.find("all flange orientations of robot 1 are nearly the same") !=
                std::string::npos;
