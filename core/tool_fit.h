@@ -65,6 +65,19 @@ struct ToolProblem {
   StopCheck stop;
 };
 
+// The joint problem of stored handclasps: their tool-tip points and, where
+// known, the flange poses they were computed from (flange[k][i], robot k+1).
+// An estimated robot needs its pose on every handclasp, and its nominal offset
+// is the one the tips were computed with, R^T (tip - f), which must be the
+// same (to 1e-6 mm) on every handclasp; a robot taken as exact keeps its tips
+// (identity "flange", no offset). Errors are FAILED_PRECONDITION with row()
+// the handclasp and field() "robot1_pose" / "robot2_pose" (missing) or
+// "tool1" / "tool2" (another offset than the first handclasp's). The options,
+// model and priors are the caller's to set.
+StatusOr<ToolProblem> ToolProblemFromTips(
+    const PointPairs& tips, const std::array<std::vector<std::optional<Pose>>, 2>& flange,
+    const std::array<bool, 2>& estimate);
+
 // The tool-tip points of the poses with these offsets: f_k + R_k t_k.
 PointPairs TipPoints(const FlangePoseList& poses, const Eigen::Vector3d& tool1_mm,
                      const Eigen::Vector3d& tool2_mm);

@@ -110,54 +110,6 @@ std::optional<Pose> StoredPose(const std::string& raw_pose_json) {
   return pose;
 }
 
-// The joint problem of the solved points: an estimated robot's flange poses
-// and the nominal offset its tips were computed with (the same on every
-// point); a robot taken as exact keeps its tips (identity "flange", no offset).
-grpc::Status MakeToolProblem(const std::vector<const db::Point*>& solved,
-                             const std::vector<std::string>& names, const Model& model,
-                             const SolveOptions& core_options, const v1::SolveOptions& options,
-                             ToolProblem* out) {
-  out->model = model;
-  out->options = core_options;
-  for (int k = 0; k < 2; ++k) {
-    const v1::ToolEstimation& tool = k == 0 ? options.robot1_tool() : options.robot2_tool();
-    out->tools[k].estimate = tool.estimate();
-    if (tool.prior_sigma_mm() > 0) out->tools[k].prior_sigma_mm = tool.prior_sigma_mm();
-  }
-  for (size_t i = 0; i < solved.size(); ++i) {
-    const db::Point& p = *solved[i];
-    FlangePoses poses;
-    for (int k = 0; k < 2; ++k) {
-      const std::array<double, 3>& tip_mm = k == 0 ? p.p1_mm : p.p2_mm;
-      const Eigen::Vector3d tip(tip_mm[0], tip_mm[1], tip_mm[2]);
-      Pose& flange = k == 0 ? poses.b1_flange : poses.b2_flange;
-      flange.position_mm = tip;
-      if (!out->tools[k].estimate) continue;
-      const std::string robot = std::to_string(k + 1);
-      const std::optional<Pose> stored = StoredPose(k == 0 ? p.raw_pose1_json : p.raw_pose2_json);
-      if (!stored) {
-        return FailedPreconditionError(
-            "options.robot" + robot + "_tool.estimate needs robot " + robot +
-            "'s flange pose on every solved point, and " + names[i] + " has no robot" + robot +
-            "_pose: push the points with their poses (handclasp point add --pose" + robot +
-            ") or exclude it");
-      }
-      flange = *stored;
-      const Eigen::Vector3d tool_mm = flange.rotation.transpose() * (tip - flange.position_mm);
-      if (i == 0) {
-        out->tools[k].nominal_mm = tool_mm;
-      } else if ((tool_mm - out->tools[k].nominal_mm).norm() > 1e-6) {
-        return FailedPreconditionError(
-            "options.robot" + robot + "_tool.estimate needs one nominal tool offset, but " +
-            names[i] + "'s tip was computed with another robot " + robot +
-            " offset than the first point's: solve the points of one tool at a time");
-      }
-    }
-    out->poses.push_back(poses);
-  }
-  return grpc::Status::OK;
-}
-
 }  // namespace
 
 grpc::Status MakeSolveInput(const std::string& cell_id, int64_t session_id,
@@ -166,7 +118,7 @@ grpc::Status MakeSolveInput(const std::string& cell_id, int64_t session_id,
   PointPairs pairs;
   std::vector<int64_t> ids;
   std::vector<std::string> names;
-  std::vector<const db::Point*> solved;
+  std::array<std::vector<std::optional<Pose>>, 2> flange;
   for (const db::Point& p : points) {
     if (p.excluded) continue;
     PointPair pair;
@@ -175,20 +127,43 @@ grpc::Status MakeSolveInput(const std::string& cell_id, int64_t session_id,
     pairs.push_back(pair);
     ids.push_back(p.id);
     names.push_back(PointName(cell_id, session_id, p.id));
-    solved.push_back(&p);
+    flange[0].push_back(StoredPose(p.raw_pose1_json));
+    flange[1].push_back(StoredPose(p.raw_pose2_json));
   }
   Problem problem{pairs, model, {}};
   if (options.prior_sigma_mm() > 0) problem.options.sigma_mm = options.prior_sigma_mm();
   if (options.has_tilt_sigma_deg()) problem.options.tilt_sigma_deg = options.tilt_sigma_deg();
   *out = SolveInput{std::move(problem), std::nullopt, kind, std::move(ids), std::move(names)};
-  if (options.robot1_tool().estimate() || options.robot2_tool().estimate()) {
-    ToolProblem tools;
-    if (auto s =
-            MakeToolProblem(solved, out->point_names, model, out->problem.options, options, &tools);
-        !s.ok()) {
-      return s;
+  const std::array<bool, 2> estimate = {options.robot1_tool().estimate(),
+                                        options.robot2_tool().estimate()};
+  if (!estimate[0] && !estimate[1]) return grpc::Status::OK;
+  auto tools = ToolProblemFromTips(out->problem.points, flange, estimate);
+  if (!tools.ok()) {
+    // row() names the point, field() what it lacks: robotK_pose, or toolK.
+    const Status& s = tools.status();
+    const std::string k = s.field().find('1') != std::string::npos ? "1" : "2";
+    const std::string& name = out->point_names[s.row()];
+    if (s.field().rfind("robot", 0) == 0) {
+      return FailedPreconditionError(
+          "options.robot" + k + "_tool.estimate needs robot " + k +
+          "'s flange pose on every solved point, and " + name + " has no robot" + k +
+          "_pose: push the points with their poses (handclasp point add --pose" + k +
+          ") or exclude it");
     }
-    out->tool_problem = std::move(tools);
+    return FailedPreconditionError("options.robot" + k +
+                                   "_tool.estimate needs one nominal tool offset, but " + name +
+                                   "'s tip was computed with another robot " + k +
+                                   " offset than the first point's: solve the points of one "
+                                   "tool at a time");
+  }
+  out->tool_problem = std::move(*tools);
+  out->tool_problem->model = model;
+  out->tool_problem->options = out->problem.options;
+  for (int k = 0; k < 2; ++k) {
+    const v1::ToolEstimation& tool = k == 0 ? options.robot1_tool() : options.robot2_tool();
+    if (tool.prior_sigma_mm() > 0) {
+      out->tool_problem->tools[k].prior_sigma_mm = tool.prior_sigma_mm();
+    }
   }
   return grpc::Status::OK;
 }

@@ -6,6 +6,7 @@
 #include <openssl/evp.h>
 
 #include <Eigen/Core>
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -13,6 +14,7 @@
 #include <map>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -21,6 +23,8 @@
 #include "client/cli/service_util.h"
 #include "core/estimator.h"
 #include "core/model.h"
+#include "core/rotation.h"
+#include "core/tool_fit.h"
 
 #ifndef HANDCLASP_VERSION
 #define HANDCLASP_VERSION "unknown"
@@ -28,6 +32,18 @@
 
 namespace handclasp::cli {
 namespace {
+
+// Point.robot1_pose (k = 0) or robot2_pose as a core pose; none when not given.
+std::optional<Pose> PoseOf(const v1::Point& point, int k) {
+  const bool has = k == 0 ? point.has_robot1_pose() : point.has_robot2_pose();
+  if (!has) return std::nullopt;
+  const v1::Pose& p = k == 0 ? point.robot1_pose() : point.robot2_pose();
+  const auto& q = p.orientation_wxyz();
+  Pose pose;
+  pose.position_mm = Eigen::Vector3d(p.position_mm().x(), p.position_mm().y(), p.position_mm().z());
+  pose.rotation = MatrixFromQuaternionWxyz(Eigen::Vector4d(q.w(), q.x(), q.y(), q.z()));
+  return pose;
+}
 
 constexpr int kBundleFormat = 1;
 
@@ -250,7 +266,33 @@ int RunBundleReplay(const std::string& path, const GlobalOptions& global) {
   Problem problem{pairs, *model, {}};
   if (options.prior_sigma_mm() > 0) problem.options.sigma_mm = options.prior_sigma_mm();
   if (options.has_tilt_sigma_deg()) problem.options.tilt_sigma_deg = options.tilt_sigma_deg();
-  auto solution = Solve(problem, RequestedKind(options.estimator()));
+  // Tool offsets estimated with it: the same joint problem from the bundled poses.
+  const std::array<bool, 2> estimate = {options.robot1_tool().estimate(),
+                                        options.robot2_tool().estimate()};
+  std::optional<ToolProblem> tools;
+  if (estimate[0] || estimate[1]) {
+    std::array<std::vector<std::optional<Pose>>, 2> flange;
+    for (const v1::Point* p : used) {
+      flange[0].push_back(PoseOf(*p, 0));
+      flange[1].push_back(PoseOf(*p, 1));
+    }
+    auto joint = ToolProblemFromTips(pairs, flange, estimate);
+    if (!joint.ok()) {
+      PrintError("--bundle " + path + ": " + used[joint.status().row()]->name() + ": " +
+                 joint.status().message() + ", which the stored solve estimated");
+      return kExitInvalidArgument;
+    }
+    tools = std::move(*joint);
+    tools->model = *model;
+    tools->options = problem.options;
+    const double sigma[2] = {options.robot1_tool().prior_sigma_mm(),
+                             options.robot2_tool().prior_sigma_mm()};
+    for (int k = 0; k < 2; ++k) {
+      if (sigma[k] > 0) tools->tools[k].prior_sigma_mm = sigma[k];
+    }
+  }
+  auto solution = tools ? SolveWithTools(*tools, RequestedKind(options.estimator()))
+                        : Solve(problem, RequestedKind(options.estimator()));
   if (!solution.ok()) {
     PrintError("replaying " + stored.name() + ": the solve failed: " + solution.status().message());
     return kExitOther;

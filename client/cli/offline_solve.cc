@@ -120,42 +120,25 @@ StatusOr<PosePointsFile> ReadSolveFile(const OfflineSolveFlags& flags,
   return file;
 }
 
-// The joint problem of a pose file. A robot given by tip points has the
-// identity as its "flange" and a zero offset (fixed); an estimated robot's
-// nominal offset is the one its rows used, which must be the same on every row.
+// The joint problem of a pose file (core's ToolProblemFromTips), with the
+// file's lines in the errors and --tool-sigma-mm as the priors.
 StatusOr<ToolProblem> MakeToolProblem(const PosePointsFile& file,
                                       const std::array<bool, 2>& estimate,
                                       const OfflineSolveFlags& flags, const Model& model,
                                       const SolveOptions& options) {
-  ToolProblem problem;
-  problem.model = model;
-  problem.options = options;
-  for (size_t i = 0; i < file.points.size(); ++i) {
-    FlangePoses poses;
-    for (int k = 0; k < 2; ++k) {
-      Pose& flange = k == 0 ? poses.b1_flange : poses.b2_flange;
-      const Eigen::Vector3d& tip = k == 0 ? file.points[i].b1_p_mm : file.points[i].b2_p_mm;
-      if (file.has_pose[k] && file.pose[k][i]) {
-        flange = *file.pose[k][i];
-      } else {
-        flange.position_mm = tip;
-      }
-      const Eigen::Vector3d tool = flange.rotation.transpose() * (tip - flange.position_mm);
-      if (i == 0) {
-        problem.tools[k].nominal_mm = tool;
-      } else if (estimate[k] && (tool - problem.tools[k].nominal_mm).norm() > 1e-6) {
-        const std::string n = std::to_string(k + 1);
-        return Invalid(file.Where(static_cast<int>(i)) + ": tool" + n +
-                       "_x,_y,_z differ from the first row's: estimating robot " + n +
-                       "'s tool offset needs one nominal offset for the whole file");
-      }
-    }
-    problem.poses.push_back(poses);
+  auto problem = ToolProblemFromTips(file.points, file.pose, estimate);
+  if (!problem.ok()) {
+    const Status& s = problem.status();
+    const std::string k = s.field().find('1') != std::string::npos ? "1" : "2";
+    return Invalid(file.Where(s.row()) + ": tool" + k +
+                   "_x,_y,_z differ from the first row's: estimating robot " + k +
+                   "'s tool offset needs one nominal offset for the whole file");
   }
+  problem->model = model;
+  problem->options = options;
   for (int k = 0; k < 2; ++k) {
-    problem.tools[k].estimate = estimate[k];
     if (estimate[k] && flags.tool_sigma_option->count() > 0) {
-      problem.tools[k].prior_sigma_mm = flags.tool_sigma_mm;
+      problem->tools[k].prior_sigma_mm = flags.tool_sigma_mm;
     }
   }
   return problem;

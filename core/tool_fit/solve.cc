@@ -29,6 +29,41 @@ PointPairs TipPoints(const FlangePoseList& poses, const Eigen::Vector3d& tool1_m
   return points;
 }
 
+StatusOr<ToolProblem> ToolProblemFromTips(
+    const PointPairs& tips, const std::array<std::vector<std::optional<Pose>>, 2>& flange,
+    const std::array<bool, 2>& estimate) {
+  ToolProblem problem;
+  for (size_t i = 0; i < tips.size(); ++i) {
+    FlangePoses poses;
+    for (int k = 0; k < 2; ++k) {
+      const Eigen::Vector3d& tip = k == 0 ? tips[i].b1_p_mm : tips[i].b2_p_mm;
+      Pose& pose = k == 0 ? poses.b1_flange : poses.b2_flange;
+      pose.position_mm = tip;
+      problem.tools[k].estimate = estimate[k];
+      if (!estimate[k]) continue;
+      const std::string robot = std::to_string(k + 1);
+      if (i >= flange[k].size() || !flange[k][i]) {
+        return Status::Error(StatusCode::kFailedPrecondition, ErrorKind::kBadOption,
+                             "robot " + robot + "'s flange pose is missing", static_cast<int>(i),
+                             "robot" + robot + "_pose");
+      }
+      pose = *flange[k][i];
+      const Eigen::Vector3d tool_mm = pose.rotation.transpose() * (tip - pose.position_mm);
+      if (i == 0) {
+        problem.tools[k].nominal_mm = tool_mm;
+      } else if ((tool_mm - problem.tools[k].nominal_mm).norm() > 1e-6) {
+        return Status::Error(StatusCode::kFailedPrecondition, ErrorKind::kBadOption,
+                             "its robot " + robot +
+                                 " tip was computed with another tool offset than the first "
+                                 "handclasp's; estimating the offset needs one nominal offset",
+                             static_cast<int>(i), "tool" + robot);
+      }
+    }
+    problem.poses.push_back(poses);
+  }
+  return problem;
+}
+
 int MinimumToolPoints(const RotationFamily& family, int estimated_tools) {
   const int unknowns = family.free_parameters() + 3 * estimated_tools;
   return std::max(MinimumPoints(family), (unknowns + 1 + 2) / 3);

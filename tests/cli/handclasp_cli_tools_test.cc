@@ -89,6 +89,46 @@ TEST_F(HandclaspToolsCli, TheTableShowsTheOffsetsAndTheirCorrection) {
   EXPECT_EQ(r.out.find("tool 2 offset"), std::string::npos);
 }
 
+// advise with the offsets estimated says how to turn the wrists; robot 1
+// turning about its flange z axis only gets told to turn about x.
+TEST_F(HandclaspToolsCli, AdviseSaysHowToTurnTheWrists) {
+  // Robot 1's orientations: about the flange z axis only (theta fixed at 180).
+  std::string shared =
+      "point,pose1_x,pose1_y,pose1_z,pose1_phi,pose1_theta,pose1_psi,pose2_x,"
+      "pose2_y,pose2_z,pose2_phi,pose2_theta,pose2_psi\n";
+  std::mt19937 rng(9);
+  std::uniform_real_distribution<double> u(0, 1);
+  for (int i = 0; i < 10; ++i) {
+    const Eigen::Vector3d p1(600 + 600 * u(rng), -400 + 800 * u(rng), 300 + 500 * u(rng));
+    const Eigen::Vector3d p2 = kR.transpose() * (p1 - kT);
+    const double a1[3] = {0, 180, 360 * u(rng)};
+    const double a2[3] = {360 * u(rng), 180 - 40 * u(rng), 360 * u(rng)};
+    const Eigen::Vector3d f1 = p1 - Zyz(a1[0], a1[1], a1[2]) * kTool1;
+    const Eigen::Vector3d f2 = p2 - Zyz(a2[0], a2[1], a2[2]) * kTool2;
+    char line[640];
+    std::snprintf(line, sizeof line,
+                  "%d,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g\n",
+                  i + 1, f1.x(), f1.y(), f1.z(), a1[0], a1[1], a1[2], f2.x(), f2.y(), f2.z(), a2[0],
+                  a2[1], a2[2]);
+    shared += line;
+  }
+  const std::string path = WriteFile("shared.csv", shared);
+  const nlohmann::json j =
+      RunJson({"advise", "--points", path, "--mount", "floor:floor", "--convention1", "zyz",
+               "--convention2", "zyz", "--tool1", "5,-3,180", "--tool2", "-2,4,215",
+               "--estimate-tools", "1,2", "--format", "json"});
+  ASSERT_EQ(j["tool_orientations"].size(), 2U) << j.dump();
+  const std::string robot1 = j["tool_orientations"][0].get<std::string>();
+  EXPECT_NE(robot1.find("robot 1: at the next handclasps turn the wrist about its flange x axis"),
+            std::string::npos)
+      << robot1;
+  EXPECT_NE(robot1.find("not observable"), std::string::npos) << robot1;
+  const std::string robot2 = j["tool_orientations"][1].get<std::string>();
+  EXPECT_NE(robot2.find("robot 2: its flange orientations determine the tool offset"),
+            std::string::npos)
+      << robot2;
+}
+
 TEST_F(HandclaspToolsCli, APointsFileWithoutPosesIsAClearError) {
   const std::string path =
       WriteFile("points.csv", "p1_x,p1_y,p1_z,p2_x,p2_y,p2_z\n1,2,3,4,5,6\n2,3,4,5,6,8\n");

@@ -690,6 +690,12 @@ TEST_F(FieldE2e, ToolOffsetsAreEstimatedStoredAndExportedAsToolData) {
   EXPECT_EQ(table.exit_code, 0) << table.err;
   EXPECT_NE(table.out.find("ABB tooldata tframe.trans"), std::string::npos) << table.out;
 
+  // A bundle of it replays offline, the offsets estimated again from the bundled poses.
+  const std::string bundle = dir_ + "/tools_bundle.json";
+  Json({"bundle", "export", "--cell", "t1", "--version", std::to_string(version), "-o", bundle});
+  const json replay = Json({"solve", "--bundle", bundle});
+  EXPECT_EQ(replay["result"], "bit for bit") << replay.dump();
+
   // The calibration without estimates has none to export: exit 3, and says why.
   const RunResult none =
       Cli({"export", "--cell", "t1", "--version", std::to_string(nominal["version"].get<int>()),
