@@ -177,18 +177,23 @@ void ReportJoint(const JointData& data, const std::vector<char>& use, const Unkn
   for (size_t k = 0; k < dropped.size(); ++k) null.col(k) = eig.eigenvectors().col(dropped[k]);
   const int z = static_cast<int>(kept.size());
 
-  // Information of (angles, t, z) and the degrees of freedom.
-  const int p = a + 3 + z;
-  Eigen::MatrixXd h = Eigen::MatrixXd::Zero(p, p);
+  // Information of (angles, t, d) over the points (unit s), then of
+  // (angles, t, z) with d = V z: T^T H T, T = diag(I, V).
+  Eigen::MatrixXd h_full = Eigen::MatrixXd::Zero(a + 3 + m, a + 3 + m);
   for (int i = 0; i < data.size(); ++i) {
     if (!use.empty() && !use[i]) continue;
-    Eigen::MatrixXd j(3, p);
+    Eigen::MatrixXd j(3, a + 3 + m);
     const Eigen::Vector3d q2 = data.q2_mm[i] + data.r2[i] * fit.at.d_mm[1];
     j.leftCols(a) = Skew(r * q2) * g;
     j.middleCols(a, 3) = -Eigen::Matrix3d::Identity();
-    if (z > 0) j.rightCols(z) = offset_columns(i) * v;
-    h.noalias() += j.transpose() * j;
+    j.rightCols(m) = offset_columns(i);
+    h_full.noalias() += j.transpose() * j;
   }
+  const int p = a + 3 + z;
+  Eigen::MatrixXd to_full = Eigen::MatrixXd::Zero(a + 3 + m, p);
+  to_full.topLeftCorner(a + 3, a + 3).setIdentity();
+  to_full.bottomRightCorner(m, z) = v;
+  Eigen::MatrixXd h = to_full.transpose() * h_full * to_full;
   Eigen::MatrixXd prior = Eigen::MatrixXd::Zero(m, m);
   for (int k = 0; k < 2; ++k) {
     if (!unknowns.estimate[k]) continue;
@@ -222,18 +227,6 @@ void ReportJoint(const JointData& data, const std::vector<char>& use, const Unkn
     cov_d = v * c.bottomRightCorner(z, z) * v.transpose();
   }
   const double t_quantile = stats::StudentTTwoSided(0.95, nu > 0 ? nu : 1);
-  // The data-only information of each offset block, everything else marginalised.
-  Eigen::MatrixXd h_full = Eigen::MatrixXd::Zero(a + 3 + m, a + 3 + m);
-  for (int i = 0; i < data.size(); ++i) {
-    if (!use.empty() && !use[i]) continue;
-    Eigen::MatrixXd j(3, a + 3 + m);
-    const Eigen::Vector3d q2 = data.q2_mm[i] + data.r2[i] * fit.at.d_mm[1];
-    j.leftCols(a) = Skew(r * q2) * g;
-    j.middleCols(a, 3) = -Eigen::Matrix3d::Identity();
-    j.rightCols(m) = offset_columns(i);
-    h_full.noalias() += j.transpose() * j;
-  }
-
   solution.tools.clear();
   for (int k = 0; k < 2; ++k) {
     if (!unknowns.estimate[k]) continue;
