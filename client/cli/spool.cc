@@ -229,6 +229,7 @@ bool ShouldSpool(const GlobalOptions& global, const Status& status) {
 bool SpoolAppend(const std::string& dir, const client::v1::AddPointsRequest& request,
                  std::string* path, std::string* error) {
   if (!MakeDirs(dir, error)) return false;
+  RemoveStaleTemps(dir);
   static int sequence = 0;
   const auto now = std::chrono::system_clock::now();
   const long long ns =
@@ -262,6 +263,25 @@ bool SpoolAppend(const std::string& dir, const client::v1::AddPointsRequest& req
   return true;
 }
 
+size_t RemoveStaleTemps(const std::string& dir) {
+  DIR* d = opendir(dir.c_str());
+  if (d == nullptr) return 0;
+  const std::time_t now = std::time(nullptr);
+  size_t removed = 0;
+  while (const dirent* e = readdir(d)) {
+    const std::string name = e->d_name;
+    if (name.rfind(".tmp-", 0) != 0) continue;
+    const std::string path = dir + "/" + name;
+    struct stat st {};
+    if (lstat(path.c_str(), &st) != 0 || !S_ISREG(st.st_mode)) continue;
+    if (now - st.st_mtime < kStaleTempAge.count()) continue;  // maybe being written
+    if (unlink(path.c_str()) == 0) ++removed;
+  }
+  closedir(d);
+  if (removed > 0) FsyncDir(dir);
+  return removed;
+}
+
 SpoolFlushReport FlushSpool(const std::string& dir, client::Client& client,
                             std::chrono::milliseconds lock_wait,
                             std::chrono::steady_clock::time_point deadline) {
@@ -278,6 +298,7 @@ SpoolFlushReport FlushSpool(const std::string& dir, client::Client& client,
     report.remaining = SpoolEntryNames(dir).size();
     return report;
   }
+  report.removed_temps = RemoveStaleTemps(dir);
   const std::vector<std::string> names = SpoolEntryNames(dir);
   size_t i = 0;
   for (; i < names.size(); ++i) {

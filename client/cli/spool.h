@@ -46,7 +46,16 @@ struct SpoolFlushReport {
   Status stop_status;                 // the transient error that stopped the flush, if any
   std::vector<std::string> rejected;  // "<file>: <error>" for entries moved to rejected/
   std::string local_error;            // a local failure (cannot read the folder, ...)
+  size_t removed_temps = 0;           // stale .tmp-* files of interrupted writes removed
 };
+
+// The half-written `.tmp-*` files a crash or power cut left in the spool
+// folder (WriteDurably renames a temp file into place; until then the entry
+// does not exist): removed when older than this, so that a write in progress
+// in another process (milliseconds) is never touched. Done at every flush and
+// append. Returns how many were removed.
+inline constexpr std::chrono::seconds kStaleTempAge{600};
+size_t RemoveStaleTemps(const std::string& dir);
 
 // Sends the spooled entries in order through `client`. `lock_wait`: how long
 // to wait for the lock (0: give up at once; report.busy). Stops (keeping the

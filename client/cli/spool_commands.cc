@@ -95,8 +95,13 @@ int RunSpoolFlush(const GlobalOptions& global) {
   }
   nlohmann::json rejected = nlohmann::json::array();
   for (const auto& x : r.rejected) rejected.push_back(x);
-  nlohmann::json j = {{"spool", global.spool}, {"sent", r.sent},       {"replayed", r.replayed},
-                      {"points", r.points},    {"rejected", rejected}, {"remaining", r.remaining}};
+  nlohmann::json j = {{"spool", global.spool},
+                      {"sent", r.sent},
+                      {"replayed", r.replayed},
+                      {"points", r.points},
+                      {"rejected", rejected},
+                      {"remaining", r.remaining},
+                      {"removed_temps", r.removed_temps}};
   if (!r.stop_status.ok()) j["error"] = r.stop_status.message();
   std::string text = "sent " + std::to_string(r.sent) + " spooled batch(es), " +
                      std::to_string(r.points) + " points (" + std::to_string(r.replayed) +

@@ -161,6 +161,28 @@ TEST_F(SpoolE2e, AddWhileDownIsSpooledAndFlushedExactlyOnce) {
   EXPECT_EQ(Spooled(), 0u);
 }
 
+// A crash between creating a .tmp- file and renaming it into place leaves
+// the temp file behind (it never was an entry). The next flush removes it
+// once it is older than any write in progress can be; a fresh one stays.
+TEST_F(SpoolE2e, StaleTempFilesOfACrashAreRemovedAtTheNextFlush) {
+  const std::string sid = CellWithSession();
+  ASSERT_FALSE(sid.empty());
+  std::filesystem::create_directories(spool_);
+  const std::string stale = spool_ + "/.tmp-00000000000000000001-0001-crashed.json";
+  const std::string fresh = spool_ + "/.tmp-00000000000000000002-0002-writing.json";
+  std::ofstream(stale) << "{\"format\": \"handclasp-spool-1\", \"requ";
+  std::ofstream(fresh) << "{";
+  const auto an_hour_ago = std::filesystem::file_time_type::clock::now() - std::chrono::hours(1);
+  std::filesystem::last_write_time(stale, an_hour_ago);
+
+  const json flushed = Json({"spool", "flush"});
+  EXPECT_EQ(flushed["removed_temps"], 1);
+  EXPECT_EQ(flushed["rejected"].size(), 0u);
+  EXPECT_FALSE(std::filesystem::exists(stale));
+  EXPECT_TRUE(std::filesystem::exists(fresh));
+  EXPECT_EQ(Spooled(), 0u);
+}
+
 TEST_F(SpoolE2e, TheNextCommandFlushesFirst) {
   const std::string sid = CellWithSession();
   StopServer();
