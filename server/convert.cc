@@ -13,6 +13,7 @@
 
 #include "core/model.h"
 #include "core/resource_names.h"
+#include "server/status_map.h"
 
 namespace handclasp::server {
 
@@ -425,7 +426,7 @@ v1::Diagnostics DiagnosticsToProto(const Solution& sol, const std::vector<std::s
       diagnostics.add_outliers(names[index]);
     }
   }
-  for (const auto& w : sol.warnings) diagnostics.add_warnings(w);
+  for (const auto& w : sol.warnings) diagnostics.add_warnings(InApiTerms(w));
   diagnostics.set_redundancy(sol.diagnostics.redundancy);
   diagnostics.set_condition_number(sol.diagnostics.condition_number);
   if (sol.diagnostics.weakest_direction) {

@@ -1,7 +1,7 @@
 // The one place where the project's Status (core/status.h), made by the core,
 // the store and the handlers, becomes a grpc::Status. The codes are gRPC's
-// canonical codes with gRPC's numbers, so the conversion keeps code and
-// message as they are.
+// canonical codes with gRPC's numbers, so the conversion keeps the code; the
+// message is put in the API's terms (InApiTerms).
 #pragma once
 
 #include <grpcpp/support/status.h>
@@ -13,6 +13,15 @@
 namespace handclasp::server {
 
 grpc::Status ToGrpcStatus(const handclasp::Status& status);
+
+// The core speaks to the CLI user first, so its messages and warnings name
+// options by their flags (--sigma-mm, --tilt-sigma-deg, --tilt-deg,
+// --method, --mount general). An API caller sets fields, not flags: this
+// rewrites each flag to the SolveSessionRequest field that does the same
+// (options.prior_sigma_mm, options.tilt_sigma_deg, options.tilt_deg_override,
+// options.estimator, the session's robot1_mount/robot2_mount). Used for every
+// error the server returns from the core and for the warnings it stores.
+std::string InApiTerms(const std::string& text);
 
 inline grpc::Status InvalidArgumentError(const std::string& message) {
   return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, message);

@@ -9,6 +9,7 @@
 #include <ctime>
 #include <map>
 
+#include "client/cli/service_status.h"
 #include "client/cli/solve_command.h"
 #include "core/model.h"
 
@@ -197,7 +198,7 @@ Solution SolutionFromCalibration(const v1::Calibration& c) {
     check.consistent = d.installation_check().consistent();
     s.diagnostics.installation_check = check;
   }
-  s.warnings.assign(d.warnings().begin(), d.warnings().end());
+  for (const std::string& w : d.warnings()) s.warnings.push_back(InCliTerms(w));
   return s;
 }
 

@@ -1,12 +1,17 @@
 #include "client/cli/service_status.h"
 
+#include <string>
+#include <string_view>
+#include <utility>
+
 #include "client/cli/commands.h"
 #include "client/cli/exit_codes.h"
 
 namespace handclasp::cli {
 
 int ReportServiceError(const std::string& what, const Status& status, const GlobalOptions& global) {
-  std::string message = what + ": " + status.message() + " (" + StatusCodeName(status.code()) + ")";
+  std::string message =
+      what + ": " + InCliTerms(status.message()) + " (" + StatusCodeName(status.code()) + ")";
   if (status.code() == StatusCode::kUnavailable) {
     message += "; is handclaspd running at " + global.server +
                "? (--server HOST:PORT or $HANDCLASP_SERVER)";
@@ -16,6 +21,37 @@ int ReportServiceError(const std::string& what, const Status& status, const Glob
   }
   PrintError(message);
   return ExitCodeFor(status.code());
+}
+
+std::string InCliTerms(const std::string& text) {
+  // Longest first, so that "options.estimator OPTIMAL" wins over "options.estimator".
+  static constexpr std::pair<std::string_view, std::string_view> kFields[] = {
+      {"options.robot1_tool.prior_sigma_mm", "--tool-sigma-mm"},
+      {"options.robot2_tool.prior_sigma_mm", "--tool-sigma-mm"},
+      {"options.robot1_tool.estimate", "--estimate-tools 1"},
+      {"options.robot2_tool.estimate", "--estimate-tools 2"},
+      {"options.estimator OPTIMAL", "--method optimal"},
+      {"options.tilt_deg_override", "--tilt-deg"},
+      {"options.tilt_sigma_deg", "--tilt-sigma-deg"},
+      {"options.prior_sigma_mm", "--sigma-mm"},
+      {"options.estimator", "--method"},
+  };
+  if (text.find("options.") == std::string::npos) return text;
+  std::string out;
+  out.reserve(text.size());
+  for (size_t i = 0; i < text.size();) {
+    bool replaced = false;
+    for (const auto& [field, flag] : kFields) {
+      if (text.compare(i, field.size(), field) == 0) {
+        out.append(flag);
+        i += field.size();
+        replaced = true;
+        break;
+      }
+    }
+    if (!replaced) out += text[i++];
+  }
+  return out;
 }
 
 }  // namespace handclasp::cli

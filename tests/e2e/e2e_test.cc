@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Core>
+#include <Eigen/Geometry>
 #include <atomic>
 #include <cmath>
 #include <map>
@@ -368,6 +369,48 @@ TEST_F(E2eTest, WholeWorkflow) {
     EXPECT_EQ(e.sequence(), i + 1);
   }
   replay_watch->Cancel();
+}
+
+// The core words its advice for the CLI (--mount general, --sigma-mm);
+// what the API returns and stores names the request's fields instead. A
+// floor:floor cell whose robot 2 really leans 5 deg fails the installation
+// check, whose stored warning then says how to solve in the API's terms.
+TEST_F(E2eTest, StoredWarningsNameApiFieldsNotCliFlags) {
+  v1::Cell cell;
+  cell.mutable_robot1()->set_mount("floor");
+  cell.mutable_robot2()->set_mount("floor");
+  ASSERT_TRUE(client_->CreateCell("ff", cell).ok());
+  auto session = client_->CreateSession("cells/ff", v1::Session());
+  ASSERT_TRUE(session.ok()) << session.status().message();
+  const Eigen::Matrix3d b1_R_b2 =
+      Eigen::AngleAxisd(5 * 3.14159265358979323846 / 180, Eigen::Vector3d::UnitX())
+          .toRotationMatrix();
+  const Eigen::Vector3d b1_t_b2(1500, 20, -3);
+  v1::AddPointsRequest add;
+  add.set_parent(session->name());
+  for (int i = 0; i < 8; ++i) {
+    const Eigen::Vector3d p1(700 + 90 * i, -400 + 110 * ((i * 5) % 8), 300 + 80 * ((i * 3) % 8));
+    const Eigen::Vector3d p2 = b1_R_b2.transpose() * (p1 - b1_t_b2);
+    v1::Point* point = add.add_points();
+    point->mutable_b1_p_mm()->set_x(p1.x());
+    point->mutable_b1_p_mm()->set_y(p1.y());
+    point->mutable_b1_p_mm()->set_z(p1.z());
+    point->mutable_b2_p_mm()->set_x(p2.x() + 0.01 * (i % 3));
+    point->mutable_b2_p_mm()->set_y(p2.y() - 0.01 * (i % 2));
+    point->mutable_b2_p_mm()->set_z(p2.z());
+  }
+  ASSERT_TRUE(client_->AddPoints(add).ok());
+  v1::SolveSessionRequest solve;
+  solve.set_name(session->name());
+  solve.mutable_options()->set_estimator(v1::OPTIMAL);
+  auto calibration = client_->SolveSession(solve);
+  ASSERT_TRUE(calibration.ok()) << calibration.status().message();
+  bool named = false;
+  for (const std::string& w : calibration->diagnostics().warnings()) {
+    EXPECT_EQ(w.find("--"), std::string::npos) << "a CLI flag in a stored warning: " << w;
+    named = named || w.find("robot1_mount") != std::string::npos;
+  }
+  EXPECT_TRUE(named) << calibration->diagnostics().DebugString();
 }
 
 TEST_F(E2eTest, ErrorCodesAndNothingWritten) {

@@ -696,6 +696,17 @@ TEST_F(FieldE2e, ToolOffsetsAreEstimatedStoredAndExportedAsToolData) {
   const json replay = Json({"solve", "--bundle", bundle});
   EXPECT_EQ(replay["result"], "bit for bit") << replay.dump();
 
+  // Points without poses cannot give the offsets: exit 3, and the server's
+  // field (options.robot1_tool.estimate) comes back as the CLI's flag.
+  const std::string bare_sid = Json({"session", "open", "--cell", "t1"}).value("session", "");
+  Json({"point", "import", "--cell", "t1", "--session", bare_sid, kExample});
+  const RunResult bare =
+      Cli({"solve", "--cell", "t1", "--session", bare_sid, "--estimate-tools", "1"});
+  EXPECT_EQ(bare.exit_code, 3) << bare.err;
+  EXPECT_NE(bare.err.find("--estimate-tools 1 needs robot 1's flange pose"), std::string::npos)
+      << bare.err;
+  EXPECT_EQ(bare.err.find("options."), std::string::npos) << bare.err;
+
   // The calibration without estimates has none to export: exit 3, and says why.
   const RunResult none =
       Cli({"export", "--cell", "t1", "--version", std::to_string(nominal["version"].get<int>()),
