@@ -1,8 +1,8 @@
 #include "server/status_map.h"
 
 #include <string>
-#include <string_view>
-#include <utility>
+
+#include "core/text_terms.h"
 
 namespace handclasp::server {
 
@@ -26,7 +26,7 @@ grpc::Status ToGrpcStatus(const handclasp::Status& status) {
 
 std::string InApiTerms(const std::string& text) {
   // Longest first, so that "--tilt-sigma-deg" is not read as "--tilt-...".
-  static constexpr std::pair<std::string_view, std::string_view> kFlags[] = {
+  static constexpr TermPair kFlags[] = {
       {"--tilt-sigma-deg", "options.tilt_sigma_deg"},
       {"--method optimal", "options.estimator OPTIMAL"},
       {"--mount general", "the session's robot1_mount and robot2_mount \"unknown\""},
@@ -35,21 +35,7 @@ std::string InApiTerms(const std::string& text) {
       {"--method", "options.estimator"},
   };
   if (text.find("--") == std::string::npos) return text;
-  std::string out;
-  out.reserve(text.size() + 32);
-  for (size_t i = 0; i < text.size();) {
-    bool replaced = false;
-    for (const auto& [flag, field] : kFlags) {
-      if (text.compare(i, flag.size(), flag) == 0) {
-        out.append(field);
-        i += flag.size();
-        replaced = true;
-        break;
-      }
-    }
-    if (!replaced) out += text[i++];
-  }
-  return out;
+  return ReplaceTerms(text, kFlags);
 }
 
 }  // namespace handclasp::server

@@ -1,11 +1,10 @@
 #include "client/cli/service_status.h"
 
 #include <string>
-#include <string_view>
-#include <utility>
 
 #include "client/cli/commands.h"
 #include "client/cli/exit_codes.h"
+#include "core/text_terms.h"
 
 namespace handclasp::cli {
 
@@ -25,7 +24,7 @@ int ReportServiceError(const std::string& what, const Status& status, const Glob
 
 std::string InCliTerms(const std::string& text) {
   // Longest first, so that "options.estimator OPTIMAL" wins over "options.estimator".
-  static constexpr std::pair<std::string_view, std::string_view> kFields[] = {
+  static constexpr TermPair kFields[] = {
       {"options.robot1_tool.prior_sigma_mm", "--tool-sigma-mm"},
       {"options.robot2_tool.prior_sigma_mm", "--tool-sigma-mm"},
       {"options.robot1_tool.estimate", "--estimate-tools 1"},
@@ -37,21 +36,7 @@ std::string InCliTerms(const std::string& text) {
       {"options.estimator", "--method"},
   };
   if (text.find("options.") == std::string::npos) return text;
-  std::string out;
-  out.reserve(text.size());
-  for (size_t i = 0; i < text.size();) {
-    bool replaced = false;
-    for (const auto& [field, flag] : kFields) {
-      if (text.compare(i, field.size(), field) == 0) {
-        out.append(flag);
-        i += field.size();
-        replaced = true;
-        break;
-      }
-    }
-    if (!replaced) out += text[i++];
-  }
-  return out;
+  return ReplaceTerms(text, kFields);
 }
 
 }  // namespace handclasp::cli

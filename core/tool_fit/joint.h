@@ -18,7 +18,8 @@ namespace handclasp::tool_fit {
 
 struct JointFit {
   Eigen::Matrix3d b1_R_b2 = Eigen::Matrix3d::Identity();
-  ProfilePoint at;  // t and the offset corrections d at that rotation
+  ProfilePoint at;    // t and the offset corrections d at that rotation
+  Unknowns unknowns;  // what was estimated, with the prior weights the fit used
   int evaluations = 0;
 };
 
@@ -36,11 +37,12 @@ StatusOr<JointFit> GlobalJointFit(const JointData& data, const std::vector<char>
 JointFit PolishJointFit(const Profile& profile, const RotationFamily& family,
                         const Eigen::Matrix3d& start);
 
-// Fills solution.uncertainty (base frame, marginal over the offsets),
+// Fills solution.uncertainty (base frame, marginal over the offsets, with the
+// priors weighed as fit.unknowns says the fit weighed them),
 // solution.tools and tool warnings, and the redundancy of the joint model.
 // `use` marks the points of the fit, `rss_mm2` their residual sum of squares
 // (prior terms excluded).
-void ReportJoint(const JointData& data, const std::vector<char>& use, const Unknowns& unknowns,
+void ReportJoint(const JointData& data, const std::vector<char>& use,
                  const std::array<ToolOption, 2>& tools, const RotationFamily& family,
                  const JointFit& fit, double rss_mm2, std::optional<double> sigma_mm,
                  Solution& solution);

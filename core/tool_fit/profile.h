@@ -54,6 +54,7 @@ class Profile {
   // O(1): the exact minimum over t and d for this rotation.
   ProfilePoint Evaluate(const Eigen::Matrix3d& b1_R_b2) const;
   int points() const { return n_; }
+  const Unknowns& unknowns() const { return unknowns_; }
 
  private:
   using Row9 = Eigen::Matrix<double, 1, 9>;

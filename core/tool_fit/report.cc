@@ -133,10 +133,11 @@ Eigen::MatrixXd Marginal(const Eigen::MatrixXd& h, int first, int size) {
 
 }  // namespace
 
-void ReportJoint(const JointData& data, const std::vector<char>& use, const Unknowns& unknowns,
+void ReportJoint(const JointData& data, const std::vector<char>& use,
                  const std::array<ToolOption, 2>& tools, const RotationFamily& family,
                  const JointFit& fit, double rss_mm2, std::optional<double> sigma_mm,
                  Solution& solution) {
+  const Unknowns& unknowns = fit.unknowns;
   const Eigen::Matrix3d& r = fit.b1_R_b2;
   const Eigen::MatrixXd g = AngleToRotationVector(family, r);
   const int a = static_cast<int>(g.cols());

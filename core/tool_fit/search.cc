@@ -226,6 +226,7 @@ JointFit PolishJointFit(const Profile& profile, const RotationFamily& family,
   fit.b1_R_b2 = chart.At(Eigen::Vector3d::Zero());
   if (family.kind != FamilyKind::kFree) fit.b1_R_b2 = family.Rotation(chart.a0.data());
   fit.at = profile.Evaluate(fit.b1_R_b2);
+  fit.unknowns = profile.unknowns();
   return fit;
 }
 

@@ -379,22 +379,8 @@ StatusOr<Solution> SolveWithTools(const ToolProblem& problem, EstimatorKind kind
                               problem.options.sigma_mm, solution.warnings, stop);
   if (!diagnostics.ok()) return diagnostics.status();
   solution.diagnostics = std::move(diagnostics).value();
-  const double s_for_priors =
-      solution.robust
-          ? solution.robust->scale_mm
-          : (problem.options.sigma_mm ? std::sqrt(2.0) * *problem.options.sigma_mm : 0.0);
-  Unknowns unknowns = free;
-  if (problem.tools[0].prior_sigma_mm || problem.tools[1].prior_sigma_mm) {
-    // The weights the fit used: recover them from the fit's own point error.
-    double s = s_for_priors;
-    if (!(s > 0)) {
-      auto e = PointErrorForPriors(problem, data, use, free, stop);
-      if (!e.ok()) return e.status();
-      s = *e;
-    }
-    unknowns = WithPriors(free, problem.tools, std::max(s, tol::kMinRobustScale_mm));
-  }
-  tool_fit::ReportJoint(data, use, unknowns, problem.tools, family, fit, solution.rss_mm2,
+  // The intervals weigh the priors as the fit did.
+  tool_fit::ReportJoint(data, use, problem.tools, family, fit, solution.rss_mm2,
                         problem.options.sigma_mm, solution);
   if (!solution.uncertainty.available) {
     solution.warnings.push_back("no redundancy to estimate the measurement error (3n - k = " +

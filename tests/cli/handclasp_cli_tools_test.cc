@@ -18,9 +18,10 @@ Eigen::Matrix3d Zyz(double phi_deg, double theta_deg, double psi_deg) {
 class HandclaspToolsCli : public HandclaspCli {
  protected:
   // Exact flange poses (ZYZ degrees) of 10 handclasps of a floor:floor cell
-  // whose true tool offsets are kTool1/kTool2; wrists turned by up to 40 deg.
-  std::string PoseCsv() {
-    std::mt19937 rng(5);
+  // whose true tool offsets are kTool1/kTool2; wrists turned by up to 40 deg,
+  // or with `robot1_about_z_only` robot 1's about its flange z axis only.
+  std::string PoseCsv(unsigned seed = 5, bool robot1_about_z_only = false) {
+    std::mt19937 rng(seed);
     std::uniform_real_distribution<double> u(0, 1);
     std::string csv =
         "point,pose1_x,pose1_y,pose1_z,pose1_phi,pose1_theta,pose1_psi,"
@@ -28,7 +29,12 @@ class HandclaspToolsCli : public HandclaspCli {
     for (int i = 0; i < 10; ++i) {
       const Eigen::Vector3d p1(600 + 600 * u(rng), -400 + 800 * u(rng), 300 + 500 * u(rng));
       const Eigen::Vector3d p2 = kR.transpose() * (p1 - kT);
-      const double a1[3] = {360 * u(rng), 180 - 40 * u(rng), 360 * u(rng)};
+      double a1[3] = {0, 180, 0};
+      if (robot1_about_z_only) {
+        a1[2] = 360 * u(rng);
+      } else {
+        for (int k = 0; k < 3; ++k) a1[k] = k == 1 ? 180 - 40 * u(rng) : 360 * u(rng);
+      }
       const double a2[3] = {360 * u(rng), 180 - 40 * u(rng), 360 * u(rng)};
       const Eigen::Vector3d f1 = p1 - Zyz(a1[0], a1[1], a1[2]) * kTool1;
       const Eigen::Vector3d f2 = p2 - Zyz(a2[0], a2[1], a2[2]) * kTool2;
@@ -92,26 +98,7 @@ TEST_F(HandclaspToolsCli, TheTableShowsTheOffsetsAndTheirCorrection) {
 // advise with the offsets estimated says how to turn the wrists; robot 1
 // turning about its flange z axis only gets told to turn about x.
 TEST_F(HandclaspToolsCli, AdviseSaysHowToTurnTheWrists) {
-  // Robot 1's orientations: about the flange z axis only (theta fixed at 180).
-  std::string shared =
-      "point,pose1_x,pose1_y,pose1_z,pose1_phi,pose1_theta,pose1_psi,pose2_x,"
-      "pose2_y,pose2_z,pose2_phi,pose2_theta,pose2_psi\n";
-  std::mt19937 rng(9);
-  std::uniform_real_distribution<double> u(0, 1);
-  for (int i = 0; i < 10; ++i) {
-    const Eigen::Vector3d p1(600 + 600 * u(rng), -400 + 800 * u(rng), 300 + 500 * u(rng));
-    const Eigen::Vector3d p2 = kR.transpose() * (p1 - kT);
-    const double a1[3] = {0, 180, 360 * u(rng)};
-    const double a2[3] = {360 * u(rng), 180 - 40 * u(rng), 360 * u(rng)};
-    const Eigen::Vector3d f1 = p1 - Zyz(a1[0], a1[1], a1[2]) * kTool1;
-    const Eigen::Vector3d f2 = p2 - Zyz(a2[0], a2[1], a2[2]) * kTool2;
-    char line[640];
-    std::snprintf(line, sizeof line,
-                  "%d,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g\n",
-                  i + 1, f1.x(), f1.y(), f1.z(), a1[0], a1[1], a1[2], f2.x(), f2.y(), f2.z(), a2[0],
-                  a2[1], a2[2]);
-    shared += line;
-  }
+  const std::string shared = PoseCsv(9, /*robot1_about_z_only=*/true);
   const std::string path = WriteFile("shared.csv", shared);
   const nlohmann::json j =
       RunJson({"advise", "--points", path, "--mount", "floor:floor", "--convention1", "zyz",

@@ -59,6 +59,15 @@ TEST(ToolFitStatistics, NinetyFivePercentIntervalsCoverNinetyTwoToNinetySeven) {
   std::printf("coverage: translation %.3f, tool offsets %.3f\n", t_cover, tool_cover);
 }
 
+// The same set solved with the nominal offsets and with both estimated.
+struct BothWays {
+  StatusOr<Solution> nominal, joint;
+};
+BothWays SolveBothWays(const ToolTrial& trial) {
+  return {SolveWithTools(ProblemOf(trial, false), EstimatorKind::kOptimal),
+          SolveWithTools(ProblemOf(trial, true), EstimatorKind::kOptimal)};
+}
+
 double MedianOf(std::vector<double> v) {
   std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
   return v[v.size() / 2];
@@ -77,12 +86,11 @@ TEST(ToolFitStatistics, EstimatingTheOffsetsBeatsTheNominalOnesWhenTheWristTurns
       s.family = f;
       std::mt19937_64 rng(TrialSeed(1, i));
       const ToolTrial trial = MakeToolTrial(s, rng);
-      auto base = SolveWithTools(ProblemOf(trial, false), EstimatorKind::kOptimal);
-      auto both = SolveWithTools(ProblemOf(trial, true), EstimatorKind::kOptimal);
-      ASSERT_TRUE(base.ok() && both.ok());
-      nominal.push_back(TranslationError_mm(trial, *base));
-      joint.push_back(TranslationError_mm(trial, *both));
-      tool.push_back(ToolError_mm(trial, *both, 0));
+      const BothWays r = SolveBothWays(trial);
+      ASSERT_TRUE(r.nominal.ok() && r.joint.ok());
+      nominal.push_back(TranslationError_mm(trial, *r.nominal));
+      joint.push_back(TranslationError_mm(trial, *r.joint));
+      tool.push_back(ToolError_mm(trial, *r.joint, 0));
     }
     EXPECT_GE(MedianOf(nominal) / MedianOf(joint), 3.3) << f;
     EXPECT_LE(MedianOf(tool), 0.65) << f;
@@ -99,12 +107,12 @@ TEST(ToolFitStatistics, WithoutOrientationChangeTheFreeFitIsWorseAndWarns) {
     s.spread_deg = 5;
     std::mt19937_64 rng(TrialSeed(2, i));
     const ToolTrial trial = MakeToolTrial(s, rng);
-    auto base = SolveWithTools(ProblemOf(trial, false), EstimatorKind::kOptimal);
-    auto both = SolveWithTools(ProblemOf(trial, true), EstimatorKind::kOptimal);
-    ASSERT_TRUE(base.ok() && both.ok());
-    nominal.push_back(TranslationError_mm(trial, *base));
-    joint.push_back(TranslationError_mm(trial, *both));
-    warned += std::any_of(both->warnings.begin(), both->warnings.end(), [](const std::string& w) {
+    const BothWays r = SolveBothWays(trial);
+    ASSERT_TRUE(r.nominal.ok() && r.joint.ok());
+    nominal.push_back(TranslationError_mm(trial, *r.nominal));
+    joint.push_back(TranslationError_mm(trial, *r.joint));
+    const std::vector<std::string>& warnings = r.joint->warnings;
+    warned += std::any_of(warnings.begin(), warnings.end(), [](const std::string& w) {
       return w.find("weakly determined") != std::string::npos;
     });
   }
