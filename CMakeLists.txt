@@ -3,6 +3,9 @@ project(handclasp VERSION 0.1.0 LANGUAGES CXX)
 
 option(HANDCLASP_FUZZ
   "Instrument for libFuzzer with ASan and UBSan (clang only) and build tests/fuzz as fuzzers" OFF)
+set(HANDCLASP_SANITIZE "" CACHE STRING
+  "Instrument every project target with a sanitizer: \"thread\" (ThreadSanitizer; deploy/tsan.sh) or empty")
+set_property(CACHE HANDCLASP_SANITIZE PROPERTY STRINGS "" thread)
 
 # Release by default: the benchmarks and the Ceres solves are meaningless in -O0.
 # A fuzz build keeps assertions (Eigen's included): a failed one is a finding.
@@ -44,6 +47,26 @@ if(HANDCLASP_FUZZ)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
+# ThreadSanitizer (deploy/tsan.sh, README "ThreadSanitizer"): as above, only
+# project code is instrumented; the Debian gRPC, protobuf, abseil and Ceres are
+# not, which deploy/tsan.supp accounts for. -O1 and line tables only, as for
+# the fuzzers: enough for TSan's stacks, and the cold build stays short.
+if(HANDCLASP_SANITIZE STREQUAL "thread")
+  if(HANDCLASP_FUZZ)
+    message(FATAL_ERROR "HANDCLASP_SANITIZE=thread and HANDCLASP_FUZZ (ASan) cannot be combined")
+  endif()
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "HANDCLASP_SANITIZE=thread needs clang (its ignore list): configure with CC=clang-14 CXX=clang++-14")
+  endif()
+  # The gRPC, protobuf and abseil headers' inline code stays uninstrumented,
+  # like their libraries (the file says why).
+  add_compile_options(-fsanitize=thread -fno-omit-frame-pointer -O1 -gline-tables-only
+                      -fsanitize-blacklist=${PROJECT_SOURCE_DIR}/deploy/tsan.ignorelist)
+  add_link_options(-fsanitize=thread)
+elseif(NOT HANDCLASP_SANITIZE STREQUAL "")
+  message(FATAL_ERROR "HANDCLASP_SANITIZE: unknown value '${HANDCLASP_SANITIZE}' (\"thread\" or empty)")
+endif()
+
 # Warnings apply to project targets only (added through this helper), never to
 # third-party headers, which are included as SYSTEM by their imported targets.
 function(handclasp_warnings target)
@@ -79,6 +102,11 @@ endif()
 add_subdirectory(client)
 if(HANDCLASP_BUILD_TESTS)
   add_subdirectory(tests)
+endif()
+# The ThreadSanitizer canary (a deliberate race that TSan must report, so a
+# run proves TSan is active): only in a TSan build.
+if(HANDCLASP_BUILD_TESTS AND HANDCLASP_SANITIZE STREQUAL "thread")
+  add_subdirectory(tests/tsan)
 endif()
 
 # Install rules, the CMake package `handclasp` and the Debian packages

@@ -1,7 +1,8 @@
 # What every layer shares and that needs nothing but the standard library: the
-# one error type (status.h) and the API's resource names (resource_names.h).
+# one error type (status.h) with its reasons (error_reason.h) and the API's
+# resource names (resource_names.h).
 # Its own target so that db/ and client/ use it without linking Ceres.
-add_library(handclasp_common status.cc resource_names.cc)
+add_library(handclasp_common status.cc error_reason.cc resource_names.cc)
 target_include_directories(handclasp_common PUBLIC $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}>)
 handclasp_warnings(handclasp_common)
 

@@ -99,6 +99,20 @@ class [[nodiscard]] Status {
     return std::move(*this);
   }
 
+  // The machine-readable reason (core/error_reason.h: "SESSION_FULL",
+  // "DISK_FULL", ...), empty when the layer that made the error named none.
+  // Callers decide on it, never on the message; the server sends it as
+  // google.rpc.ErrorInfo.reason and the client library reads it back.
+  const std::string& reason() const { return reason_; }
+  Status& set_reason(std::string reason) & {
+    reason_ = std::move(reason);
+    return *this;
+  }
+  Status&& set_reason(std::string reason) && {
+    reason_ = std::move(reason);
+    return std::move(*this);
+  }
+
   // The same error with "context: " before the message.
   Status Annotated(const std::string& context) const {
     Status s = *this;
@@ -113,6 +127,7 @@ class [[nodiscard]] Status {
   int row_ = -1;
   std::string field_;
   int engine_code_ = 0;
+  std::string reason_;
 };
 
 inline Status OkStatus() { return Status(); }

@@ -3,6 +3,7 @@
 add_library(handclasp_db
   records.cc
   sqlite_connection.cc
+  sqlite_checkpointer.cc
   migrations.cc
   audit.cc
   request_log.cc

@@ -4,6 +4,7 @@
 #include <map>
 #include <vector>
 
+#include "core/error_reason.h"
 #include "core/resource_names.h"
 #include "db/audit.h"
 #include "db/store_contract.h"
@@ -115,7 +116,8 @@ StatusOr<std::optional<LoggedRequest>> FindLoggedRequest(Connection& c, const st
                             ")";
   if (logged.method != method) {
     return InvalidArgumentError(first + ", not for " + RequestMethodName(method) +
-                                "; give every call its own request_id");
+                                "; give every call its own request_id")
+        .set_reason(reason::kRequestIdReused);
   }
   if (logged.content_sha256 != key.content_sha256) {
     StatusOr<std::vector<std::string>> differ = DifferingFields(c, cell_id, key);
@@ -125,7 +127,8 @@ StatusOr<std::optional<LoggedRequest>> FindLoggedRequest(Connection& c, const st
       what += ": " + JoinFields(*differ) + (differ->size() == 1 ? " differs" : " differ");
     }
     return InvalidArgumentError(first + " with " + what +
-                                "; use a new request_id for a different request");
+                                "; use a new request_id for a different request")
+        .set_reason(reason::kRequestIdReused);
   }
   return std::optional<LoggedRequest>(std::move(logged));
 }

@@ -12,6 +12,7 @@
 #include <thread>
 #include <utility>
 
+#include "core/error_reason.h"
 namespace handclasp::db::internal {
 namespace {
 
@@ -77,7 +78,9 @@ Status SqliteError(sqlite3* db, int rc, std::string_view context) {
   if ((rc & 0xff) == SQLITE_IOERR) {
     if (sys_errno == ENOSPC || sys_errno == EDQUOT || VolumeFull(file)) {
       message += DiskFullHint(file);
-      return ResourceExhaustedError(std::move(message)).set_engine_code(rc);
+      return ResourceExhaustedError(std::move(message))
+          .set_engine_code(rc)
+          .set_reason(reason::kDiskFull);
     }
     if (const std::string why = NotWritable(file); !why.empty()) {
       message += ReadOnlyHint(file, why);
@@ -149,7 +152,9 @@ Status SqliteError(sqlite3* db, int rc, std::string_view context) {
       code = StatusCode::kInternal;
       break;
   }
-  return Status(code, std::move(message)).set_engine_code(rc);
+  Status status = Status(code, std::move(message)).set_engine_code(rc);
+  if ((rc & 0xff) == SQLITE_FULL) status.set_reason(reason::kDiskFull);
+  return status;
 }
 
 // --- Statement -------------------------------------------------------------

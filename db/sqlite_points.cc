@@ -1,4 +1,5 @@
 // SqliteStore: points (exactly-once AddPoints on request_id, exclusion).
+#include "core/error_reason.h"
 #include "core/resource_names.h"
 #include "db/audit.h"
 #include "db/request_log.h"
@@ -48,14 +49,16 @@ StatusOr<AddPointsResult> SqliteStore::AddPoints(const std::string& cell_id, int
     }
     if (s->state != SessionState::kOpen) {
       return FailedPreconditionError(SessionName(cell_id, session_id) +
-                                     " is closed; open a new session");
+                                     " is closed; open a new session")
+          .set_reason(reason::kSessionClosed);
     }
     if (s->point_count + static_cast<int64_t>(points.size()) > kMaxPointsPerSession) {
       return Status(StatusCode::kResourceExhausted,
                     SessionName(cell_id, session_id) + " holds " + std::to_string(s->point_count) +
                         " points; adding " + std::to_string(points.size()) +
                         " would pass the limit of " + std::to_string(kMaxPointsPerSession) +
-                        " points per session; open a new session");
+                        " points per session; open a new session")
+          .set_reason(reason::kSessionFull);
     }
     return InsertPoints(c, cell_id, session_id, request_id, points, actor, source, peer);
   });

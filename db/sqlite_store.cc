@@ -3,6 +3,9 @@
 
 #include <sqlite3.h>
 
+#include <algorithm>
+
+#include "core/error_reason.h"
 #include "core/resource_names.h"
 #include "db/audit.h"
 #include "db/migrations.h"
@@ -18,6 +21,9 @@ SqliteStore::SqliteStore(std::string path, SqliteOptions options,
   if (!options_.clock_us) options_.clock_us = SystemClockUs;
   if (options_.max_readers < 1) options_.max_readers = 1;
   if (options_.max_group_writes < 1) options_.max_group_writes = 1;
+  checkpointer_ = std::make_unique<WalCheckpointer>(path_, options_.busy_timeout_ms,
+                                                    std::max(0, options_.checkpoint_pages));
+  checkpointer_->Attach(writer_->raw());
 }
 
 std::string SqliteStore::Describe() const {
@@ -73,6 +79,7 @@ Status SqliteStore::EnsureWriter() {
   StatusOr<std::unique_ptr<Connection>> opened = Connection::Open(path_, copts);
   if (!opened.ok()) return opened.status();
   writer_ = std::move(*opened);
+  checkpointer_->Attach(writer_->raw());
   return OkStatus();
 }
 
@@ -81,6 +88,8 @@ WriteStats SqliteStore::GetWriteStats() const {
   stats.transactions = group_transactions_.load();
   stats.writes = group_writes_.load();
   stats.largest_group = largest_group_.load();
+  stats.checkpoints = checkpointer_->checkpoints();
+  stats.checkpoint_failures = checkpointer_->failures();
   return stats;
 }
 
@@ -182,9 +191,11 @@ StatusOr<std::optional<AddPointsResult>> SqliteStore::Replay(Connection& c, cons
     first = (*st)->Int64(0);
     count = (*st)->Int64(1);
   }
-  const Status different = InvalidArgumentError(
-      "request_id '" + request_id + "' was already used in " + SessionName(cell, session) +
-      " for a different batch of points; use a new request_id");
+  const Status different =
+      InvalidArgumentError("request_id '" + request_id + "' was already used in " +
+                           SessionName(cell, session) +
+                           " for a different batch of points; use a new request_id")
+          .set_reason(reason::kRequestIdReused);
   if (count != static_cast<int64_t>(points.size())) return different;
   StatusOr<StatementRef> st = PreparePointList(c);
   if (!st.ok()) return st.status();

@@ -17,7 +17,8 @@
 // While one group commits, the next one queues up, so the batch size follows
 // the load (1 when writes come one at a time). A connection is leased to one thread for a
 // whole transaction, so statements are never shared across threads; each
-// connection caches its prepared statements.
+// connection caches its prepared statements. WAL checkpoints run on a thread
+// of their own (sqlite_checkpointer.h), never inside a COMMIT.
 #pragma once
 
 #include <atomic>
@@ -32,6 +33,7 @@
 #include <vector>
 
 #include "core/status.h"
+#include "db/sqlite_checkpointer.h"
 #include "db/sqlite_connection.h"
 #include "db/sqlite_queries.h"
 #include "db/store.h"
@@ -258,6 +260,8 @@ class SqliteStore final : public Store {
   const std::string path_;
   SqliteOptions options_;
 
+  // Declared before writer_, so that it outlives the writer's WAL hook.
+  std::unique_ptr<WalCheckpointer> checkpointer_;
   // Used by the group's leader only (group_leader_ makes it one at a time).
   std::unique_ptr<Connection> writer_;
 

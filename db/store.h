@@ -306,6 +306,10 @@ struct SqliteOptions {
   // Group commit (sqlite_store.h): the most writes one transaction carries;
   // 1 = a transaction (and an fsync) per write.
   int max_group_writes = 256;
+  // WAL checkpoints run on a thread of their own once the WAL holds this many
+  // pages (sqlite_checkpointer.h), never inside a write's COMMIT; 0: never
+  // (tests only: the WAL then grows until the store is closed).
+  int checkpoint_pages = 1000;
   // Microseconds since the Unix epoch, UTC. Default: the system clock.
   std::function<int64_t()> clock_us;
 };
@@ -313,9 +317,11 @@ struct SqliteOptions {
 // How the writes were committed (group commit: sqlite_store.h), since the
 // store was opened.
 struct WriteStats {
-  int64_t transactions = 0;   // write transactions run (committed or not)
-  int64_t writes = 0;         // write calls they carried
-  int64_t largest_group = 0;  // the most writes one transaction carried
+  int64_t transactions = 0;         // write transactions run (committed or not)
+  int64_t writes = 0;               // write calls they carried
+  int64_t largest_group = 0;        // the most writes one transaction carried
+  int64_t checkpoints = 0;          // WAL checkpoints run by the background thread
+  int64_t checkpoint_failures = 0;  // that could not run (busy, I/O); tried again later
 };
 
 // ---------------------------------------------------------------------------

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The test command: installs what is missing, builds, runs every test through
-# CTest and prints the output of the failures, tests the Debian packages
+# CTest and prints the output of the failures, runs the concurrent tests under
+# ThreadSanitizer (deploy/tsan.sh), tests the Debian packages
 # (deploy/package_test.sh), then fuzzes (deploy/fuzz.sh).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -16,6 +17,29 @@ if [ "${HANDCLASP_LINT:-1}" != 0 ]; then
 fi
 
 (cd "$build" && ctest --output-on-failure -j"${HANDCLASP_JOBS:-2}" --timeout 600 "$@")
+
+# Under CI (CI=true) a skipped test fails the run: a guarantee whose test
+# skipped (a tmpfs it could not mount, a build without the test failpoints)
+# was not proven. CTest counts a GoogleTest skip as passed, so the log says.
+if [ "${CI:-}" = true ]; then
+  skipped="$(grep -E '^\[  SKIPPED \] [A-Za-z]' "$build/Testing/Temporary/LastTest.log" |
+    sort -u || true)"
+  if [ -n "$skipped" ]; then
+    echo "test.sh: CI=true and these tests skipped (a skip is a failure in CI):" >&2
+    echo "$skipped" >&2
+    exit 1
+  fi
+fi
+
+# ThreadSanitizer: the store, handclaspd and the end-to-end tests with
+# concurrency, in their own clang build (deploy/tsan.sh, README
+# "ThreadSanitizer"; cold about 20 min on the shared 2-core machine (18 min of
+# CPU), warm 2-5 min). Any TSan report fails the run, and so does a canary
+# race it does not report.
+# HANDCLASP_TSAN=0 skips it.
+if [ "${HANDCLASP_TSAN:-1}" != 0 ]; then
+  "$root/deploy/tsan.sh"
+fi
 
 # The Debian packages on this machine: build, install, run, a consumer
 # build, purge (deploy/package_test.sh; root or sudo). HANDCLASP_PACKAGE_TEST=0

@@ -5,6 +5,8 @@ find_package(prometheus-cpp CONFIG REQUIRED)  # Debian's prometheus-cpp-dev
 
 add_library(handclasp_server
   auth.cc
+  call_gate.cc
+  token_limits.cc
   sha256.cc
   compare.cc
   status_map.cc
@@ -26,6 +28,7 @@ add_library(handclasp_server
   metrics.cc
   metered_store.cc
   backup.cc
+  failpoints.cc
 )
 target_include_directories(handclasp_server PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(handclasp_server

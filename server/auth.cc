@@ -7,8 +7,10 @@
 #include <fstream>
 #include <sstream>
 
+#include "core/error_reason.h"
 #include "core/resource_names.h"
 #include "server/sha256.h"
+#include "server/status_map.h"
 
 namespace handclasp::server {
 namespace {
@@ -215,15 +217,20 @@ void TokenStore::Replace(TokenStore&& other) {
 }
 
 const Principal* TokenStore::Find(std::string_view token) const {
+  const TokenEntry* entry = FindEntry(token);
+  return entry != nullptr ? &entry->principal : nullptr;
+}
+
+const TokenEntry* TokenStore::FindEntry(std::string_view token) const {
   if (token.empty() || token.size() > kMaxTokenSize) return nullptr;
   const std::string hash = Sha256Hex(token);
-  const Principal* found = nullptr;
+  const TokenEntry* found = nullptr;
   // Every entry is compared (no early exit), each in constant time. The
   // entries outlive the call: Replace() retires them, never frees them.
   const std::shared_ptr<const Entries> entries = Current();
   for (const TokenEntry& entry : *entries) {
     if (CRYPTO_memcmp(entry.sha256_hex.data(), hash.data(), kHashHexSize) == 0) {
-      found = &entry.principal;
+      found = &entry;
     }
   }
   return found;
@@ -237,44 +244,55 @@ grpc::Status Authorize(const Principal& principal, std::string_view method,
   }
   const std::string who = "token '" + principal.name + "' (role " + RoleName(principal.role) + ")";
   if (rule == nullptr || (rule->roles & BitOf(principal.role)) == 0) {
-    return grpc::Status(grpc::StatusCode::PERMISSION_DENIED,
-                        who + " may not call " + std::string(method));
+    return GrpcError(grpc::StatusCode::PERMISSION_DENIED,
+                     who + " may not call " + std::string(method), reason::kPermissionDenied);
   }
   if (principal.role == Role::kCellPc) {
     if (cells.empty()) {
-      return grpc::Status(grpc::StatusCode::PERMISSION_DENIED,
-                          who + " may only act on its own cells");
+      return GrpcError(grpc::StatusCode::PERMISSION_DENIED, who + " may only act on its own cells",
+                       reason::kPermissionDenied);
     }
     for (const std::string& cell : cells) {
       const bool own = !cell.empty() && std::find(principal.cells.begin(), principal.cells.end(),
                                                   cell) != principal.cells.end();
       if (!own) {
-        return grpc::Status(grpc::StatusCode::PERMISSION_DENIED,
-                            who + " may not act on cell '" + cell.substr(0, 64) + "'");
+        return GrpcError(grpc::StatusCode::PERMISSION_DENIED,
+                         who + " may not act on cell '" + cell.substr(0, 64) + "'",
+                         reason::kPermissionDenied);
       }
     }
   }
   return grpc::Status::OK;
 }
 
-grpc::Status Authenticate(const TokenStore& tokens, const grpc::ServerContext& context,
-                          const Principal** out) {
+grpc::Status Authenticate(const TokenStore& tokens, const grpc::ServerContextBase& context,
+                          const TokenEntry** out) {
   const auto& md = context.client_metadata();
   const auto it = md.find("authorization");
   if (it == md.end()) {
-    return grpc::Status(grpc::StatusCode::UNAUTHENTICATED,
-                        "this server requires a token: 'authorization: Bearer <token>' "
-                        "(handclasp --token or $HANDCLASP_TOKEN)");
+    return GrpcError(grpc::StatusCode::UNAUTHENTICATED,
+                     "this server requires a token: 'authorization: Bearer <token>' "
+                     "(handclasp --token or $HANDCLASP_TOKEN)",
+                     reason::kUnauthenticated);
   }
   const std::string_view value(it->second.data(), it->second.size());
   constexpr std::string_view kBearer = "Bearer ";
-  const Principal* principal =
-      StartsWith(value, kBearer) ? tokens.Find(value.substr(kBearer.size())) : nullptr;
-  if (principal == nullptr) {
-    return grpc::Status(grpc::StatusCode::UNAUTHENTICATED, "the token is not valid");
+  const TokenEntry* entry =
+      StartsWith(value, kBearer) ? tokens.FindEntry(value.substr(kBearer.size())) : nullptr;
+  if (entry == nullptr) {
+    return GrpcError(grpc::StatusCode::UNAUTHENTICATED, "the token is not valid",
+                     reason::kUnauthenticated);
   }
-  *out = principal;
+  *out = entry;
   return grpc::Status::OK;
+}
+
+grpc::Status Authenticate(const TokenStore& tokens, const grpc::ServerContextBase& context,
+                          const Principal** out) {
+  const TokenEntry* entry = nullptr;
+  grpc::Status status = Authenticate(tokens, context, &entry);
+  if (status.ok()) *out = &entry->principal;
+  return status;
 }
 
 std::string CellOfResource(std::string_view resource) {

@@ -14,9 +14,12 @@
 // `handclaspd hash-token` prints the hash of a token read from stdin.
 //
 // Calls carry "authorization: Bearer <token>". No token or an unknown one:
-// UNAUTHENTICATED; a known token outside its role or cells:
-// PERMISSION_DENIED. Tokens are hashed and then compared in constant time
-// against every entry; neither tokens nor hashes are logged.
+// UNAUTHENTICATED (reason UNAUTHENTICATED); a known token outside its role or
+// cells: PERMISSION_DENIED (reason PERMISSION_DENIED). Tokens are hashed and
+// then compared in constant time against every entry; neither tokens nor
+// hashes are logged. handclaspd authenticates from the metadata alone, before
+// the request is decoded (call_gate.h); authorization needs the request's
+// cells and runs after the decode (handler.h).
 #pragma once
 
 #include <grpcpp/grpcpp.h>
@@ -56,6 +59,9 @@ class TokenStore {
   // content (every entry is compared, with CRYPTO_memcmp). Thread-safe, also
   // against Replace().
   const Principal* Find(std::string_view token) const;
+  // The same, with the entry's hash (which keys the per-token limits,
+  // token_limits.h, so that a token keeps its count across a reload).
+  const TokenEntry* FindEntry(std::string_view token) const;
   size_t size() const;
   // A copy of the entries, in file order (handclaspd's reload log compares
   // them; it never logs the hashes).
@@ -79,13 +85,17 @@ class TokenStore {
 
 // Whether `principal` may call `method` (the gRPC method's short name) on
 // `cells` (the cells its request names; "" for a name that does not parse).
-// OK or PERMISSION_DENIED. Unknown methods are denied.
+// OK or PERMISSION_DENIED (reason PERMISSION_DENIED). Unknown methods are
+// denied.
 grpc::Status Authorize(const Principal& principal, std::string_view method,
                        const std::vector<std::string>& cells);
 
-// Authenticates the call from its "authorization" metadata.
-// OK and *out set, or UNAUTHENTICATED.
-grpc::Status Authenticate(const TokenStore& tokens, const grpc::ServerContext& context,
+// Authenticates the call from its "authorization" metadata (only the
+// metadata: it runs before the request is decoded). OK and *out set, or
+// UNAUTHENTICATED with reason UNAUTHENTICATED.
+grpc::Status Authenticate(const TokenStore& tokens, const grpc::ServerContextBase& context,
+                          const TokenEntry** out);
+grpc::Status Authenticate(const TokenStore& tokens, const grpc::ServerContextBase& context,
                           const Principal** out);
 
 // The cell of a resource name "cells/{cell}[/...]" (or a bare cell id for

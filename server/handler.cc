@@ -9,7 +9,9 @@
 
 #include "core/status.h"
 #include "server/auth.h"
+#include "server/call_gate.h"
 #include "server/log_format.h"
+#include "server/status_map.h"
 #include "server/validate.h"
 
 namespace handclasp::server {
@@ -32,13 +34,19 @@ struct PrincipalScope {
   PrincipalScope& operator=(const PrincipalScope&) = delete;
 };
 
-// With tokens: authenticates the call and checks that its role may call
-// `method` on the cells its request names, before the handler runs.
+// With tokens: authenticates the call (unless the gate did) and checks that
+// its role may call `method` on the cells its request names, before the
+// handler runs.
 grpc::Status Admit(const char* method, const ServerContext& context, const TokenStore* tokens,
                    const Resources& resources, const Principal** principal) {
   *principal = nullptr;
   if (tokens == nullptr) return grpc::Status::OK;
-  if (auto s = Authenticate(*tokens, context, principal); !s.ok()) return s;
+  // Served through the gate, the call was authenticated from its metadata
+  // before its request was decoded (call_gate.h); otherwise (a handler
+  // called in-process) authenticate here.
+  if (!AuthenticatedByGate(context, principal)) {
+    if (auto s = Authenticate(*tokens, context, principal); !s.ok()) return s;
+  }
   std::vector<std::string> cells;
   for (std::string_view r : resources) cells.push_back(CellOfResource(r));
   return Authorize(**principal, method, cells);
@@ -94,7 +102,7 @@ grpc::Status RunHandler(const char* method, ServerContext* context, const TokenS
   record.peer = peer;
   record.message = message;
   LogCall(level, record);
-  return status;
+  return WithReason(status);
 }
 
 std::string Actor(const ServerContext* context) {

@@ -5,15 +5,19 @@
 //              [--solve-threads CORES] [--solve-queue 2xTHREADS] [--solve-priority idle]
 //              [--tls-cert FILE --tls-key FILE [--tls-client-ca FILE]]
 //              [--tokens FILE] [--allow-insecure] [--config FILE]
+//              [--max-calls-per-token MAX_THREADS/4] [--max-watches-per-token MAX_THREADS/16]
 //              [--metrics-listen HOST:PORT] [--log-format text|json]
 //   handclaspd hash-token < token.txt     (prints the SHA-256 for --tokens)
 //   handclaspd backup --db FILE --to OUT.db | verify-store --db FILE  (backup.h)
 //
 // Security: --tls-cert/--tls-key serve TLS; --tls-client-ca also requires and
 // verifies a client certificate (mutual TLS). --tokens FILE (server/auth.h)
-// requires a bearer token on every call. Without TLS or without tokens only a
-// loopback address may be bound, unless --allow-insecure is given (logged as
-// a warning); the refusal happens before anything is bound (exit 2).
+// requires a bearer token on every call, checked from the metadata before the
+// request is decoded (server/call_gate.h), and holds each token to its share
+// of the server (--max-calls-per-token, --max-watches-per-token). Without TLS
+// or without tokens only a loopback address may be bound, unless
+// --allow-insecure is given (logged as a warning); the refusal happens before
+// anything is bound (exit 2).
 //
 // Prints "listening on HOST:PORT" on stdout once it serves (with the port the
 // OS chose for --listen HOST:0), after "metrics at http://HOST:PORT/metrics"
@@ -53,7 +57,9 @@
 #include "db/store.h"
 #include "server/auth.h"
 #include "server/backup.h"
+#include "server/call_gate.h"
 #include "server/config.h"
+#include "server/failpoints.h"
 #include "server/log_format.h"
 #include "server/metered_store.h"
 #include "server/metrics.h"
@@ -72,29 +78,35 @@ constexpr const char* kServiceName = "handclasp.v1.HandclaspService";
 // stopped solve (the core polls its stop check every few ms) to answer.
 constexpr std::chrono::milliseconds kSolveCancelMargin{300};
 
-// TEST ONLY: HANDCLASP_FAILPOINT_SOLVE_DELAY_MS=N makes every solve first
-// spend N ms polling its stop check (server/solve_pool.h), so that the e2e
-// tests exercise deadlines, cancellation and SIGTERM independently of the
-// core's speed. Read once at start; compiled in only with
-// -DHANDCLASP_TEST_FAILPOINTS=ON (the default of the test builds). Nullopt
-// (after logging why) on a bad value.
-std::optional<std::chrono::milliseconds> SolveDelayFailpoint() {
-  constexpr const char* kName = "HANDCLASP_FAILPOINT_SOLVE_DELAY_MS";
-  const char* value = std::getenv(kName);
-  if (value == nullptr || *value == '\0') return std::chrono::milliseconds(0);
+// TEST ONLY failpoints, read once at start from the environment and
+// compiled in only with -DHANDCLASP_TEST_FAILPOINTS=ON (the default of the
+// test builds): the whole number in 0..max that variable `name` holds (0 when
+// unset; `what` names its unit in the messages), nullopt after logging why on
+// a bad value.
+//   HANDCLASP_FAILPOINT_SOLVE_DELAY_MS=N: every solve first spends N ms
+//     polling its stop check (server/solve_pool.h), so that the e2e tests
+//     exercise deadlines, cancellation and SIGTERM independently of the
+//     core's speed.
+//   HANDCLASP_FAILPOINT_EXIT_AFTER_ADD_POINTS=N: the process exits after
+//     every Nth committed AddPoints, before the answer (server/failpoints.h).
+std::optional<long> Failpoint(const char* name, long max, const char* what) {
+  const char* value = std::getenv(name);
+  if (value == nullptr || *value == '\0') return 0;
 #ifdef HANDCLASP_TEST_FAILPOINTS
   char* end = nullptr;
-  const long ms = std::strtol(value, &end, 10);
-  if (*end != '\0' || ms < 0 || ms > 600000) {
-    spdlog::critical("{} must be a whole number of milliseconds in 0..600000, not '{:.32}'", kName,
+  const long number = std::strtol(value, &end, 10);
+  if (*end != '\0' || number < 0 || number > max) {
+    spdlog::critical("{} must be a whole number of {} in 0..{}, not '{:.32}'", name, what, max,
                      value);
     return std::nullopt;
   }
-  if (ms > 0) spdlog::warn("TEST-ONLY failpoint {}: every solve is delayed by {} ms", kName, ms);
-  return std::chrono::milliseconds(ms);
+  if (number > 0) spdlog::warn("TEST-ONLY failpoint {}={} ({}) is on", name, number, what);
+  return number;
 #else
-  spdlog::warn("{} is set but ignored: this build has no test failpoints", kName);
-  return std::chrono::milliseconds(0);
+  (void)max;
+  (void)what;
+  spdlog::warn("{} is set but ignored: this build has no test failpoints", name);
+  return 0;
 #endif
 }
 
@@ -195,6 +207,24 @@ int main(int argc, char** argv) try {
   app.add_option("--max-threads", max_threads, "most calls served at once (watch streams count)")
       ->capture_default_str()
       ->check(CLI::Range(4, 100000));
+  // One token's share of those threads and of the watch streams
+  // (server/token_limits.h), so that one client cannot take them all; 0
+  // derives them from --max-threads. Without --tokens there is no per-token
+  // limit (every caller is the same loopback address; see README.md).
+  int max_calls_per_token = 0;
+  int max_watches_per_token = 0;
+  auto* max_calls_per_token_opt =
+      app.add_option("--max-calls-per-token", max_calls_per_token,
+                     "most calls one token may have in progress, watch streams included; more "
+                     "get RESOURCE_EXHAUSTED (0 = a quarter of --max-threads; needs --tokens)")
+          ->capture_default_str()
+          ->check(CLI::Range(0, 100000));
+  auto* max_watches_per_token_opt =
+      app.add_option("--max-watches-per-token", max_watches_per_token,
+                     "most WatchCalibrations streams one token may have open (0 = a quarter of "
+                     "the server's, which is a quarter of --max-threads; needs --tokens)")
+          ->capture_default_str()
+          ->check(CLI::Range(0, 100000));
   // Group commit: concurrent writes share one transaction and one fsync
   // (db/sqlite_store.h), at most this many; 1 commits each write alone.
   int max_group_writes = 256;
@@ -258,9 +288,14 @@ int main(int argc, char** argv) try {
     pool.threads = std::max(1, std::min(pool.threads, solve_budget / 3));
     pool.max_queued = std::max(0, std::min(2 * pool.threads, solve_budget - pool.threads));
   }
-  const std::optional<std::chrono::milliseconds> solve_delay = SolveDelayFailpoint();
-  if (!solve_delay) return 2;
-  pool.test_solve_delay = *solve_delay;
+  const std::optional<long> solve_delay_ms =
+      Failpoint("HANDCLASP_FAILPOINT_SOLVE_DELAY_MS", 600000, "milliseconds");
+  if (!solve_delay_ms) return 2;
+  pool.test_solve_delay = std::chrono::milliseconds(*solve_delay_ms);
+  const std::optional<long> exit_every =
+      Failpoint("HANDCLASP_FAILPOINT_EXIT_AFTER_ADD_POINTS", 1000000, "committed AddPoints calls");
+  if (!exit_every) return 2;
+  handclasp::server::SetExitAfterAddPointsEvery(*exit_every);
   pool.idle_priority = solve_priority == "idle";
   spdlog::info("solve pool: {} thread(s), at most {} waiting, {} priority", pool.threads,
                pool.max_queued, solve_priority);
@@ -286,6 +321,27 @@ int main(int argc, char** argv) try {
         listen, missing, tokens_path.empty() ? "change" : "read the traffic and tokens of");
   }
 
+  // Per-token limits: a quarter of the server's by default, so that at least
+  // four tokens are needed to fill it. Asked for beyond the server's own
+  // limit, they could never apply: refused rather than silently meaningless.
+  const int max_watches = max_threads / 4;
+  if (max_calls_per_token == 0) max_calls_per_token = std::max(1, max_threads / 4);
+  if (max_watches_per_token == 0) max_watches_per_token = std::max(1, max_watches / 4);
+  if (max_calls_per_token > max_threads) {
+    spdlog::critical(
+        "--max-calls-per-token {} is more than --max-threads {}, the calls the whole server "
+        "serves at once; lower it or raise --max-threads",
+        max_calls_per_token, max_threads);
+    return 2;
+  }
+  if (max_watches_per_token > max_watches) {
+    spdlog::critical(
+        "--max-watches-per-token {} is more than the {} watch streams the whole server keeps "
+        "open (a quarter of --max-threads {}); lower it or raise --max-threads",
+        max_watches_per_token, max_watches, max_threads);
+    return 2;
+  }
+
   std::optional<handclasp::server::TokenStore> tokens;
   if (!tokens_path.empty()) {
     std::string error;
@@ -294,8 +350,16 @@ int main(int argc, char** argv) try {
       spdlog::critical("bad --tokens file: {}", error);
       return 2;
     }
-    spdlog::info("authentication: {} token(s) from {}", tokens->size(), tokens_path);
+    spdlog::info(
+        "authentication: {} token(s) from {}; each token may have {} call(s) in progress and {} "
+        "watch stream(s) open (--max-calls-per-token, --max-watches-per-token)",
+        tokens->size(), tokens_path, max_calls_per_token, max_watches_per_token);
   } else {
+    if (max_calls_per_token_opt->count() > 0 || max_watches_per_token_opt->count() > 0) {
+      spdlog::warn(
+          "--max-calls-per-token and --max-watches-per-token have no effect without --tokens: "
+          "the limits are per token; --max-threads still bounds the server");
+    }
     spdlog::warn(
         "authentication is OFF (no --tokens): any local process can read and change "
         "calibrations; run with --tokens FILE outside of development");
@@ -357,9 +421,15 @@ int main(int argc, char** argv) try {
 
   handclasp::server::ServiceOptions service_options;
   service_options.tokens = tokens ? &*tokens : nullptr;
-  service_options.max_watches = max_threads / 4;
+  service_options.max_watches = max_watches;
   service_options.solve_pool = pool;
   handclasp::server::HandclaspServiceImpl service(served_store, service_options);
+  // Registered instead of `service`: the same methods, each call
+  // authenticated from its metadata and held to its token's share before its
+  // request is decoded (server/call_gate.h).
+  handclasp::server::TokenLimits token_limits(max_calls_per_token, max_watches_per_token);
+  handclasp::server::GatedHandclaspService gated_service(&service, tokens ? &*tokens : nullptr,
+                                                         tokens ? &token_limits : nullptr);
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
@@ -372,7 +442,7 @@ int main(int argc, char** argv) try {
   quota.SetMaxThreads(max_threads);
   builder.SetResourceQuota(quota);
   builder.AddListeningPort(listen, credentials, &selected_port);
-  builder.RegisterService(&service);
+  builder.RegisterService(&gated_service);
   std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> interceptors;
   interceptors.push_back(std::make_unique<handclasp::server::ParseErrorInterceptorFactory>());
   if (metrics != nullptr) {

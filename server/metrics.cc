@@ -84,6 +84,14 @@ class StoreGauges final : public prometheus::Collectable {
                           writes.transactions));
     out.push_back(counter("handclasp_store_writes_total",
                           "Write calls the store ran inside those transactions.", writes.writes));
+    out.push_back(counter("handclasp_store_wal_checkpoints_total",
+                          "WAL checkpoints run by the store's background thread (never inside a "
+                          "write's COMMIT).",
+                          writes.checkpoints));
+    out.push_back(counter("handclasp_store_wal_checkpoint_failures_total",
+                          "Background WAL checkpoints that could not run (busy or I/O error); "
+                          "the next one tries again.",
+                          writes.checkpoint_failures));
     prometheus::MetricFamily largest{"handclasp_store_largest_write_group",
                                      "The most writes one transaction carried since the start.",
                                      prometheus::MetricType::Gauge,

@@ -5,6 +5,24 @@
 
 #include <string>
 
+// Under ThreadSanitizer (deploy/tsan.sh): gRPC creates the interceptor on one
+// of its threads and runs the call's batches, and at last deletes it, on
+// others, one after the other; the hand-over is inside libgrpc++, which is not
+// instrumented, so TSan cannot see it and reports the object's fields as
+// raced. These annotations state that hand-over (release when a batch is
+// done, acquire when the next starts); they compile to nothing otherwise.
+#if defined(__has_feature)
+#if __has_feature(thread_sanitizer)
+#include <sanitizer/tsan_interface.h>
+#define HANDCLASP_HANDED_OVER(object) __tsan_release(object)
+#define HANDCLASP_TAKEN_OVER(object) __tsan_acquire(object)
+#endif
+#endif
+#ifndef HANDCLASP_HANDED_OVER
+#define HANDCLASP_HANDED_OVER(object) (void)(object)
+#define HANDCLASP_TAKEN_OVER(object) (void)(object)
+#endif
+
 namespace handclasp::server {
 namespace {
 
@@ -12,9 +30,15 @@ using grpc::experimental::InterceptionHookPoints;
 
 class ParseErrorInterceptor final : public grpc::experimental::Interceptor {
  public:
-  explicit ParseErrorInterceptor(grpc::experimental::ServerRpcInfo* info) : info_(info) {}
+  explicit ParseErrorInterceptor(grpc::experimental::ServerRpcInfo* info) : info_(info) {
+    HANDCLASP_HANDED_OVER(this);
+  }
+  ~ParseErrorInterceptor() override { HANDCLASP_TAKEN_OVER(this); }
+  ParseErrorInterceptor(const ParseErrorInterceptor&) = delete;
+  ParseErrorInterceptor& operator=(const ParseErrorInterceptor&) = delete;
 
   void Intercept(grpc::experimental::InterceptorBatchMethods* methods) override {
+    HANDCLASP_TAKEN_OVER(this);
     if (methods->QueryInterceptionHookPoint(InterceptionHookPoints::POST_RECV_MESSAGE) &&
         methods->GetRecvMessage() == nullptr) {
       undecodable_ = true;
@@ -35,6 +59,7 @@ class ParseErrorInterceptor final : public grpc::experimental::Interceptor {
                    info_->server_context() != nullptr ? info_->server_context()->peer() : "-");
       methods->ModifySendStatus(status);
     }
+    HANDCLASP_HANDED_OVER(this);
     methods->Proceed();
   }
 

@@ -5,6 +5,7 @@
 
 #include "core/resource_names.h"
 #include "server/convert.h"
+#include "server/failpoints.h"
 #include "server/handler.h"
 #include "server/request_identity.h"
 #include "server/service.h"
@@ -33,6 +34,7 @@ grpc::Status HandclaspServiceImpl::AddPoints(ServerContext* context,
     auto added = store_->AddPoints(cell_id, session_id, request->request_id(), points, actor,
                                    source, context->peer());
     if (!added.ok()) return ToGrpcStatus(added.status());
+    AfterAddPointsCommitted();  // TEST ONLY, server/failpoints.h
     if (static_cast<int>(added->point_ids.size()) != n) {
       return grpc::Status(StatusCode::INTERNAL, "store returned a wrong number of point ids");
     }

@@ -3,6 +3,7 @@
 #include <string>
 
 #include "core/text_terms.h"
+#include "proto/error_info.h"
 
 namespace handclasp::server {
 
@@ -18,10 +19,26 @@ grpc::Status ToGrpcStatus(const handclasp::Status& status) {
   if (status.ok()) return grpc::Status::OK;
   const int code = static_cast<int>(status.code());
   if (code <= 0 || code > grpc::StatusCode::UNAUTHENTICATED) {
-    return grpc::Status(grpc::StatusCode::INTERNAL,
-                        "unknown status code " + std::to_string(code) + ": " + status.message());
+    return GrpcError(grpc::StatusCode::INTERNAL,
+                     "unknown status code " + std::to_string(code) + ": " + status.message(),
+                     reason::kInternal);
   }
-  return grpc::Status(static_cast<grpc::StatusCode>(code), InApiTerms(status.message()));
+  const std::string& named = status.reason();
+  return GrpcError(static_cast<grpc::StatusCode>(code), InApiTerms(status.message()),
+                   named.empty() ? reason::DefaultReason(code) : named.c_str());
+}
+
+grpc::Status GrpcError(grpc::StatusCode code, const std::string& message, const char* reason) {
+  rpc::ErrorInfo info;
+  info.reason = reason;
+  info.domain = reason::kErrorDomain;
+  return grpc::Status(code, message, rpc::EncodeErrorDetails(code, message, info));
+}
+
+grpc::Status WithReason(const grpc::Status& status) {
+  if (status.ok() || !status.error_details().empty()) return status;
+  return GrpcError(status.error_code(), status.error_message(),
+                   reason::DefaultReason(status.error_code()));
 }
 
 std::string InApiTerms(const std::string& text) {

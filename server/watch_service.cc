@@ -5,6 +5,7 @@
 #include <string>
 
 #include "core/resource_names.h"
+#include "server/call_gate.h"
 #include "server/convert.h"
 #include "server/handler.h"
 #include "server/service.h"
@@ -56,6 +57,10 @@ grpc::Status HandclaspServiceImpl::WatchCalibrations(
     if (!cell.ok()) return ToGrpcStatus(cell.status());
     grpc::Status shutting_down(StatusCode::UNAVAILABLE, "the server is shutting down; reconnect");
     if (shutting_down_.load()) return shutting_down;
+    // The calling token's share first (--max-watches-per-token): a token at
+    // its own limit is told so, not that the server is full.
+    TokenLimits::Slot token_slot;
+    if (auto s = TakeTokenWatchSlot(*context, &token_slot); !s.ok()) return s;
     struct WatchSlot {
       std::atomic<int>& open;
       ~WatchSlot() { --open; }

@@ -19,7 +19,7 @@ handclasp_warnings(handclasp_cli_lib)
 if(TARGET handclasp_client)
   target_sources(handclasp_cli_lib PRIVATE service_commands.cc service_status.cc service_json.cc cell_commands.cc
     session_commands.cc point_commands.cc calibration_commands.cc watch_command.cc spool.cc
-    spool_commands.cc audit_command.cc)
+    spool_commands.cc spool_fs.cc audit_command.cc)
   target_link_libraries(handclasp_cli_lib PUBLIC handclasp_client)
 else()
   target_sources(handclasp_cli_lib PRIVATE service_commands_stub.cc)

@@ -1,105 +1,70 @@
 #include "client/cli/spool.h"
 
-#include <dirent.h>
-#include <fcntl.h>
 #include <google/protobuf/util/json_util.h>
-#include <sys/file.h>
-#include <sys/stat.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <atomic>
-#include <cerrno>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <ctime>
-#include <fstream>
 #include <iostream>
 #include <nlohmann/json.hpp>
-#include <sstream>
-#include <thread>
 #include <utility>
 
 #include "client/cli/commands.h"
 #include "client/cli/service_util.h"
 #include "client/cli/spool_entry.h"
+#include "core/error_reason.h"
 
 namespace handclasp::cli {
 
 namespace {
 
-std::string Errno(const std::string& what) { return what + ": " + std::strerror(errno); }
-
-bool FsyncDir(const std::string& dir) {
-  const int fd = open(dir.c_str(), O_RDONLY | O_DIRECTORY);
-  if (fd < 0) return false;
-  const bool ok = fsync(fd) == 0;
-  close(fd);
-  return ok;
+std::string ParentOf(const std::string& path) {
+  const size_t slash = path.find_last_of('/');
+  if (slash == std::string::npos) return ".";
+  if (slash == 0) return "/";
+  return path.substr(0, slash);
 }
 
-bool MakeDirs(const std::string& dir, std::string* error) {
-  std::string path;
+// Creates `dir` and its missing parents. The parent of each folder created
+// is fsync'd: otherwise a power cut could take the new folder, and every
+// entry durably written into it, away.
+Status MakeDirs(SpoolFs& fs, const std::string& dir) {
   size_t start = 0;
   while (start <= dir.size()) {
     size_t slash = dir.find('/', start);
     if (slash == std::string::npos) slash = dir.size();
-    path = dir.substr(0, slash);
+    const std::string path = dir.substr(0, slash);
     start = slash + 1;
     if (path.empty()) continue;
-    if (mkdir(path.c_str(), 0755) != 0 && errno != EEXIST) {
-      *error = Errno("cannot create " + path);
-      return false;
+    bool created = false;
+    if (Status made = fs.MakeDir(path, &created); !made.ok()) return made;
+    if (created) {
+      if (Status synced = fs.FsyncDir(ParentOf(path)); !synced.ok()) return synced;
     }
   }
-  struct stat st {};
-  if (stat(dir.c_str(), &st) != 0 || !S_ISDIR(st.st_mode)) {
-    *error = dir + " is not a folder";
-    return false;
-  }
-  return true;
+  return OkStatus();
 }
 
-// Writes `content` to dir/name durably: temp file, fsync, rename, fsync dir.
-bool WriteDurably(const std::string& dir, const std::string& name, const std::string& content,
-                  std::string* error) {
+// Writes `content` to dir/name durably: temp file, fsync, rename, fsync of
+// the folder. A cut before the rename leaves only the temp file (removed
+// later by RemoveStaleTemps); after the fsync of the folder the entry is
+// there with all its content.
+Status WriteDurably(SpoolFs& fs, const std::string& dir, const std::string& name,
+                    const std::string& content) {
   const std::string tmp = dir + "/.tmp-" + name;
-  const int fd = open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd < 0) {
-    *error = Errno("cannot create " + tmp);
-    return false;
-  }
-  size_t written = 0;
-  while (written < content.size()) {
-    const ssize_t n = write(fd, content.data() + written, content.size() - written);
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) {
-      *error = Errno("cannot write " + tmp);
-      close(fd);
-      unlink(tmp.c_str());
-      return false;
-    }
-    written += static_cast<size_t>(n);
-  }
-  if (fsync(fd) != 0) {
-    *error = Errno("cannot fsync " + tmp);
-    close(fd);
-    unlink(tmp.c_str());
-    return false;
-  }
-  close(fd);
   const std::string path = dir + "/" + name;
-  if (rename(tmp.c_str(), path.c_str()) != 0) {
-    *error = Errno("cannot rename " + tmp + " to " + path);
-    unlink(tmp.c_str());
-    return false;
+  Status status = fs.WriteFile(tmp, content);
+  if (status.ok()) status = fs.FsyncFile(tmp);
+  if (status.ok()) status = fs.Rename(tmp, path);
+  if (!status.ok()) {
+    (void)fs.Unlink(tmp);  // best effort; a leftover is removed as stale later
+    return status;
   }
-  if (!FsyncDir(dir)) {
-    *error = Errno("cannot fsync " + dir);
-    return false;
-  }
-  return true;
+  return fs.FsyncDir(dir);
 }
 
 std::string SafeId(const std::string& id) {
@@ -112,100 +77,133 @@ std::string SafeId(const std::string& id) {
   return out.substr(0, 128);
 }
 
-bool Transient(StatusCode code) {
+// The fallback when an error names no reason this client knows.
+SpoolDecision DecideByCode(StatusCode code) {
   switch (code) {
+    case StatusCode::kInvalidArgument:
+    case StatusCode::kOutOfRange:
+    case StatusCode::kNotFound:
+    case StatusCode::kAlreadyExists:
+    case StatusCode::kFailedPrecondition:
+      return SpoolDecision::kReject;  // the request or its session: the same call always fails
     case StatusCode::kUnavailable:
     case StatusCode::kDeadlineExceeded:
     case StatusCode::kCancelled:
-    case StatusCode::kResourceExhausted:
     case StatusCode::kAborted:
+    case StatusCode::kUnauthenticated:
+    case StatusCode::kUnimplemented:
+    case StatusCode::kDataLoss:
+    case StatusCode::kOk:                  // not an error (a broken precondition): keep everything
+      return SpoolDecision::kKeepAndStop;  // the link or the server: every entry alike
+    case StatusCode::kResourceExhausted:   // session full (for good) or disk full (for now)
+    case StatusCode::kPermissionDenied:
     case StatusCode::kInternal:
     case StatusCode::kUnknown:
-    case StatusCode::kUnauthenticated:
-    case StatusCode::kPermissionDenied:
-      return true;  // not the entry's fault: keep it, try again later
-    default:
-      return false;  // INVALID_ARGUMENT, NOT_FOUND, FAILED_PRECONDITION, ...
+      return SpoolDecision::kKeepAndGoOn;
   }
+  return SpoolDecision::kKeepAndGoOn;  // a code of a newer peer: never lose, never jam
 }
 
-// Moves dir/name to dir/rejected/name with dir/rejected/name.error.
-bool Reject(const std::string& dir, const std::string& name, const std::string& why,
-            std::string* error) {
+// Moves dir/name to dir/rejected/name, with dir/rejected/name.error saying
+// why. The entry is copied durably first and removed after, never renamed
+// across folders: a cut in between leaves it in both folders (the next flush
+// rejects it again, replacing the copy), never in neither.
+Status Reject(SpoolFs& fs, const std::string& dir, const std::string& name,
+              const std::string& content, const std::string& why) {
   const std::string rejected = dir + "/rejected";
-  if (!MakeDirs(rejected, error)) return false;
-  if (!WriteDurably(rejected, name + ".error", why + "\n", error)) return false;
-  const std::string from = dir + "/" + name;
-  const std::string to = rejected + "/" + name;
-  if (rename(from.c_str(), to.c_str()) != 0) {
-    *error = Errno("cannot move " + from + " to " + to);
-    return false;
-  }
-  FsyncDir(rejected);
-  FsyncDir(dir);
-  return true;
+  Status status = MakeDirs(fs, rejected);
+  if (status.ok()) status = WriteDurably(fs, rejected, name + ".error", why + "\n");
+  if (status.ok()) status = WriteDurably(fs, rejected, name, content);
+  if (status.ok()) status = fs.Unlink(dir + "/" + name);
+  if (status.ok()) status = fs.FsyncDir(dir);
+  return status;
 }
 
-class DirLock {
- public:
-  DirLock(const std::string& dir, std::chrono::milliseconds wait) {
-    fd_ = open((dir + "/.lock").c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
-    if (fd_ < 0) return;
-    const auto deadline = std::chrono::steady_clock::now() + wait;
-    while (true) {
-      if (flock(fd_, LOCK_EX | LOCK_NB) == 0) {
-        locked_ = true;
-        return;
-      }
-      if (std::chrono::steady_clock::now() >= deadline) return;
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
-  }
-  ~DirLock() {
-    if (fd_ >= 0) close(fd_);  // releases the lock
-  }
-  DirLock(const DirLock&) = delete;
-  DirLock& operator=(const DirLock&) = delete;
-  bool opened() const { return fd_ >= 0; }
-  bool locked() const { return locked_; }
-
- private:
-  int fd_ = -1;
-  bool locked_ = false;
-};
-
-std::string ReadFile(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
+// "NOT_FOUND, reason NOT_FOUND" or "UNAVAILABLE" for an error without one.
+std::string CodeAndReason(const Status& status) {
+  std::string out = StatusCodeName(status.code());
+  if (!status.reason().empty()) out += ", reason " + status.reason();
+  return out;
 }
 
 std::atomic<bool> auto_flush_done{false};
 
 }  // namespace
 
+const char* SpoolDecisionName(SpoolDecision decision) {
+  switch (decision) {
+    case SpoolDecision::kReject:
+      return "reject";
+    case SpoolDecision::kKeepAndStop:
+      return "keep-and-stop";
+    case SpoolDecision::kKeepAndGoOn:
+      return "keep-and-go-on";
+  }
+  return "?";
+}
+
+SpoolDecision DecideSpooledEntry(const Status& status) {
+  struct Rule {
+    const char* reason;
+    SpoolDecision decision;
+  };
+  // Why each: client/README.md, "The spool".
+  static constexpr Rule kRules[] = {
+      {reason::kInvalidField, SpoolDecision::kReject},
+      {reason::kRequestIdReused, SpoolDecision::kReject},
+      {reason::kNotFound, SpoolDecision::kReject},
+      {reason::kAlreadyExists, SpoolDecision::kReject},
+      {reason::kSessionFull, SpoolDecision::kReject},
+      {reason::kSessionClosed, SpoolDecision::kReject},
+      {reason::kFailedPrecondition, SpoolDecision::kReject},
+      {reason::kPermissionDenied, SpoolDecision::kKeepAndGoOn},
+      {reason::kInternal, SpoolDecision::kKeepAndGoOn},
+      {reason::kDiskFull, SpoolDecision::kKeepAndStop},
+      {reason::kStoreUnavailable, SpoolDecision::kKeepAndStop},
+      {reason::kServerOverloaded, SpoolDecision::kKeepAndStop},
+      {reason::kTokenLimit, SpoolDecision::kKeepAndStop},
+      {reason::kUnauthenticated, SpoolDecision::kKeepAndStop},
+      {reason::kCancelled, SpoolDecision::kKeepAndStop},
+      {reason::kDeadlineExceeded, SpoolDecision::kKeepAndStop},
+      {reason::kAborted, SpoolDecision::kKeepAndStop},
+      {reason::kUnimplemented, SpoolDecision::kKeepAndStop},
+      {reason::kDataLoss, SpoolDecision::kKeepAndStop},
+  };
+  if (!status.reason().empty()) {
+    for (const Rule& rule : kRules) {
+      if (status.reason() == rule.reason) return rule.decision;
+    }
+  }
+  return DecideByCode(status.code());
+}
+
+Status ListSpoolEntries(SpoolFs& fs, const std::string& dir, std::vector<std::string>* names) {
+  names->clear();
+  std::vector<SpoolFileInfo> files;
+  if (Status listed = fs.List(dir, &files); !listed.ok()) return listed;
+  for (const SpoolFileInfo& file : files) {
+    const std::string& name = file.name;
+    if (name.empty() || name[0] == '.' || file.is_dir) continue;
+    if (name.size() < 6 || name.compare(name.size() - 5, 5, ".json") != 0) continue;
+    names->push_back(name);
+  }
+  std::sort(names->begin(), names->end());
+  return OkStatus();
+}
+
 std::vector<std::string> SpoolEntryNames(const std::string& dir) {
   std::vector<std::string> names;
-  DIR* d = opendir(dir.c_str());
-  if (d == nullptr) return names;
-  while (const dirent* e = readdir(d)) {
-    const std::string name = e->d_name;
-    if (name.empty() || name[0] == '.') continue;
-    if (name.size() < 6 || name.compare(name.size() - 5, 5, ".json") != 0) continue;
-    names.push_back(name);
-  }
-  closedir(d);
-  std::sort(names.begin(), names.end());
+  if (!ListSpoolEntries(PosixSpoolFs(), dir, &names).ok()) names.clear();
   return names;
 }
 
-bool ReadSpoolEntry(const std::string& path, SpoolEntry* entry, std::string* error) {
-  const std::string text = ReadFile(path);
+namespace {
+
+// INVALID_ARGUMENT when `text` (the content of `path`) is not a valid entry.
+Status ParseSpoolEntry(const std::string& path, const std::string& text, SpoolEntry* entry) {
   nlohmann::json j = nlohmann::json::parse(text, nullptr, false);
   if (j.is_discarded() || !j.is_object() || !j.contains("request")) {
-    *error = path + ": not a spool entry (unreadable JSON)";
-    return false;
+    return InvalidArgumentError(path + ": not a spool entry (unreadable JSON)");
   }
   entry->file = path;
   entry->created = j.value("created", "");
@@ -215,10 +213,24 @@ bool ReadSpoolEntry(const std::string& path, SpoolEntry* entry, std::string* err
   const auto status =
       google::protobuf::util::JsonStringToMessage(j["request"].dump(), &entry->request, options);
   if (!status.ok()) {
-    *error = path + ": bad request in the spool entry: " + std::string(status.message());
-    return false;
+    return InvalidArgumentError(
+        path + ": bad request in the spool entry: " + std::string(status.message()));
   }
-  return true;
+  return OkStatus();
+}
+
+}  // namespace
+
+Status ReadSpoolEntry(SpoolFs& fs, const std::string& path, SpoolEntry* entry) {
+  std::string text;
+  if (Status read = fs.ReadFile(path, &text); !read.ok()) return read;
+  return ParseSpoolEntry(path, text, entry);
+}
+
+bool ReadSpoolEntry(const std::string& path, SpoolEntry* entry, std::string* error) {
+  const Status status = ReadSpoolEntry(PosixSpoolFs(), path, entry);
+  if (!status.ok()) *error = status.message();
+  return status.ok();
 }
 
 bool ShouldSpool(const GlobalOptions& global, const Status& status) {
@@ -226,11 +238,14 @@ bool ShouldSpool(const GlobalOptions& global, const Status& status) {
                                    status.code() == StatusCode::kDeadlineExceeded);
 }
 
-bool SpoolAppend(const std::string& dir, const client::v1::AddPointsRequest& request,
+bool SpoolAppend(SpoolFs& fs, const std::string& dir, const client::v1::AddPointsRequest& request,
                  std::string* path, std::string* error) {
-  if (!MakeDirs(dir, error)) return false;
-  RemoveStaleTemps(dir);
-  static int sequence = 0;
+  if (Status made = MakeDirs(fs, dir); !made.ok()) {
+    *error = made.message();
+    return false;
+  }
+  RemoveStaleTemps(fs, dir);
+  static std::atomic<int> sequence{0};
   const auto now = std::chrono::system_clock::now();
   const long long ns =
       std::chrono::duration_cast<std::chrono::nanoseconds>(now.time_since_epoch()).count();
@@ -258,92 +273,115 @@ bool SpoolAppend(const std::string& dir, const client::v1::AddPointsRequest& req
                       {"created", created},
                       {"created_unix_ms", ms},
                       {"request", nlohmann::json::parse(request_json)}};
-  if (!WriteDurably(dir, name, j.dump(1) + "\n", error)) return false;
+  if (Status written = WriteDurably(fs, dir, name, j.dump(1) + "\n"); !written.ok()) {
+    *error = written.message();
+    return false;
+  }
   *path = dir + "/" + name;
   return true;
 }
 
-size_t RemoveStaleTemps(const std::string& dir) {
-  DIR* d = opendir(dir.c_str());
-  if (d == nullptr) return 0;
-  const std::time_t now = std::time(nullptr);
+size_t RemoveStaleTemps(SpoolFs& fs, const std::string& dir) {
+  std::vector<SpoolFileInfo> files;
+  if (!fs.List(dir, &files).ok()) return 0;
+  const auto now = std::chrono::system_clock::now();
   size_t removed = 0;
-  while (const dirent* e = readdir(d)) {
-    const std::string name = e->d_name;
-    if (name.rfind(".tmp-", 0) != 0) continue;
-    const std::string path = dir + "/" + name;
-    struct stat st {};
-    if (lstat(path.c_str(), &st) != 0 || !S_ISREG(st.st_mode)) continue;
-    if (now - st.st_mtime < kStaleTempAge.count()) continue;  // maybe being written
-    if (unlink(path.c_str()) == 0) ++removed;
+  for (const SpoolFileInfo& file : files) {
+    if (file.name.rfind(".tmp-", 0) != 0 || !file.is_regular) continue;
+    if (now - file.mtime < kStaleTempAge) continue;  // maybe being written
+    if (fs.Unlink(dir + "/" + file.name).ok()) ++removed;
   }
-  closedir(d);
-  if (removed > 0) FsyncDir(dir);
+  // Best effort: a removal a cut undoes is done again at the next flush.
+  if (removed > 0) (void)fs.FsyncDir(dir);
   return removed;
 }
 
-SpoolFlushReport FlushSpool(const std::string& dir, client::Client& client,
+SpoolFlushReport FlushSpool(SpoolFs& fs, const std::string& dir, client::Client& client,
                             std::chrono::milliseconds lock_wait,
                             std::chrono::steady_clock::time_point deadline) {
   SpoolFlushReport report;
-  struct stat st {};
-  if (stat(dir.c_str(), &st) != 0) return report;  // nothing spooled yet
-  DirLock lock(dir, lock_wait);
-  if (!lock.opened()) {
-    report.local_error = Errno("cannot open the lock file in " + dir);
+  SpoolFileInfo info;
+  if (Status there = fs.Stat(dir, &info); !there.ok()) {
+    if (there.code() != StatusCode::kNotFound) report.local_error = there.message();
+    return report;  // NOT_FOUND: nothing spooled yet
+  }
+  std::unique_ptr<SpoolLock> lock;
+  if (Status locked = fs.Lock(dir, lock_wait, &lock); !locked.ok()) {
+    report.local_error = locked.message();
     return report;
   }
-  if (!lock.locked()) {
+  std::vector<std::string> names;
+  if (!lock) {
     report.busy = true;
-    report.remaining = SpoolEntryNames(dir).size();
+    (void)ListSpoolEntries(fs, dir, &names);
+    report.remaining = names.size();
     return report;
   }
-  report.removed_temps = RemoveStaleTemps(dir);
-  const std::vector<std::string> names = SpoolEntryNames(dir);
-  size_t i = 0;
-  for (; i < names.size(); ++i) {
+  report.removed_temps = RemoveStaleTemps(fs, dir);
+  if (Status listed = ListSpoolEntries(fs, dir, &names); !listed.ok()) {
+    report.local_error = listed.message();
+    return report;
+  }
+  // Every local file error ends the flush: the disk misbehaves (or the power
+  // is going), and going on could only send batches whose removal fails.
+  for (const std::string& name : names) {
     if (std::chrono::steady_clock::now() >= deadline) break;
-    const std::string& name = names[i];
     const std::string path = dir + "/" + name;
     SpoolEntry entry;
-    std::string error;
-    if (!ReadSpoolEntry(path, &entry, &error)) {
-      if (access(path.c_str(), F_OK) != 0) continue;  // gone meanwhile
-      std::string move_error;
-      if (!Reject(dir, name, error, &move_error)) {
-        report.local_error = move_error;
+    std::string content;
+    Status read = fs.ReadFile(path, &content);
+    if (read.code() == StatusCode::kNotFound) continue;  // gone meanwhile
+    if (!read.ok()) {
+      report.local_error = read.message();
+      break;
+    }
+    if (Status parsed = ParseSpoolEntry(path, content, &entry); !parsed.ok()) {
+      // Unparseable: it never will be. Only a damaged file gets here, since
+      // an entry appears by a rename only once its content is durable.
+      if (Status moved = Reject(fs, dir, name, content, parsed.message()); !moved.ok()) {
+        report.local_error = moved.message();
         break;
       }
-      report.rejected.push_back(name + ": " + error);
+      report.rejected.push_back(name + ": " + parsed.message());
       continue;
     }
     auto added = client.AddPoints(entry.request);
     if (added.ok()) {
-      if (unlink(path.c_str()) != 0 && errno != ENOENT) {
-        report.local_error = Errno("cannot remove " + path);
+      // A cut before the removal is durable sends the batch again at the next
+      // flush, with the same request id: a replay, never a second copy.
+      Status removed = fs.Unlink(path);
+      if (removed.code() == StatusCode::kNotFound) removed = OkStatus();
+      if (removed.ok()) removed = fs.FsyncDir(dir);
+      if (!removed.ok()) {
+        report.local_error = removed.message();
         break;
       }
-      FsyncDir(dir);
       ++report.sent;
       if (added->replayed()) ++report.replayed;
       report.points += static_cast<size_t>(entry.request.points_size());
       continue;
     }
-    if (Transient(added.status().code())) {
+    const std::string why = entry.request.parent() + " request id " + entry.request.request_id() +
+                            ": " + added.status().message() + " (" + CodeAndReason(added.status()) +
+                            ")";
+    const SpoolDecision decision = DecideSpooledEntry(added.status());
+    if (decision == SpoolDecision::kKeepAndStop) {
       report.stop_status = added.status();
       break;
     }
-    const std::string why = entry.request.parent() + " request id " + entry.request.request_id() +
-                            ": " + added.status().message() + " (gRPC code " +
-                            std::to_string(static_cast<int>(added.status().code())) + ")";
-    std::string move_error;
-    if (!Reject(dir, name, why, &move_error)) {
-      report.local_error = move_error;
+    if (decision == SpoolDecision::kKeepAndGoOn) {
+      if (report.kept.empty()) report.kept_status = added.status();
+      report.kept.push_back(name + ": " + why);
+      continue;
+    }
+    if (Status moved = Reject(fs, dir, name, content, why); !moved.ok()) {
+      report.local_error = moved.message();
       break;
     }
     report.rejected.push_back(name + ": " + why);
   }
-  report.remaining = SpoolEntryNames(dir).size();
+  (void)ListSpoolEntries(fs, dir, &names);
+  report.remaining = names.size();
   return report;
 }
 
@@ -370,6 +408,10 @@ void FlushSpoolBeforeCall(const GlobalOptions& global) {
   for (const auto& r : report.rejected) {
     std::cerr << "handclasp: warning: spooled entry rejected by the server, moved to "
               << global.spool << "/rejected/: " << r << std::endl;
+  }
+  for (const auto& k : report.kept) {
+    std::cerr << "handclasp: warning: spooled entry kept in " << global.spool
+              << " until the cause is removed: " << k << std::endl;
   }
 }
 

@@ -95,26 +95,36 @@ int RunSpoolFlush(const GlobalOptions& global) {
   }
   nlohmann::json rejected = nlohmann::json::array();
   for (const auto& x : r.rejected) rejected.push_back(x);
-  nlohmann::json j = {{"spool", global.spool},
-                      {"sent", r.sent},
-                      {"replayed", r.replayed},
-                      {"points", r.points},
-                      {"rejected", rejected},
-                      {"remaining", r.remaining},
-                      {"removed_temps", r.removed_temps}};
+  nlohmann::json kept = nlohmann::json::array();
+  for (const auto& x : r.kept) kept.push_back(x);
+  nlohmann::json j = {{"spool", global.spool},    {"sent", r.sent},
+                      {"replayed", r.replayed},   {"points", r.points},
+                      {"rejected", rejected},     {"kept", kept},
+                      {"remaining", r.remaining}, {"removed_temps", r.removed_temps}};
   if (!r.stop_status.ok()) j["error"] = r.stop_status.message();
-  std::string text = "sent " + std::to_string(r.sent) + " spooled batch(es), " +
-                     std::to_string(r.points) + " points (" + std::to_string(r.replayed) +
-                     " already stored); " + std::to_string(r.rejected.size()) + " rejected; " +
-                     std::to_string(r.remaining) + " waiting\n";
+  std::string text =
+      "sent " + std::to_string(r.sent) + " spooled batch(es), " + std::to_string(r.points) +
+      " points (" + std::to_string(r.replayed) + " already stored); " +
+      std::to_string(r.rejected.size()) + " rejected; " + std::to_string(r.remaining) + " waiting" +
+      (r.kept.empty() ? "" : " (" + std::to_string(r.kept.size()) + " held back)") + "\n";
   const int emitted = Emit(global, j, text);
   for (const auto& x : r.rejected) {
     PrintError("rejected by the server, moved to " + global.spool + "/rejected/: " + x);
+  }
+  for (const auto& x : r.kept) {
+    PrintError("kept in " + global.spool +
+               " and sent again at the next flush once the cause is removed: " + x);
   }
   if (!r.stop_status.ok()) {
     return ReportServiceError(
         "spool flush " + global.spool + " (" + std::to_string(r.remaining) + " entries kept)",
         r.stop_status, global);
+  }
+  // Entries still waiting matter more to a script than ones already set aside.
+  if (!r.kept.empty()) {
+    return ReportServiceError("spool flush " + global.spool + " (" + std::to_string(r.kept.size()) +
+                                  " entries held back)",
+                              r.kept_status, global);
   }
   if (!r.rejected.empty()) return kExitInvalidArgument;
   return emitted;

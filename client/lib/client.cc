@@ -7,6 +7,8 @@
 #include <random>
 #include <thread>
 
+#include "proto/error_info.h"
+
 namespace handclasp::client {
 
 using Clock = std::chrono::system_clock;
@@ -322,7 +324,13 @@ Status FromGrpcStatus(const grpc::Status& status) {
   if (status.ok()) return OkStatus();
   // Same numbers by contract (core/status.h); a code outside the table
   // (a newer server or a broken peer) keeps its number.
-  return Status(static_cast<StatusCode>(status.error_code()), status.error_message());
+  Status out(static_cast<StatusCode>(status.error_code()), status.error_message());
+  // The machine-readable reason, when the server sent one (proto/error_info.h);
+  // errors made by gRPC itself (server away, deadline) carry none.
+  if (auto info = rpc::DecodeErrorDetails(status.error_details()); info.has_value()) {
+    out.set_reason(info->reason);
+  }
+  return out;
 }
 
 }  // namespace handclasp::client

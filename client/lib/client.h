@@ -33,8 +33,9 @@ namespace handclasp::client {
 namespace v1 = ::handclasp::v1;
 
 // Calls return the project's StatusOr<T> (core/status.h): the grpc::Status
-// of the call becomes a handclasp::Status with the same code and message in
-// one place, FromGrpcStatus() below.
+// of the call becomes a handclasp::Status with the same code and message,
+// and the server's machine-readable reason (Status::reason(), "" when the
+// error came from gRPC itself), in one place, FromGrpcStatus() below.
 Status FromGrpcStatus(const grpc::Status& status);
 
 struct RetryPolicy {

@@ -44,3 +44,27 @@ add_executable(cli_robot_formats_test robot_formats_test.cc)
 target_link_libraries(cli_robot_formats_test PRIVATE handclasp_cli_lib GTest::gtest_main)
 handclasp_warnings(cli_robot_formats_test)
 gtest_discover_tests(cli_robot_formats_test TEST_PREFIX "cli.")
+
+# The spool's decision table (client/cli/spool.h DecideSpooledEntry), in process.
+if(TARGET handclasp_client)
+  add_executable(cli_spool_decision_test spool_decision_test.cc)
+  target_link_libraries(cli_spool_decision_test PRIVATE handclasp_cli_lib GTest::gtest_main)
+  handclasp_warnings(cli_spool_decision_test)
+  gtest_discover_tests(cli_spool_decision_test TEST_PREFIX "cli.")
+endif()
+
+# Power cuts during spool appends and flushes: the spool in process on a
+# simulated disk (sim_spool_fs.h), against the real handclaspd.
+if(TARGET handclaspd AND TARGET handclasp_client)
+  add_executable(cli_spool_power_cut_test spool_power_cut_test.cc sim_spool_fs.cc
+    ${PROJECT_SOURCE_DIR}/tests/e2e/server_process.cc)
+  target_include_directories(cli_spool_power_cut_test PRIVATE ${PROJECT_SOURCE_DIR})
+  target_link_libraries(cli_spool_power_cut_test PRIVATE handclasp_cli_lib GTest::gtest_main
+    Threads::Threads)
+  target_compile_definitions(cli_spool_power_cut_test PRIVATE
+    HANDCLASPD_PATH="$<TARGET_FILE:handclaspd>")
+  add_dependencies(cli_spool_power_cut_test handclaspd)
+  handclasp_warnings(cli_spool_power_cut_test)
+  gtest_discover_tests(cli_spool_power_cut_test TEST_PREFIX "cli." DISCOVERY_TIMEOUT 60
+    PROPERTIES TIMEOUT 180)
+endif()

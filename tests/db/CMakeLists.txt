@@ -7,6 +7,7 @@ add_executable(db_store_test
   audit_test.cc
   request_log_test.cc
   group_commit_test.cc
+  checkpoint_test.cc
 )
 target_link_libraries(db_store_test PRIVATE handclasp_db GTest::gtest_main)
 handclasp_warnings(db_store_test)
@@ -17,3 +18,13 @@ gtest_discover_tests(db_store_test TEST_PREFIX "db." DISCOVERY_TIMEOUT 60)
 add_executable(store_bench store_bench.cc)
 target_link_libraries(store_bench PRIVATE handclasp_db)
 handclasp_warnings(store_bench)
+
+# Power loss simulated at the SQLite level (a VFS that keeps only what was
+# synced): its own executable, since the VFS becomes the process's default.
+add_executable(db_power_loss_test
+  power_loss_vfs.cc
+  power_loss_test.cc
+)
+target_link_libraries(db_power_loss_test PRIVATE handclasp_db GTest::gtest_main)
+handclasp_warnings(db_power_loss_test)
+gtest_discover_tests(db_power_loss_test TEST_PREFIX "db." DISCOVERY_TIMEOUT 60)

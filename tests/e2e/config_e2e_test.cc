@@ -163,8 +163,9 @@ TEST_F(ConfigE2eTest, SighupSwapsTokensAndLogLevelAndKeepsThemOnABadFile) {
   Start();
   ASSERT_EQ(GetCellWith(kOldToken), StatusCode::kNotFound);
   ASSERT_EQ(GetCellWith(kNewToken), StatusCode::kUnauthenticated);
-  // At info, every call is logged.
-  ASSERT_TRUE(WaitForLog("GetCell cell=c1", 2)) << server_->stderr_text();
+  // At info, every call is logged (a refused one with cell=-: its request
+  // was not decoded).
+  ASSERT_TRUE(WaitForLog("GetCell cell=", 2)) << server_->stderr_text();
 
   WriteTokens(kNewToken, "new-ops");
   WriteConfig("warn");
@@ -176,7 +177,7 @@ TEST_F(ConfigE2eTest, SighupSwapsTokensAndLogLevelAndKeepsThemOnABadFile) {
   EXPECT_NE(log.find("SIGHUP: log-level info -> warn"), std::string::npos) << log;
   EXPECT_NE(log.find("added new-ops; removed old-ops"), std::string::npos) << log;
   // At warn the OK and UNAUTHENTICATED calls above are no longer logged.
-  EXPECT_EQ(CountInLog("GetCell cell=c1"), 2) << log;
+  EXPECT_EQ(CountInLog("GetCell cell="), 2) << log;
 
   // A bad file: an error naming its line, and nothing changes.
   WriteTokens(kOldToken, "old-ops");
@@ -187,7 +188,7 @@ TEST_F(ConfigE2eTest, SighupSwapsTokensAndLogLevelAndKeepsThemOnABadFile) {
   EXPECT_EQ(GetCellWith(kOldToken), StatusCode::kUnauthenticated);
   EXPECT_NE(server_->stderr_text().find("nothing changed (log-level warn, tokens"),
             std::string::npos);
-  EXPECT_EQ(CountInLog("GetCell cell=c1"), 2) << server_->stderr_text();
+  EXPECT_EQ(CountInLog("GetCell cell="), 2) << server_->stderr_text();
 
   // A bad tokens file with a good config: the same.
   WriteFile(tokens_path_, "not-a-hash admin\n");
@@ -195,7 +196,7 @@ TEST_F(ConfigE2eTest, SighupSwapsTokensAndLogLevelAndKeepsThemOnABadFile) {
   ASSERT_EQ(kill(server_->pid(), SIGHUP), 0);
   ASSERT_TRUE(WaitForLog("SIGHUP: bad tokens file")) << server_->stderr_text();
   EXPECT_EQ(GetCellWith(kNewToken), StatusCode::kNotFound);
-  EXPECT_EQ(CountInLog("GetCell cell=c1"), 2) << server_->stderr_text();
+  EXPECT_EQ(CountInLog("GetCell cell="), 2) << server_->stderr_text();
 }
 
 // The test's end of $NOTIFY_SOCKET.

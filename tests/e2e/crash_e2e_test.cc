@@ -141,6 +141,7 @@ struct Batch {
   bool acked = false;
   std::vector<std::string> names;  // from the acknowledgement
   int attempts = 0;
+  bool replayed = false;  // the acknowledgement said the batch had landed earlier
 };
 
 struct SolveAttempt {
@@ -212,6 +213,7 @@ void Pusher(int thread, uint64_t seed, const std::string& target, const std::str
       auto added = client->AddPoints(batch.request);
       if (added.ok()) {
         batch.acked = true;
+        batch.replayed = added->replayed();
         for (const auto& p : added->points()) batch.names.push_back(p.name());
         shared->Served(thread, epoch);
         break;
@@ -696,6 +698,110 @@ TEST_F(CrashE2e, KilledServerKeepsExactlyWhatItAcknowledged) {
   RecordProperty("acknowledged_batches", acked_batches);
   RecordProperty("acknowledged_solves", solves_acked);
   RecordProperty("acknowledged_activations", activations_acked);
+}
+
+// The lost-answer case on purpose. A SIGKILL at a random moment rarely falls
+// between a COMMIT and its answer, so the test above may pass without ever
+// retrying a batch that had landed. Here the test-only failpoint
+// HANDCLASP_FAILPOINT_EXIT_AFTER_ADD_POINTS (server/failpoints.h) ends
+// handclaspd right after every kExitEvery-th committed AddPoints, before the
+// answer; the pushers retry with the same request_id on the restarted
+// server. Required: every exit was the failpoint's, at least one
+// acknowledgement per exit was a replay (a retry of a batch whose first
+// answer was lost), and every batch is stored exactly once.
+TEST_F(CrashE2e, AnswersLostAfterTheCommitAreRetriedAndLandExactlyOnce) {
+#ifndef HANDCLASP_TEST_FAILPOINTS
+  GTEST_FAIL() << "handclaspd and this test must be built with -DHANDCLASP_TEST_FAILPOINTS=ON";
+#else
+  constexpr int kExits = 12;
+  constexpr int kExitEvery = 9;
+  constexpr int kPushers = 3;
+  auto setup = CheckClient();
+  v1::Cell cell;
+  cell.mutable_robot1()->set_mount("floor");
+  cell.mutable_robot2()->set_mount("wall");
+  ASSERT_TRUE(setup->CreateCell("c1", cell).ok());
+  auto session = setup->CreateSession(kCell, v1::Session());
+  ASSERT_TRUE(session.ok()) << session.status().message();
+  setup.reset();
+  server_->Kill9();
+  server_->set_extra_env(
+      {"HANDCLASP_FAILPOINT_EXIT_AFTER_ADD_POINTS=" + std::to_string(kExitEvery)});
+  std::string error;
+  ASSERT_TRUE(server_->Restart(&error)) << error;
+  ASSERT_TRUE(server_->WaitServing()) << server_->stderr_text();
+
+  const uint64_t seed = TestSeed();
+  Shared shared;
+  std::vector<std::vector<Batch>> batches(kPushers);
+  std::vector<std::thread> threads;
+  threads.reserve(kPushers);
+  for (int t = 0; t < kPushers; ++t) {
+    threads.emplace_back(Pusher, t, seed, target_, session->name(), &shared, &batches[t]);
+  }
+  struct JoinGuard {
+    Shared* shared;
+    std::vector<std::thread>* threads;
+    void Join() {
+      shared->stop = true;
+      for (auto& t : *threads) {
+        if (t.joinable()) t.join();
+      }
+    }
+    ~JoinGuard() { Join(); }
+  } join_guard{&shared, &threads};
+  for (int exit = 1; exit <= kExits; ++exit) {
+    const int status = server_->WaitExit(std::chrono::seconds(30));
+    ASSERT_EQ(status, 86) << "exit " << exit << ": handclaspd did not stop at the failpoint\n"
+                          << shared.UnexpectedText() << server_->stderr_text();
+    ASSERT_TRUE(server_->Restart(&error)) << "restart " << exit << ": " << error;
+    ASSERT_TRUE(server_->WaitServing()) << server_->stderr_text();
+  }
+  // Let the retries of the last exit be answered, then stop before the next.
+  server_->Kill9();
+  server_->set_extra_env({});
+  ASSERT_TRUE(server_->Restart(&error)) << error;
+  ASSERT_TRUE(server_->WaitServing()) << server_->stderr_text();
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  join_guard.Join();
+  for (const std::string& e : shared.unexpected) ADD_FAILURE() << "unexpected error: " << e;
+
+  auto check = CheckClient();
+  std::vector<v1::Point> stored;
+  ASSERT_TRUE(testing::ListAllPoints(*check, session->name(), &stored).ok());
+  std::map<std::string, int> stored_per_request;
+  for (size_t i = 0; i < stored.size(); ++i) {
+    ASSERT_EQ(stored[i].name(), session->name() + "/points/" + std::to_string(i + 1))
+        << "point ids are not gapless";
+    ++stored_per_request[stored[i].request_id()];
+  }
+  int acked = 0, replays = 0, unacked = 0, unacked_present = 0;
+  for (const auto& per_thread : batches) {
+    for (const Batch& b : per_thread) {
+      const int count = stored_per_request[b.request.request_id()];
+      if (b.acked) {
+        ++acked;
+        if (b.replayed) ++replays;
+        EXPECT_EQ(count, kPointsPerBatch)
+            << b.request.request_id() << " (acknowledged" << (b.replayed ? " as a replay)" : ")");
+      } else {
+        ++unacked;
+        EXPECT_TRUE(count == 0 || count == kPointsPerBatch)
+            << b.request.request_id() << " is partly stored: " << count << " points";
+        if (count > 0) ++unacked_present;
+      }
+    }
+  }
+  // Each exit lost at least the answer of the call that reached the
+  // failpoint, whose retry is then a replay.
+  EXPECT_GE(replays, kExits) << "the lost-answer case was not exercised";
+  std::printf(
+      "lost-answer test: %d failpoint exits (every %d committed AddPoints), %d batches "
+      "acknowledged, %d of them as replays of a batch whose first answer was lost, %d "
+      "unanswered at the end (%d had landed), %zu points stored\n",
+      kExits, kExitEvery, acked, replays, unacked, unacked_present, stored.size());
+  RecordProperty("replays", replays);
+#endif
 }
 
 }  // namespace

@@ -15,7 +15,11 @@
 //     such as the cell PC spool keep UNAVAILABLE pushes to send them again);
 //     reads keep working; writes work again once the file is writable.
 // As root, file modes do not stop writes, so the start-up cases use a tmpfs
-// remounted read-only and a server run as 'nobody'. A file cannot turn
+// remounted read-only and a server run without capabilities. Without root
+// the test enters a user and mount namespace of its own first (main below),
+// where it is root and may mount a tmpfs, as the kernel allows unprivileged
+// users; only the immutable flag needs the real root (CAP_LINUX_IMMUTABLE).
+// deploy/test.sh fails a CI run in which any of these tests skipped. A file cannot turn
 // read-only under a running server by chmod (its open descriptors keep
 // writing) or by remounting (the kernel refuses while files are open for
 // writing; only its emergency read-only remount after I/O errors does it),
@@ -26,12 +30,14 @@
 #include <fcntl.h>
 #include <gtest/gtest.h>
 #include <linux/fs.h>
+#include <sched.h>
 #include <sys/ioctl.h>
 #include <sys/mount.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
 #include <cerrno>
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -56,8 +62,6 @@ constexpr int kPointsPerBatch = 5;
 // fill in a moment; the reserve is freed to end the full disk.
 constexpr int kVolumeSize_kib = 1024;
 constexpr int kReserve_kib = 256;
-constexpr uid_t kNobodyUid = 65534;
-constexpr gid_t kNobodyGid = 65534;
 
 // A tmpfs on `dir` while the object lives (unmounted lazily if still busy).
 class TmpfsMount {
@@ -405,15 +409,13 @@ TEST_F(DiskE2e, StartOnAReadOnlyFileSystemIsRefusedWithTheFileAndTheReason) {
 }
 
 TEST_F(DiskE2e, StartOnAFileOrFolderTheServerMayNotWriteIsRefused) {
-  if (geteuid() != 0) GTEST_SKIP() << "needs root to run the server as 'nobody'";
-  // The server runs as nobody and reaches its folder through dir_.
-  ASSERT_EQ(chmod(dir_.c_str(), 0711), 0);
+  // The server runs without capabilities, so the modes of its own files stop
+  // it even as root (no CAP_DAC_OVERRIDE), as they stop a service user.
   const std::string store_dir = dir_ + "/store";
   ASSERT_EQ(mkdir(store_dir.c_str(), 0755), 0);
-  ASSERT_EQ(chown(store_dir.c_str(), kNobodyUid, kNobodyGid), 0);
   const std::string db_path = store_dir + "/handclasp.db";
   server_ = std::make_unique<ServerProcess>(dir_, db_path);
-  server_->set_run_as(kNobodyUid, kNobodyGid);
+  server_->set_without_capabilities(true);
   {
     std::string error;
     ASSERT_TRUE(server_->Start(&error)) << error;
@@ -438,7 +440,7 @@ TEST_F(DiskE2e, StartOnAFileOrFolderTheServerMayNotWriteIsRefused) {
     EXPECT_TRUE(Contains(error, "status 1")) << error;
     EXPECT_TRUE(Contains(error, db_path)) << error;
     EXPECT_TRUE(Contains(error, "Permission denied")) << error;
-    std::printf("handclaspd as nobody on a %s: %s\n", c.what, error.c_str());
+    std::printf("handclaspd without capabilities on a %s: %s\n", c.what, error.c_str());
   }
   ASSERT_EQ(chmod(db_path.c_str(), 0644), 0);
   ASSERT_EQ(chmod(store_dir.c_str(), 0755), 0);
@@ -504,3 +506,49 @@ TEST_F(DiskE2e, FileTurnedReadOnlyWhileRunningFailsWritesKeepsReadsAndRecovers) 
 
 }  // namespace
 }  // namespace handclasp
+
+namespace {
+
+// Enters a new user and mount namespace in which this process is root
+// (uid_map "0 <uid> 1"): there it may mount a tmpfs. The kernel allows this
+// for unprivileged users unless user namespaces are switched off
+// (user.max_user_namespaces = 0, or a security module). unshare() with
+// CLONE_NEWUSER needs a single-threaded process, hence before GoogleTest.
+std::string EnterUserNamespace() {
+  const uid_t uid = geteuid();
+  const gid_t gid = getegid();
+  if (unshare(CLONE_NEWUSER | CLONE_NEWNS) != 0) {
+    return std::string("unshare(CLONE_NEWUSER | CLONE_NEWNS): ") + std::strerror(errno);
+  }
+  const auto write_file = [](const char* path, const std::string& text) {
+    std::ofstream out(path);
+    out << text;
+    out.close();
+    return out.good();
+  };
+  if (!write_file("/proc/self/setgroups", "deny") ||
+      !write_file("/proc/self/uid_map", "0 " + std::to_string(uid) + " 1") ||
+      !write_file("/proc/self/gid_map", "0 " + std::to_string(gid) + " 1")) {
+    return "cannot write /proc/self/{setgroups,uid_map,gid_map}";
+  }
+  // Our mounts stay in this namespace and vanish with it.
+  if (mount("none", "/", nullptr, MS_REC | MS_PRIVATE, nullptr) != 0) {
+    return std::string("cannot make the mounts private: ") + std::strerror(errno);
+  }
+  return "";
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (geteuid() != 0) {
+    if (const std::string why = EnterUserNamespace(); !why.empty()) {
+      std::fprintf(stderr,
+                   "disk_e2e_test: not root and no user namespace (%s): tests that mount "
+                   "will skip\n",
+                   why.c_str());
+    }
+  }
+  ::testing::InitGoogleTest(&argc, argv);
+  return RUN_ALL_TESTS();
+}

@@ -17,10 +17,15 @@
 #include <vector>
 
 #include "client/lib/client.h"
+#include "core/error_reason.h"
 #include "core/estimator.h"
 #include "core/model.h"
 #include "core/rotation.h"
+#include "db/store.h"
+#include "google/rpc/error_details.pb.h"
+#include "google/rpc/status.pb.h"
 #include "grpc/health/v1/health.grpc.pb.h"
+#include "handclasp/v1/handclasp.grpc.pb.h"
 #include "tests/e2e/server_process.h"
 
 namespace handclasp {
@@ -484,6 +489,63 @@ TEST_F(E2eTest, ErrorCodesAndNothingWritten) {
   EXPECT_TRUE(server_->WaitServing(std::chrono::seconds(2)));
 }
 
+// Every error names its reason in a google.rpc.ErrorInfo (AIP-193), so a
+// caller decides without reading the message: RESOURCE_EXHAUSTED is
+// SESSION_FULL (open a new session) or DISK_FULL (retry later). First the
+// wire, decoded with the standard message definitions and a raw stub (not
+// the client library); then the reasons through the client library.
+TEST_F(E2eTest, ErrorsCarryAMachineReadableReason) {
+  const std::string session = CreateCellAndSession();
+  ASSERT_FALSE(session.empty());
+  {
+    auto stub = v1::HandclaspService::NewStub(
+        grpc::CreateChannel(server_->target(), grpc::InsecureChannelCredentials()));
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+    v1::GetCellRequest request;
+    request.set_name("cells/nope");
+    v1::Cell cell;
+    const grpc::Status status = stub->GetCell(&context, request, &cell);
+    ASSERT_EQ(status.error_code(), grpc::StatusCode::NOT_FOUND);
+    google::rpc::Status details;
+    ASSERT_TRUE(details.ParseFromString(status.error_details()))
+        << "no google.rpc.Status in grpc-status-details-bin";
+    EXPECT_EQ(details.code(), grpc::StatusCode::NOT_FOUND);
+    EXPECT_EQ(details.message(), status.error_message());
+    ASSERT_EQ(details.details_size(), 1);
+    google::rpc::ErrorInfo info;
+    ASSERT_TRUE(details.details(0).UnpackTo(&info)) << details.details(0).type_url();
+    EXPECT_EQ(info.reason(), "NOT_FOUND");
+    EXPECT_EQ(info.domain(), "handclasp.v1");
+  }
+  const auto reason_of = [](const handclasp::Status& status) { return status.reason(); };
+  EXPECT_EQ(reason_of(client_->CreateCell("c1", v1::Cell()).status()), reason::kAlreadyExists);
+  EXPECT_EQ(reason_of(client_->GetCell("cell/c1").status()), reason::kInvalidField);
+  auto nan = AddRequest(session, MakePoints(3), "nan-batch");
+  nan.mutable_points(1)->mutable_b2_p_mm()->set_y(std::nan(""));
+  EXPECT_EQ(reason_of(client_->AddPoints(nan).status()), reason::kInvalidField);
+  ASSERT_TRUE(client_->AddPoints(AddRequest(session, MakePoints(3), "batch-1")).ok());
+  EXPECT_EQ(
+      reason_of(client_->AddPoints(AddRequest(session, MakePoints(3, 1), "batch-1")).status()),
+      reason::kRequestIdReused);
+
+  // The session-size limit: full sessions refuse the next batch as SESSION_FULL.
+  const std::string full = client_->CreateSession(kCell, v1::Session())->name();
+  const std::vector<PointPair> many = MakePoints(static_cast<int>(db::kMaxPointsPerBatch));
+  for (int64_t stored = 0; stored < db::kMaxPointsPerSession; stored += db::kMaxPointsPerBatch) {
+    ASSERT_TRUE(client_->AddPoints(AddRequest(full, many)).ok()) << stored;
+  }
+  const auto over = client_->AddPoints(AddRequest(full, MakePoints(1)));
+  EXPECT_EQ(over.status().code(), handclasp::StatusCode::kResourceExhausted);
+  EXPECT_EQ(reason_of(over.status()), reason::kSessionFull) << over.status().message();
+
+  ASSERT_TRUE(client_->CloseSession(session).ok());
+  const auto closed = client_->AddPoints(AddRequest(session, MakePoints(2, 7)));
+  EXPECT_EQ(closed.status().code(), handclasp::StatusCode::kFailedPrecondition);
+  EXPECT_EQ(reason_of(closed.status()), reason::kSessionClosed);
+  EXPECT_EQ(reason_of(client_->CloseSession(session).status()), reason::kFailedPrecondition);
+}
+
 TEST_F(E2eTest, AuditLogHasEveryChangeWithItsActorAndPeerAndNoFailedOne) {
   const std::string session = CreateCellAndSession();
   ASSERT_FALSE(session.empty());
@@ -563,6 +625,7 @@ TEST_F(E2eTest, RestartKeepsEverythingAndSigtermExitsZero) {
   ASSERT_TRUE(client_->ActivateCalibration(before.name(), "initial").ok());
 
   RestartServer();  // asserts that SIGTERM exits 0
+  ASSERT_FALSE(HasFatalFailure()) << "the restart failed";
 
   auto cell = client_->GetCell(kCell);
   ASSERT_TRUE(cell.ok()) << cell.status().message();

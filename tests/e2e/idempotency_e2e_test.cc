@@ -92,7 +92,8 @@ class IdempotencyE2e : public testing::ServerFixture {
     v1::Cell c;
     c.mutable_robot1()->set_mount("floor");
     c.mutable_robot2()->set_mount("wall");
-    EXPECT_TRUE(client_->CreateCell(cell, c).ok());
+    const auto created = client_->CreateCell(cell, c);
+    EXPECT_TRUE(created.ok()) << created.status().ToString();
     auto session = client_->CreateSession("cells/" + cell, v1::Session());
     EXPECT_TRUE(session.ok()) << session.status().message();
     if (!session.ok()) return {};

@@ -1,18 +1,25 @@
 // End-to-end tests of handclaspd's transport security and tokens: the real
 // server on loopback, driven by the client library. TLS certificates are made
 // with the openssl CLI at test time in a temp folder (never committed).
+#include <grpcpp/generic/generic_stub.h>
 #include <gtest/gtest.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <Eigen/Core>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
 #include <functional>
+#include <future>
+#include <iostream>
+#include <iterator>
 #include <map>
 #include <memory>
 #include <random>
+#include <sstream>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "client/lib/client.h"
@@ -327,7 +334,9 @@ class TokensTest : public SecurityTest {
                                 " engineer name=bob   # the cell engineer\n" + HashToken(kJob) +
                                 " job name=recalibration-job\n\n" + HashToken(kCellPc) +
                                 " cell-pc cells=c1 name=pc-c1\n");
-    Start({"--tokens", tokens_path_});
+    std::vector<std::string> args = {"--tokens", tokens_path_};
+    for (std::string& arg : ServerArgs()) args.push_back(std::move(arg));
+    Start(std::move(args));
     admin_ = std::make_unique<Client>(Options({}, kAdmin));
     for (const char* cell : {"c1", "c2"}) {
       auto created = admin_->CreateCell(cell, TestCell());
@@ -338,6 +347,8 @@ class TokensTest : public SecurityTest {
     admin_.reset();
     SecurityTest::TearDown();
   }
+  // Flags the server gets besides --tokens.
+  virtual std::vector<std::string> ServerArgs() const { return {}; }
 
   // Public: used by the table's lambdas.
  public:
@@ -643,6 +654,314 @@ TEST_F(TokensTest, RecalibrateRunsWithAJobToken) {
   EXPECT_EQ(events->events(1).actor(), "recalibration-job");
 }
 #endif
+
+// --- authentication before the request is decoded (server/call_gate.h) -----
+
+constexpr size_t kBigBodyBytes = size_t{15} << 20;  // 15 MiB, under --max-message-mib 16
+
+// 15 MiB of AddPointsRequest.points (field 2), each a full point (both
+// positions): about 250,000 of them. Valid protobuf; decoded, it is refused
+// by the handler (at most 10,000 points per batch).
+std::string CostlyToDecodeBody() {
+  v1::Point point;
+  for (v1::Vector3* p : {point.mutable_b1_p_mm(), point.mutable_b2_p_mm()}) {
+    p->set_x(1234.5678);
+    p->set_y(-876.54321);
+    p->set_z(1500.125);
+  }
+  const std::string one = point.SerializeAsString();
+  std::string field = "\x12";
+  field.push_back(static_cast<char>(one.size()));  // < 128: a one-byte length
+  field += one;
+  std::string body;
+  body.reserve(kBigBodyBytes + field.size());
+  while (body.size() + field.size() <= kBigBodyBytes) body += field;
+  return body;
+}
+
+// The same bytes, then one more field that claims 5 bytes that never come:
+// not a valid message, which a decoder only finds out at the very end.
+std::string UndecodableBody() { return CostlyToDecodeBody() + "\x12\x05"; }
+
+// 15 MiB whose decode costs far more than its receive: 1.5 MiB of empty
+// points (about 790,000 sub-messages to allocate) and 13.5 MiB in one unknown
+// field (field 99, copied as it is). Valid protobuf; decoded, it is refused
+// by the handler (at most 10,000 points per batch).
+std::string ManySubMessagesBody() {
+  constexpr size_t kPointBytes = size_t{3} << 19;  // 1.5 MiB
+  std::string body;
+  body.reserve(kBigBodyBytes);
+  while (body.size() < kPointBytes) body.append("\x12\x00", 2);
+  // Field 99, wire type 2: tag 99 << 3 | 2 = 794 = varint 0x9a 0x06.
+  const size_t rest = kBigBodyBytes - body.size() - 2 - 4;
+  body.append("\x9a\x06", 2);
+  for (size_t v = rest, i = 0; i < 4; ++i, v >>= 7) {  // 4-byte varint length
+    body.push_back(static_cast<char>((v & 0x7f) | (i < 3 ? 0x80 : 0)));
+  }
+  body.append(rest, 'u');
+  return body;
+}
+
+// `bytes` as the request of /handclasp.v1.HandclaspService/`method`, with
+// `authorization` (none when empty); the status as the client library sees it.
+handclasp::Status RawCall(const std::string& target, const std::string& method,
+                          const grpc::ByteBuffer& bytes, const std::string& authorization,
+                          const std::shared_ptr<grpc::ChannelCredentials>& credentials =
+                              grpc::InsecureChannelCredentials()) {
+  grpc::ChannelArguments args;
+  args.SetMaxSendMessageSize(-1);
+  auto channel = grpc::CreateCustomChannel(target, credentials, args);
+  grpc::GenericStub stub(channel);
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+  if (!authorization.empty()) context.AddMetadata("authorization", authorization);
+  grpc::ByteBuffer reply;
+  std::promise<grpc::Status> done;
+  stub.UnaryCall(&context, "/handclasp.v1.HandclaspService/" + method, grpc::StubOptions(), &bytes,
+                 &reply, [&done](grpc::Status s) { done.set_value(std::move(s)); });
+  return client::FromGrpcStatus(done.get_future().get());
+}
+
+grpc::ByteBuffer AsByteBuffer(const std::string& bytes) {
+  grpc::Slice slice(bytes);
+  return grpc::ByteBuffer(&slice, 1);
+}
+
+// The CPU time (user + system) the process `pid` has used, in ms
+// (/proc/<pid>/stat fields 14 and 15, in clock ticks).
+double CpuMs(pid_t pid) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/stat");
+  std::string stat((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  // The fields after the command name, which is in parentheses and may hold spaces.
+  std::istringstream fields(stat.substr(stat.rfind(')') + 2));
+  std::string field;
+  double ticks = 0;
+  for (int i = 3; i <= 15 && fields >> field; ++i) {
+    if (i >= 14) ticks += std::stod(field);
+  }
+  return ticks * 1000.0 / static_cast<double>(sysconf(_SC_CLK_TCK));
+}
+
+// No token, an unknown one, another scheme: UNAUTHENTICATED with today's
+// messages and the reason, for a 15 MiB body that is not even a valid
+// message. Had the server decoded it first, it would have answered
+// INVALID_ARGUMENT, as it does to the admin sending the same bytes: so the
+// metadata was judged before the body was decoded.
+TEST_F(TokensTest, A15MiBBodyWithNoOrAWrongTokenIsRefusedBeforeItIsDecoded) {
+  const grpc::ByteBuffer body = AsByteBuffer(UndecodableBody());
+  struct Refusal {
+    std::string authorization;
+    std::string message;
+  };
+  const std::vector<Refusal> refusals = {
+      {"", "this server requires a token: 'authorization: Bearer <token>'"},
+      {"Bearer not-a-token", "the token is not valid"},
+      {std::string("Bearer ") + kAdmin + "x", "the token is not valid"},
+      {std::string("Basic ") + kAdmin, "the token is not valid"},
+  };
+  for (const Refusal& r : refusals) {
+    const handclasp::Status status = RawCall(server_->target(), "AddPoints", body, r.authorization);
+    EXPECT_EQ(status.code(), StatusCode::kUnauthenticated)
+        << "'" << r.authorization << "': " << status.message();
+    EXPECT_NE(status.message().find(r.message), std::string::npos) << status.message();
+    EXPECT_EQ(status.reason(), "UNAUTHENTICATED") << r.authorization;
+  }
+  const handclasp::Status admitted =
+      RawCall(server_->target(), "AddPoints", body, std::string("Bearer ") + kAdmin);
+  EXPECT_EQ(admitted.code(), StatusCode::kInvalidArgument) << admitted.message();
+  EXPECT_NE(admitted.message().find("is not a valid message of that method"), std::string::npos)
+      << admitted.message();
+  // A refused call is still logged, without a cell (nothing was decoded).
+  EXPECT_NE(server_->stderr_text().find("AddPoints cell=- code=UNAUTHENTICATED"), std::string::npos)
+      << server_->stderr_text().substr(0, 4000);
+}
+
+// The server's CPU time per refused 15 MiB call (receiving the bytes) against
+// per admitted call that decodes the same bytes (790,000 sub-messages):
+// refused calls must cost less than a quarter, which they could not if they
+// decoded (see the [gate] line for the measured times).
+TEST_F(TokensTest, ARefused15MiBBodyCostsTheServerNoDecode) {
+  const grpc::ByteBuffer body = AsByteBuffer(ManySubMessagesBody());
+  constexpr int kRefused = 10;
+  constexpr int kDecoded = 3;
+  const double before_refused = CpuMs(server_->pid());
+  for (int i = 0; i < kRefused; ++i) {
+    const handclasp::Status s = RawCall(server_->target(), "AddPoints", body, "Bearer wrong");
+    ASSERT_EQ(s.code(), StatusCode::kUnauthenticated) << s.message();
+  }
+  const double refused_ms = (CpuMs(server_->pid()) - before_refused) / kRefused;
+  const double before_decoded = CpuMs(server_->pid());
+  for (int i = 0; i < kDecoded; ++i) {
+    const handclasp::Status s =
+        RawCall(server_->target(), "AddPoints", body, std::string("Bearer ") + kAdmin);
+    // Decoded, then refused by the handler: far more than 10,000 points.
+    ASSERT_EQ(s.code(), StatusCode::kInvalidArgument) << s.message();
+  }
+  const double decoded_ms = (CpuMs(server_->pid()) - before_decoded) / kDecoded;
+  std::cout << "[gate] server CPU per 15 MiB call: refused " << refused_ms << " ms, decoded "
+            << decoded_ms << " ms\n";
+  EXPECT_LT(refused_ms, decoded_ms / 4)
+      << "refused " << refused_ms << " ms, decoded " << decoded_ms << " ms";
+}
+
+// The TLS configuration (the production one) gates the same way.
+TEST_F(TokensTest, TheTlsServerRefusesBeforeDecodingToo) {
+  ServerProcess tls(dir_, dir_ + "/var/tls.db");
+  tls.set_extra_args({"--tls-cert", certs_->server_cert, "--tls-key", certs_->server_key,
+                      "--tokens", tokens_path_});
+  std::string error;
+  const auto credentials = client::MakeChannelCredentials({certs_->ca, "", ""}, &error);
+  tls.set_credentials(credentials);
+  ASSERT_TRUE(tls.Start(&error)) << error;
+  ASSERT_TRUE(tls.WaitServing()) << tls.stderr_text();
+  const grpc::ByteBuffer body = AsByteBuffer(UndecodableBody());
+  const handclasp::Status refused = RawCall(tls.target(), "AddPoints", body, "", credentials);
+  EXPECT_EQ(refused.code(), StatusCode::kUnauthenticated) << refused.message();
+  EXPECT_EQ(refused.reason(), "UNAUTHENTICATED");
+  const handclasp::Status admitted =
+      RawCall(tls.target(), "AddPoints", body, std::string("Bearer ") + kAdmin, credentials);
+  EXPECT_EQ(admitted.code(), StatusCode::kInvalidArgument) << admitted.message();
+}
+
+// --- per-token limits ------------------------------------------------------------
+
+// A WatchCalibrations stream of cells/c1 made with `token`, through the
+// generated stub: it holds one of the token's calls (and watches) while open.
+struct RawWatch {
+  grpc::ClientContext context;
+  std::unique_ptr<v1::HandclaspService::Stub> stub;
+  std::unique_ptr<grpc::ClientReader<v1::ActivationEvent>> reader;
+
+  RawWatch(const std::string& target, const std::string& token, std::chrono::seconds deadline) {
+    stub = v1::HandclaspService::NewStub(
+        grpc::CreateChannel(target, grpc::InsecureChannelCredentials()));
+    context.set_deadline(std::chrono::system_clock::now() + deadline);
+    context.AddMetadata("authorization", "Bearer " + token);
+    v1::WatchCalibrationsRequest request;
+    request.set_parent("cells/c1");
+    reader = stub->WatchCalibrations(&context, request);
+    // Returns once the server opened the stream (it sends its initial
+    // metadata after every check) or refused it.
+    reader->WaitForInitialMetadata();
+  }
+  // Cancels (when still open) and returns how the stream ended.
+  handclasp::Status End(bool cancel) {
+    if (cancel) context.TryCancel();
+    v1::ActivationEvent event;
+    while (reader->Read(&event)) {
+    }
+    return client::FromGrpcStatus(reader->Finish());
+  }
+};
+
+// Polls `call` for up to 5 s until it succeeds: the server notices a
+// cancelled watch at its next poll (150 ms) and only then frees its slots.
+bool SucceedsSoon(const std::function<handclasp::Status()>& call) {
+  for (int attempt = 0; attempt < 50; ++attempt) {
+    if (call().ok()) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  return false;
+}
+
+class CallLimitTest : public TokensTest {
+ protected:
+  std::vector<std::string> ServerArgs() const override {
+    return {"--max-calls-per-token", "2", "--max-watches-per-token", "4"};
+  }
+};
+
+TEST_F(CallLimitTest, OneTokenOverItsCallLimitIsRefusedWhileAnotherTokensCallsSucceed) {
+  // The admin holds both of its calls with two open streams.
+  RawWatch first(server_->target(), kAdmin, std::chrono::seconds(30));
+  RawWatch second(server_->target(), kAdmin, std::chrono::seconds(30));
+  // A third call of the same token, on a connection of its own: refused.
+  Client admin(Options({}, kAdmin));
+  auto refused = admin.GetCell("cells/c1");
+  ASSERT_FALSE(refused.ok());
+  EXPECT_EQ(refused.status().code(), StatusCode::kResourceExhausted) << refused.status().message();
+  EXPECT_EQ(refused.status().reason(), "TOKEN_LIMIT");
+  EXPECT_NE(refused.status().message().find("token 'alice' already has 2 calls in progress"),
+            std::string::npos)
+      << refused.status().message();
+  EXPECT_NE(refused.status().message().find("--max-calls-per-token 2"), std::string::npos)
+      << refused.status().message();
+  // Another token is not affected, for calls or streams.
+  Client engineer(Options({}, kEngineer));
+  auto got = engineer.GetCell("cells/c1");
+  EXPECT_TRUE(got.ok()) << got.status().message();
+  RawWatch engineers(server_->target(), kEngineer, std::chrono::seconds(30));
+  EXPECT_TRUE(engineer.GetCell("cells/c1").ok());
+  // The limit frees when a call ends.
+  EXPECT_EQ(first.End(true).code(), StatusCode::kCancelled);
+  EXPECT_TRUE(SucceedsSoon([&] { return admin.GetCell("cells/c1").status(); }))
+      << "the admin's slot was not freed when its stream ended";
+  EXPECT_EQ(second.End(true).code(), StatusCode::kCancelled);
+  EXPECT_EQ(engineers.End(true).code(), StatusCode::kCancelled);
+  EXPECT_NE(server_->stderr_text().find("each token may have 2 call(s) in progress and 4 watch"),
+            std::string::npos);
+}
+
+class WatchLimitTest : public TokensTest {
+ protected:
+  std::vector<std::string> ServerArgs() const override { return {"--max-watches-per-token", "1"}; }
+};
+
+TEST_F(WatchLimitTest, OneTokenOverItsWatchLimitIsRefusedWhileAnotherTokensStreamsOpen) {
+  RawWatch held(server_->target(), kCellPc, std::chrono::seconds(30));
+  RawWatch over(server_->target(), kCellPc, std::chrono::seconds(5));
+  const handclasp::Status refused = over.End(false);
+  EXPECT_EQ(refused.code(), StatusCode::kResourceExhausted) << refused.message();
+  EXPECT_EQ(refused.reason(), "TOKEN_LIMIT");
+  EXPECT_NE(refused.message().find("token 'pc-c1' already has 1 watch streams open"),
+            std::string::npos)
+      << refused.message();
+  EXPECT_NE(refused.message().find("--max-watches-per-token 1"), std::string::npos)
+      << refused.message();
+  // Ordinary calls of the same token still run (the call limit is 64).
+  Client pc(Options({}, kCellPc));
+  EXPECT_TRUE(pc.GetCell("cells/c1").ok());
+  // Another token's stream opens.
+  RawWatch other(server_->target(), kJob, std::chrono::seconds(30));
+  // When the first stream ends, the token may open one again.
+  EXPECT_EQ(held.End(true).code(), StatusCode::kCancelled);
+  std::unique_ptr<RawWatch> again;
+  EXPECT_TRUE(SucceedsSoon([&] {
+    again = std::make_unique<RawWatch>(server_->target(), kCellPc, std::chrono::seconds(1));
+    // Open: it runs until its deadline. Refused: RESOURCE_EXHAUSTED at once.
+    const handclasp::Status s = again->End(false);
+    return s.code() == StatusCode::kDeadlineExceeded ? handclasp::OkStatus() : s;
+  })) << "the token's watch slot was not freed when its stream ended";
+  EXPECT_EQ(other.End(true).code(), StatusCode::kCancelled);
+}
+
+// Without --tokens every caller is the same loopback address: the limits do
+// not apply (said at start); --max-threads still bounds the server.
+TEST_F(SecurityTest, WithoutTokensThereAreNoPerTokenLimits) {
+  Start({"--max-calls-per-token", "1", "--max-watches-per-token", "1"});
+  EXPECT_NE(server_->stderr_text().find("have no effect without --tokens"), std::string::npos);
+  Client client(Options());
+  ASSERT_TRUE(client.CreateCell("c1", TestCell()).ok());
+  RawWatch first(server_->target(), "", std::chrono::seconds(30));
+  RawWatch second(server_->target(), "", std::chrono::seconds(30));
+  EXPECT_TRUE(client.GetCell("cells/c1").ok());
+  EXPECT_EQ(first.End(true).code(), StatusCode::kCancelled);
+  EXPECT_EQ(second.End(true).code(), StatusCode::kCancelled);
+}
+
+TEST_F(SecurityTest, PerTokenLimitsAboveTheServersOwnAreRefusedAtStart) {
+  std::string error;
+  server_->set_extra_args({"--max-threads", "16", "--max-calls-per-token", "17"});
+  EXPECT_FALSE(server_->Start(&error));
+  EXPECT_NE(error.find("status 2"), std::string::npos) << error;
+  EXPECT_NE(error.find("--max-calls-per-token 17 is more than --max-threads 16"), std::string::npos)
+      << error;
+  server_->set_extra_args({"--max-threads", "16", "--max-watches-per-token", "5"});
+  EXPECT_FALSE(server_->Start(&error));
+  EXPECT_NE(error.find("--max-watches-per-token 5 is more than the 4 watch streams"),
+            std::string::npos)
+      << error;
+}
 
 }  // namespace
 }  // namespace handclasp

@@ -1,15 +1,17 @@
 #include "tests/e2e/server_process.h"
 
 #include <fcntl.h>
-#include <grp.h>
 #include <grpcpp/grpcpp.h>
+#include <linux/capability.h>
 #include <signal.h>
 #include <sys/prctl.h>
+#include <sys/syscall.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <atomic>
+#include <cerrno>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -25,6 +27,23 @@
 
 namespace handclasp::testing {
 namespace {
+
+// Clears the capabilities a program exec'd next would get: as root (also of
+// a user namespace) exec grants the bounding set plus the inheritable set,
+// so both are emptied, and the ambient set. Async-signal-safe (between fork
+// and exec): prctl and raw capget/capset only.
+bool DropAllCapabilitiesForExec() {
+  for (int cap = 0; cap <= 63; ++cap) {
+    if (prctl(PR_CAPBSET_DROP, cap, 0, 0, 0) != 0 && errno != EINVAL) return false;
+  }
+  if (prctl(PR_CAP_AMBIENT, PR_CAP_AMBIENT_CLEAR_ALL, 0, 0, 0) != 0) return false;
+  __user_cap_header_struct header{};
+  header.version = _LINUX_CAPABILITY_VERSION_3;
+  __user_cap_data_struct data[_LINUX_CAPABILITY_U32S_3] = {};
+  if (syscall(SYS_capget, &header, data) != 0) return false;
+  for (auto& d : data) d.inheritable = 0;
+  return syscall(SYS_capset, &header, data) == 0;
+}
 
 std::string ReadFile(const std::string& path) {
   std::ifstream in(path);
@@ -93,14 +112,8 @@ bool ServerProcess::Start(std::string* error, const std::string& listen,
     if (out < 0 || err < 0) _exit(127);
     dup2(out, STDOUT_FILENO);
     dup2(err, STDERR_FILENO);
-    if (run_as_uid_ != 0 || run_as_gid_ != 0) {
-      // Group first: after setuid the child may no longer change it.
-      if (setgroups(0, nullptr) != 0 || setgid(run_as_gid_) != 0 || setuid(run_as_uid_) != 0) {
-        _exit(126);
-      }
-    }
-    // Die with the test process, even when it crashes. (After setuid, which
-    // clears this setting.)
+    if (without_capabilities_ && !DropAllCapabilitiesForExec()) _exit(126);
+    // Die with the test process, even when it crashes.
     prctl(PR_SET_PDEATHSIG, SIGKILL);
     // Unblock everything the test runner may have blocked.
     sigset_t none;

@@ -38,13 +38,12 @@ class ServerProcess {
     credentials_ = std::move(credentials);
   }
   std::string stdout_text() const;
-  // Runs the next Start's child as this user and group (set between fork and
-  // exec; the test must be root), e.g. 65534 'nobody': as root, file modes do
-  // not stop writes. Log files are still opened as the caller.
-  void set_run_as(uid_t uid, gid_t gid) {
-    run_as_uid_ = uid;
-    run_as_gid_ = gid;
-  }
+  // Runs the next Start's child without any capability (bounding,
+  // inheritable and ambient sets cleared before exec), so that file modes
+  // stop it even when it runs as root or as root of a user namespace: no
+  // CAP_DAC_OVERRIDE. Needs CAP_SETPCAP, which root and the root of a user
+  // namespace have; the child exits 126 otherwise.
+  void set_without_capabilities(bool on) { without_capabilities_ = on; }
 
   // Starts the server (listen = "127.0.0.1:0" by default) and waits up to
   // `timeout` for its "listening on" line. False with `error` on failure.
@@ -79,8 +78,7 @@ class ServerProcess {
   pid_t pid_ = -1;
   int port_ = 0;
   int last_port_ = 0;  // of the last successful Start, for Restart
-  uid_t run_as_uid_ = 0;
-  gid_t run_as_gid_ = 0;
+  bool without_capabilities_ = false;
   std::string out_path_;
   std::string err_path_;
   std::vector<std::string> extra_args_;

@@ -3,7 +3,7 @@
 if(TARGET handclaspd AND TARGET handclasp AND TARGET handclasp_client)
   add_executable(spool_e2e_test spool_e2e_test.cc server_process.cc)
   target_include_directories(spool_e2e_test PRIVATE ${PROJECT_SOURCE_DIR})
-  target_link_libraries(spool_e2e_test PRIVATE handclasp_proto gRPC::grpc++
+  target_link_libraries(spool_e2e_test PRIVATE handclasp_client handclasp_proto gRPC::grpc++
                         nlohmann_json::nlohmann_json GTest::gtest_main Threads::Threads)
   target_compile_definitions(spool_e2e_test PRIVATE
     HANDCLASPD_PATH="$<TARGET_FILE:handclaspd>"

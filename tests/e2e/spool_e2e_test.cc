@@ -9,7 +9,9 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
+#include <cstdint>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -20,12 +22,16 @@
 #include <thread>
 #include <vector>
 
+#include "client/lib/client.h"
 #include "tests/e2e/cli_process.h"
 #include "tests/e2e/server_fixture.h"
 #include "tests/e2e/server_process.h"
 
 #ifndef HANDCLASP_CLI_PATH
 #error "HANDCLASP_CLI_PATH must name the handclasp binary"
+#endif
+#ifndef HANDCLASPD_PATH
+#error "HANDCLASPD_PATH must name the handclaspd binary"
 #endif
 #ifndef HANDCLASP_EXAMPLE_CSV
 #error "HANDCLASP_EXAMPLE_CSV must name deploy/examples/floor_wall_12.csv"
@@ -117,6 +123,64 @@ class SpoolE2e : public testing::ServerFixture {
           << -700 - x * 0.02 << "," << 180 + (i % 31) << "," << 1000 + x * 0.005 << "\n";
     }
     return path;
+  }
+
+  // One point add of the spool's tests; `extra` after the cell and session.
+  std::vector<std::string> Add(const std::string& session, const std::string& request_id,
+                               const std::string& p1 = "1,2,3") const {
+    return {"point", "add", "--cell", "c1",    "--session",    session,
+            "--p1",  p1,    "--p2",   "4,5,6", "--request-id", request_id};
+  }
+  void Spool(const std::vector<std::string>& add) {
+    const RunResult r = Cli(add);
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    ASSERT_NE(r.out.find("spooled"), std::string::npos) << r.out;
+  }
+  std::vector<std::string> RejectedFiles() const {
+    std::vector<std::string> names;
+    std::error_code ec;
+    for (const auto& e : std::filesystem::directory_iterator(spool_ + "/rejected", ec)) {
+      if (e.path().extension() == ".json") names.push_back(e.path().filename().string());
+    }
+    std::sort(names.begin(), names.end());  // the spool's order: names start with the time
+    return names;
+  }
+
+  // With the server away, spools a good batch for `good_sid`, then each of
+  // `bad` (a point add) followed by another good batch; brings the server
+  // back and flushes once. Each bad batch must be moved to rejected/, its
+  // .error naming `reasons[i]`, and every good batch behind it delivered in
+  // the same flush.
+  void ExpectRejectedAndTheRestDelivered(const std::string& good_sid,
+                                         const std::vector<std::vector<std::string>>& bad,
+                                         const std::vector<std::string>& reasons) {
+    ASSERT_EQ(bad.size(), reasons.size());
+    const int64_t before = PointCount(good_sid);
+    StopServer();
+    Spool(Add(good_sid, "good-0", "1,0,0"));
+    for (size_t i = 0; i < bad.size(); ++i) {
+      Spool(bad[i]);
+      Spool(Add(good_sid, "good-" + std::to_string(i + 1), std::to_string(i + 2) + ",0,0"));
+    }
+    RestartServer();
+    const RunResult r = Cli({"spool", "flush"});
+    EXPECT_EQ(r.exit_code, 2) << r.out << r.err;  // some rejected, nothing waiting
+    const json j = json::parse(r.out, nullptr, false);
+    ASSERT_FALSE(j.is_discarded()) << r.out << r.err;
+    EXPECT_EQ(j["sent"], bad.size() + 1) << r.out;
+    EXPECT_EQ(j["remaining"], 0) << r.out;
+    EXPECT_EQ(j["kept"].size(), 0u) << r.out;
+    ASSERT_EQ(j["rejected"].size(), bad.size()) << r.out;
+    EXPECT_EQ(PointCount(good_sid), before + static_cast<int64_t>(bad.size()) + 1);
+    EXPECT_EQ(EntryFiles(), 0u);
+    const std::vector<std::string> rejected = RejectedFiles();
+    ASSERT_EQ(rejected.size(), bad.size());
+    for (size_t i = 0; i < bad.size(); ++i) {
+      const std::string& message = j["rejected"][i];
+      EXPECT_NE(message.find("reason " + reasons[i]), std::string::npos) << message;
+      const std::string error = ReadAll(spool_ + "/rejected/" + rejected[i] + ".error");
+      EXPECT_NE(error.find("reason " + reasons[i]), std::string::npos) << error;
+    }
   }
 
   std::string spool_;
@@ -344,6 +408,175 @@ TEST_F(SpoolE2e, TheSpoolFromTheEnvironmentAndTheTable) {
   const RunResult no_spool = CliProcess(dir_, {"spool", "list"}).Wait();
   EXPECT_EQ(no_spool.exit_code, 2);
   EXPECT_NE(no_spool.err.find("HANDCLASP_SPOOL"), std::string::npos) << no_spool.err;
+}
+
+// --- decisions on the server's reason (spool.h DecideSpooledEntry) ---------
+
+// A full session answers RESOURCE_EXHAUSTED, as a full disk does; only the
+// reason SESSION_FULL says retrying never helps. Filled through the client
+// library in batches of 10,000 (the API's largest), as no server flag lowers
+// the limit.
+TEST_F(SpoolE2e, ABatchForAFullSessionIsRejectedAndTheBatchesBehindItAreDelivered) {
+  const std::string good = CellWithSession();
+  const std::string full = Json({"session", "open", "--cell", "c1"}).value("session", "");
+  ASSERT_FALSE(full.empty());
+  {
+    client::ConnectionOptions options;
+    options.target = target_;
+    options.timeout = std::chrono::seconds(60);
+    options.actor = "spool-e2e";
+    client::Client client(options);
+    constexpr int kBatch = 10000;
+    constexpr int64_t kLimit = 100000;  // db/store.h kMaxPointsPerSession
+    for (int64_t b = 0; b < kLimit / kBatch; ++b) {
+      v1::AddPointsRequest request;
+      request.set_parent("cells/c1/sessions/" + full);
+      request.set_request_id("fill-" + std::to_string(b));
+      for (int i = 0; i < kBatch; ++i) {
+        const double x = static_cast<double>(b * kBatch + i);
+        v1::Point* p = request.add_points();
+        p->mutable_b1_p_mm()->set_x(x * 0.001);
+        p->mutable_b1_p_mm()->set_y(1);
+        p->mutable_b1_p_mm()->set_z(2);
+        p->mutable_b2_p_mm()->set_x(3);
+        p->mutable_b2_p_mm()->set_y(x * 0.001);
+        p->mutable_b2_p_mm()->set_z(4);
+      }
+      auto added = client.AddPoints(request);
+      ASSERT_TRUE(added.ok()) << added.status().message();
+    }
+  }
+  ASSERT_EQ(PointCount(full), 100000);
+  ExpectRejectedAndTheRestDelivered(good, {Add(full, "to-full")}, {"SESSION_FULL"});
+  EXPECT_EQ(PointCount(full), 100000);
+}
+
+TEST_F(SpoolE2e, ABatchForAClosedSessionIsRejectedAndTheBatchesBehindItAreDelivered) {
+  const std::string good = CellWithSession();
+  const std::string closed = Json({"session", "open", "--cell", "c1"}).value("session", "");
+  ASSERT_FALSE(closed.empty());
+  Json({"session", "close", "--cell", "c1", "--session", closed});
+  ExpectRejectedAndTheRestDelivered(good, {Add(closed, "to-closed")}, {"SESSION_CLOSED"});
+  EXPECT_EQ(PointCount(closed), 0);
+}
+
+// The API deletes neither cells nor sessions; a session and a cell that do
+// not exist stand in for deleted ones (the server answers the same).
+TEST_F(SpoolE2e, BatchesForAMissingSessionAndCellAreRejectedAndTheRestDelivered) {
+  const std::string good = CellWithSession();
+  std::vector<std::string> no_cell = Add("1", "to-no-cell");
+  no_cell[3] = "gone";  // --cell gone
+  ExpectRejectedAndTheRestDelivered(good, {Add("999999", "to-no-session"), no_cell},
+                                    {"NOT_FOUND", "NOT_FOUND"});
+}
+
+TEST_F(SpoolE2e, AnInvalidBatchAndAReusedRequestIdAreRejectedAndTheRestDelivered) {
+  const std::string good = CellWithSession();
+  // The request id is taken on the server by other points before the cut.
+  ASSERT_EQ(Cli(Add(good, "taken", "7,7,7")).exit_code, 0);
+  ExpectRejectedAndTheRestDelivered(
+      good, {Add(good, "too-far", "200000,0,0"), Add(good, "taken", "8,8,8")},
+      {"INVALID_FIELD", "REQUEST_ID_REUSED"});
+}
+
+// With the server away nothing is rejected, whatever would be: every entry
+// stays, in order, and goes once the server is back.
+TEST_F(SpoolE2e, AStoppedServerKeepsEveryEntry) {
+  const std::string good = CellWithSession();
+  StopServer();
+  Spool(Add(good, "first"));
+  Spool(Add("999999", "doomed"));
+  Spool(Add(good, "last", "2,2,2"));
+  for (int i = 0; i < 2; ++i) {
+    const RunResult r = Cli({"spool", "flush"});
+    EXPECT_EQ(r.exit_code, 5) << r.err;
+    EXPECT_EQ(EntryFiles(), 3u);
+    EXPECT_TRUE(RejectedFiles().empty());
+  }
+  RestartServer();
+  const RunResult r = Cli({"spool", "flush"});
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+  EXPECT_EQ(PointCount(good), 2);
+  EXPECT_EQ(RejectedFiles().size(), 1u);
+  EXPECT_EQ(EntryFiles(), 0u);
+}
+
+// The hash of `token` for a tokens file line (`handclaspd hash-token`).
+std::string HashToken(const std::string& token) {
+  const std::string command =
+      "printf '%s\\n' '" + token + "' | " + std::string(HANDCLASPD_PATH) + " hash-token";
+  FILE* pipe = popen(command.c_str(), "r");
+  std::string out;
+  if (pipe == nullptr) return out;
+  char buf[256];
+  while (fgets(buf, sizeof buf, pipe) != nullptr) out += buf;
+  pclose(pipe);
+  while (!out.empty() && out.back() == '\n') out.pop_back();
+  return out;
+}
+
+// PERMISSION_DENIED for one cell is kept, not rejected (the batch is right;
+// the token lacks that cell, which a person can change), and does not hold
+// back the batches behind it; the next flush with a token that may write
+// there delivers it.
+TEST_F(SpoolE2e, ABatchWithoutPermissionIsKeptAndTheBatchesBehindItAreDelivered) {
+  constexpr const char* kAdmin = "admin-token-spool-e2e-1";
+  constexpr const char* kCellPc = "cellpc-token-spool-e2e-2";
+  const std::string admin_hash = HashToken(kAdmin);
+  const std::string pc_hash = HashToken(kCellPc);
+  ASSERT_EQ(admin_hash.size(), 64u);
+  ASSERT_EQ(pc_hash.size(), 64u);
+  const std::string tokens = dir_ + "/tokens";
+  std::ofstream(tokens) << admin_hash << " admin name=alice\n"
+                        << pc_hash << " cell-pc cells=c1 name=pc-c1\n";
+  StopServer();
+  server_->set_extra_args({"--tokens", tokens});
+  RestartServer();
+  const auto as = [this](const char* token, std::vector<std::string> args) {
+    args.insert(args.begin(), {"--token", token});
+    return Cli(args);
+  };
+  for (const char* cell : {"c1", "c2"}) {
+    ASSERT_EQ(
+        as(kAdmin, {"cell", "create", "--cell", cell, "--mount1", "floor", "--mount2", "wall"})
+            .exit_code,
+        0);
+  }
+  const auto open = [&](const char* cell) {
+    const RunResult r = as(kAdmin, {"session", "open", "--cell", cell});
+    EXPECT_EQ(r.exit_code, 0) << r.err;
+    return json::parse(r.out, nullptr, false).value("session", "");
+  };
+  const std::string s1 = open("c1");
+  const std::string s2 = open("c2");
+  StopServer();
+  std::vector<std::string> to_c2 = Add(s2, "to-c2");
+  to_c2[3] = "c2";
+  ASSERT_EQ(as(kCellPc, to_c2).exit_code, 0);
+  ASSERT_EQ(as(kCellPc, Add(s1, "to-c1")).exit_code, 0);
+  RestartServer();
+
+  const RunResult pc = as(kCellPc, {"spool", "flush"});
+  EXPECT_EQ(pc.exit_code, 6) << pc.err;  // PERMISSION_DENIED
+  const json j = json::parse(pc.out, nullptr, false);
+  ASSERT_FALSE(j.is_discarded()) << pc.out << pc.err;
+  EXPECT_EQ(j["sent"], 1);
+  EXPECT_EQ(j["remaining"], 1);
+  ASSERT_EQ(j["kept"].size(), 1u);
+  EXPECT_NE(j["kept"][0].get<std::string>().find("reason PERMISSION_DENIED"), std::string::npos)
+      << j["kept"][0];
+  EXPECT_TRUE(RejectedFiles().empty());
+  EXPECT_EQ(EntryFiles(), 1u);
+
+  const RunResult admin = as(kAdmin, {"spool", "flush"});
+  EXPECT_EQ(admin.exit_code, 0) << admin.err;
+  EXPECT_EQ(EntryFiles(), 0u);
+  const auto count = [&](const char* cell, const std::string& sid) {
+    const RunResult r = as(kAdmin, {"session", "get", "--cell", cell, "--session", sid});
+    return json::parse(r.out, nullptr, false).value("point_count", -1);
+  };
+  EXPECT_EQ(count("c1", s1), 1);
+  EXPECT_EQ(count("c2", s2), 1);
 }
 
 }  // namespace
