@@ -19,6 +19,7 @@
 #include "server/auth.h"
 #include "server/handler.h"
 #include "server/log_format.h"
+#include "server/parse_error_interceptor.h"
 #include "server/service.h"
 #include "server/status_map.h"
 
@@ -154,17 +155,9 @@ class GatedHandler final : public MethodHandler {
     void* request = inner_->Deserialize(param.call->call(), bytes, &decoded, nullptr);
     if (!decoded.ok()) {
       // What ParseErrorInterceptor answers for the methods gRPC decodes
-      // itself (health, reflection), word for word: the same bytes get the
-      // same answer whichever path decoded them.
-      decoded = GrpcError(
-          grpc::StatusCode::INVALID_ARGUMENT,
-          "the request to " + path_ +
-              " is not a valid message of that method: its bytes are not well-formed protobuf, "
-              "or a string field is not valid UTF-8; nothing was done",
-          reason::kInvalidField);
-      spdlog::info("{} code=INVALID_ARGUMENT peer={} msg=\"undecodable request\"", path_,
-                   param.server_context->peer());
-      Answer(param, nullptr, decoded);
+      // itself (health, reflection): the same bytes get the same answer
+      // whichever path decoded them.
+      Answer(param, nullptr, UndecodableRequest(path_, param.server_context->peer()));
       return;
     }
     GateCallScope scope(&call);

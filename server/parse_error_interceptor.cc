@@ -5,6 +5,8 @@
 
 #include <string>
 
+#include "server/status_map.h"
+
 // Under ThreadSanitizer (deploy/tsan.sh): gRPC creates the interceptor on one
 // of its threads and runs the call's batches, and at last deletes it, on
 // others, one after the other; the hand-over is inside libgrpc++, which is not
@@ -49,15 +51,9 @@ class ParseErrorInterceptor final : public grpc::experimental::Interceptor {
     if (undecodable_ &&
         methods->QueryInterceptionHookPoint(InterceptionHookPoints::PRE_SEND_STATUS) &&
         methods->GetSendStatus().error_code() == grpc::StatusCode::INTERNAL) {
-      const std::string method = info_->method() != nullptr ? info_->method() : "?";
-      const grpc::Status status(
-          grpc::StatusCode::INVALID_ARGUMENT,
-          "the request to " + method +
-              " is not a valid message of that method: its bytes are not well-formed protobuf, "
-              "or a string field is not valid UTF-8; nothing was done");
-      spdlog::info("{} code=INVALID_ARGUMENT peer={} msg=\"undecodable request\"", method,
-                   info_->server_context() != nullptr ? info_->server_context()->peer() : "-");
-      methods->ModifySendStatus(status);
+      methods->ModifySendStatus(UndecodableRequest(
+          info_->method() != nullptr ? info_->method() : "?",
+          info_->server_context() != nullptr ? info_->server_context()->peer() : "-"));
     }
     HANDCLASP_HANDED_OVER(this);
     methods->Proceed();
@@ -69,6 +65,15 @@ class ParseErrorInterceptor final : public grpc::experimental::Interceptor {
 };
 
 }  // namespace
+
+grpc::Status UndecodableRequest(const std::string& method, const std::string& peer) {
+  spdlog::info("{} code=INVALID_ARGUMENT peer={} msg=\"undecodable request\"", method, peer);
+  return GrpcError(grpc::StatusCode::INVALID_ARGUMENT,
+                   "the request to " + method +
+                       " is not a valid message of that method: its bytes are not well-formed "
+                       "protobuf, or a string field is not valid UTF-8; nothing was done",
+                   reason::kInvalidField);
+}
 
 grpc::experimental::Interceptor* ParseErrorInterceptorFactory::CreateServerInterceptor(
     grpc::experimental::ServerRpcInfo* info) {

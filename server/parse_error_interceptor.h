@@ -6,8 +6,17 @@
 #pragma once
 
 #include <grpcpp/support/server_interceptor.h>
+#include <grpcpp/support/status.h>
+
+#include <string>
 
 namespace handclasp::server {
+
+// The answer to a request of `method` whose bytes do not decode, logged with
+// the caller's `peer`: INVALID_ARGUMENT, reason INVALID_FIELD. The one place
+// of its wording, for this interceptor and for the gate (call_gate.h), which
+// decodes the service's requests itself.
+grpc::Status UndecodableRequest(const std::string& method, const std::string& peer);
 
 class ParseErrorInterceptorFactory final
     : public grpc::experimental::ServerInterceptorFactoryInterface {

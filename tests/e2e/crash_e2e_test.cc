@@ -196,6 +196,20 @@ struct Shared {
   }
 };
 
+// Stops the client threads and joins them, also when an ASSERT returns
+// early (a joinable std::thread aborts the process).
+struct JoinGuard {
+  Shared* shared;
+  std::vector<std::thread>* threads;
+  void Join() {
+    shared->stop = true;
+    for (auto& t : *threads) {
+      if (t.joinable()) t.join();
+    }
+  }
+  ~JoinGuard() { Join(); }
+};
+
 // Pushes batches until stopped; each batch is repeated with its request_id
 // until acknowledged (or the test stops while it is unanswered).
 void Pusher(int thread, uint64_t seed, const std::string& target, const std::string& session,
@@ -397,19 +411,7 @@ TEST_F(CrashE2e, KilledServerKeepsExactlyWhatItAcknowledged) {
   }
   threads.emplace_back(Solver, seed, target_, solve_sessions, &shared, &solves);
   threads.emplace_back(Activator, seed, target_, &shared, &activations);
-  // An ASSERT below returns early: the threads must still be stopped and
-  // joined (a joinable std::thread aborts the process).
-  struct JoinGuard {
-    Shared* shared;
-    std::vector<std::thread>* threads;
-    void Join() {
-      shared->stop = true;
-      for (auto& t : *threads) {
-        if (t.joinable()) t.join();
-      }
-    }
-    ~JoinGuard() { Join(); }
-  } join_guard{&shared, &threads};
+  JoinGuard join_guard{&shared, &threads};
 
   std::mt19937_64 kill_rng(seed + 3);
   std::uniform_int_distribution<int> kill_delay_ms(0, kMaxKillDelay_ms);
@@ -739,17 +741,7 @@ TEST_F(CrashE2e, AnswersLostAfterTheCommitAreRetriedAndLandExactlyOnce) {
   for (int t = 0; t < kPushers; ++t) {
     threads.emplace_back(Pusher, t, seed, target_, session->name(), &shared, &batches[t]);
   }
-  struct JoinGuard {
-    Shared* shared;
-    std::vector<std::thread>* threads;
-    void Join() {
-      shared->stop = true;
-      for (auto& t : *threads) {
-        if (t.joinable()) t.join();
-      }
-    }
-    ~JoinGuard() { Join(); }
-  } join_guard{&shared, &threads};
+  JoinGuard join_guard{&shared, &threads};
   for (int exit = 1; exit <= kExits; ++exit) {
     const int status = server_->WaitExit(std::chrono::seconds(30));
     ASSERT_EQ(status, 86) << "exit " << exit << ": handclaspd did not stop at the failpoint\n"
