@@ -84,6 +84,10 @@ if(HANDCLASP_BUILD_SERVICE)
   find_package(Protobuf REQUIRED)
   find_package(gRPC CONFIG REQUIRED)
   find_package(SQLite3 REQUIRED)
+  # The PostgreSQL engine (db/postgres_*) and the tests that reach a
+  # PostgreSQL database directly: Debian's libpqxx-dev 6.4 (pkg-config).
+  find_package(PkgConfig REQUIRED)
+  pkg_check_modules(PQXX REQUIRED IMPORTED_TARGET GLOBAL libpqxx libpq)
   find_package(spdlog CONFIG REQUIRED)
 endif()
 

@@ -1,5 +1,6 @@
-# The store: SQLite behind the Store interface (db/store.h). No gRPC, no
-# proto, no Ceres: plain C++ structs over SQLite.
+# The store: SQLite and PostgreSQL behind the Store interface (db/store.h).
+# No gRPC, no proto, no Ceres: plain C++ structs over SQLite and libpqxx.
+# PkgConfig::PQXX (libpqxx and libpq) comes from the top-level CMakeLists.txt.
 add_library(handclasp_db
   records.cc
   sqlite_connection.cc
@@ -15,7 +16,17 @@ add_library(handclasp_db
   sqlite_calibrations.cc
   sqlite_backup.cc
   verify.cc
+  migrate_store.cc
+  postgres_pool.cc
+  postgres_migrations.cc
+  postgres_rows.cc
+  postgres_listener.cc
+  postgres_store.cc
+  postgres_cells.cc
+  postgres_points.cc
+  postgres_calibrations.cc
 )
 target_include_directories(handclasp_db PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(handclasp_db PUBLIC handclasp_common SQLite::SQLite3 Threads::Threads)
+target_link_libraries(handclasp_db PUBLIC handclasp_common SQLite::SQLite3 PkgConfig::PQXX
+                      Threads::Threads)
 handclasp_warnings(handclasp_db)

@@ -13,13 +13,9 @@
 #include "core/status.h"
 #include "db/sqlite_connection.h"
 #include "db/store.h"
+#include "db/store_contract.h"  // CheckRequestKey, CheckReplay
 
 namespace handclasp::db::internal {
-
-// Outside any transaction: a request id of at most kMaxRequestIdLength
-// characters and, with an id, a content hash of 64 lowercase hex digits and
-// field names that are not empty.
-Status CheckRequestKey(const RequestKey& key);
 
 // The earlier request under key.request_id in the cell; nullopt when the id
 // is new or empty. kInvalidArgument, naming the id, the first call and what

@@ -53,7 +53,7 @@ StatusOr<Calibration> SqliteStore::InsertCalibration(const Calibration& record,
       if (!row.ok()) return row.status();
       if (*row) {
         version = (*last)->Int64(0) + 1;
-        now = std::max(now, (*last)->Int64(1));
+        now = NotBeforeUs(now, (*last)->Int64(1));
       }
     }
     StatusOr<StatementRef> st = c.Prepare(
@@ -117,7 +117,7 @@ StatusOr<ActiveCalibration> SqliteStore::GetActiveCalibration(const std::string&
       if (!latest.ok()) return latest.status();
       event = std::move(*latest);
       if (!event.has_value()) {
-        return Status(StatusCode::kNotFound, CellName(cell_id) + " has no active calibration yet");
+        return NoActiveCalibrationError(cell_id);
       }
     } else {
       StatusOr<StatementRef> st = c.Prepare(internal::kActiveAtSql);
@@ -127,8 +127,7 @@ StatusOr<ActiveCalibration> SqliteStore::GetActiveCalibration(const std::string&
       StatusOr<bool> row = (*st)->Step();
       if (!row.ok()) return row.status();
       if (!*row) {
-        return NotFoundError("no calibration of " + CellName(cell_id) + " was active at " +
-                             std::to_string(*at_time_us) + " us (before its first activation)");
+        return NothingActiveAtError(cell_id, *at_time_us);
       }
       event = ReadActivation(**st);
       Status columns = (*st)->CheckColumns();
@@ -206,12 +205,10 @@ StatusOr<ActivationEvent> SqliteStore::Activate(const std::string& cell_id, int6
     if (!earlier.ok()) return earlier.status();
     if (earlier->has_value()) return SelectActivation(c, cell_id, (*earlier)->result_key);
     if (target->state == CalibrationState::kRejected) {
-      return FailedPreconditionError(CalibrationName(cell_id, version) +
-                                     " was rejected and cannot be activated");
+      return RejectedCannotBeActivatedError(cell_id, version);
     }
     if (target->state == CalibrationState::kActive) {
-      return AlreadyExistsError(CalibrationName(cell_id, version) +
-                                " is already the active calibration");
+      return AlreadyActiveError(cell_id, version);
     }
     StatusOr<std::optional<ActivationEvent>> latest = LatestActivation(c, cell_id);
     if (!latest.ok()) return latest.status();
@@ -225,7 +222,7 @@ StatusOr<ActivationEvent> SqliteStore::Activate(const std::string& cell_id, int6
     if (latest->has_value()) {
       const ActivationEvent& prev = **latest;
       e.seq = prev.seq + 1;
-      e.activated_time_us = std::max(e.activated_time_us, prev.activated_time_us);
+      e.activated_time_us = NotBeforeUs(e.activated_time_us, prev.activated_time_us);
       e.previous_version = prev.version;
     }
     StatusOr<StatementRef> st = c.Prepare("INSERT INTO activations (" HC_ACTIVATION_COLUMNS
@@ -274,12 +271,10 @@ StatusOr<Rejection> SqliteStore::Reject(const std::string& cell_id, int64_t vers
       return *target->rejection;
     }
     if (target->state == CalibrationState::kRejected) {
-      return Status(StatusCode::kAlreadyExists,
-                    CalibrationName(cell_id, version) + " is already rejected");
+      return AlreadyRejectedError(cell_id, version);
     }
     if (target->state == CalibrationState::kActive) {
-      return FailedPreconditionError(CalibrationName(cell_id, version) +
-                                     " is the active calibration; activate another version first");
+      return ActiveCannotBeRejectedError(cell_id, version);
     }
     Rejection r{cell_id, version, options_.clock_us(), actor, reason};
     StatusOr<StatementRef> st = c.Prepare(
@@ -306,10 +301,9 @@ StatusOr<Rejection> SqliteStore::Reject(const std::string& cell_id, int64_t vers
 
 StatusOr<std::vector<ActivationEvent>> SqliteStore::ListActivations(const std::string& cell_id,
                                                                     int64_t after_seq, int limit) {
-  if (limit < 0) return InvalidArgumentError("limit must not be negative");
-  if (limit == 0 || limit > kDefaultActivationLimit) {
-    limit = kDefaultActivationLimit;
-  }
+  StatusOr<int> effective = EffectiveActivationLimit(limit);
+  if (!effective.ok()) return effective.status();
+  limit = *effective;
   return Read<std::vector<ActivationEvent>>(
       [&](Connection& c) -> StatusOr<std::vector<ActivationEvent>> {
         Status cell = RequireCell(c, cell_id);

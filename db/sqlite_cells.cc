@@ -10,16 +10,8 @@
 namespace handclasp::db::internal {
 
 StatusOr<Cell> SqliteStore::CreateCell(const Cell& cell, const std::string& peer) {
-  Status id = CheckCellId(cell.id);
-  if (!id.ok()) return id;
-  if (cell.robot1.mount.empty() || cell.robot2.mount.empty()) {
-    return InvalidArgumentError("both robots need a mount");
-  }
-  Status finite = CheckFinite(cell.robot1.tool_offset_mm, "robot1.tool_offset_mm");
-  if (finite.ok()) {
-    finite = CheckFinite(cell.robot2.tool_offset_mm, "robot2.tool_offset_mm");
-  }
-  if (!finite.ok()) return finite;
+  Status valid = CheckNewCell(cell);
+  if (!valid.ok()) return valid;
   return Write<Cell>([&](Connection& c) -> StatusOr<Cell> {
     StatusOr<bool> exists = CellExists(c, cell.id);
     if (!exists.ok()) return exists.status();
@@ -82,11 +74,8 @@ StatusOr<Page<Cell>> SqliteStore::ListCells(int page_size, const std::string& pa
 
 StatusOr<Session> SqliteStore::CreateSession(const Session& session, const std::string& peer,
                                              const RequestKey& request) {
-  Status finite = CheckFinite(session.tool_offset1_mm, "tool_offset1_mm");
-  if (finite.ok()) {
-    finite = CheckFinite(session.tool_offset2_mm, "tool_offset2_mm");
-  }
-  if (!finite.ok()) return finite;
+  Status valid = CheckNewSession(session);
+  if (!valid.ok()) return valid;
   Status key = CheckRequestKey(request);
   if (!key.ok()) return key;
   return Write<Session>([&](Connection& c) -> StatusOr<Session> {
@@ -188,7 +177,7 @@ StatusOr<Session> SqliteStore::CloseSession(const std::string& cell_id, int64_t 
     if (!earlier.ok()) return earlier.status();
     if (earlier->has_value()) return s;
     if (s->state == SessionState::kClosed) {
-      return FailedPreconditionError(SessionName(cell_id, session_id) + " is already closed");
+      return SessionAlreadyClosedError(cell_id, session_id);
     }
     StatusOr<StatementRef> st = c.Prepare(
         "UPDATE sessions SET state = 2, close_time = ?3, closed_by = ?4 "

@@ -1,5 +1,4 @@
 // SqliteStore: points (exactly-once AddPoints on request_id, exclusion).
-#include "core/error_reason.h"
 #include "core/resource_names.h"
 #include "db/audit.h"
 #include "db/request_log.h"
@@ -16,20 +15,8 @@ StatusOr<AddPointsResult> SqliteStore::AddPoints(const std::string& cell_id, int
                                                  const std::string& actor,
                                                  const std::string& source,
                                                  const std::string& peer) {
-  if (request_id.size() > kMaxRequestIdLength) {
-    return InvalidArgumentError("request_id is longer than 128 characters");
-  }
-  if (points.empty()) return InvalidArgumentError("no points to add");
-  if (points.size() > static_cast<size_t>(kMaxPointsPerBatch)) {
-    return InvalidArgumentError("a batch has at most " + std::to_string(kMaxPointsPerBatch) +
-                                " points; split it");
-  }
-  for (size_t i = 0; i < points.size(); ++i) {
-    const std::string at = "points[" + std::to_string(i) + "].";
-    Status finite = CheckFinite(points[i].p1_mm, at + "p1_mm");
-    if (finite.ok()) finite = CheckFinite(points[i].p2_mm, at + "p2_mm");
-    if (!finite.ok()) return finite;
-  }
+  Status batch = CheckPointBatch(request_id, points);
+  if (!batch.ok()) return batch;
   return Write<AddPointsResult>([&](Connection& c) -> StatusOr<AddPointsResult> {
     for (size_t i = 0; i < points.size(); ++i) {
       const std::string at = "points[" + std::to_string(i) + "].";
@@ -48,17 +35,10 @@ StatusOr<AddPointsResult> SqliteStore::AddPoints(const std::string& cell_id, int
       if (replay->has_value()) return std::move(**replay);
     }
     if (s->state != SessionState::kOpen) {
-      return FailedPreconditionError(SessionName(cell_id, session_id) +
-                                     " is closed; open a new session")
-          .set_reason(reason::kSessionClosed);
+      return SessionClosedForPointsError(cell_id, session_id);
     }
     if (s->point_count + static_cast<int64_t>(points.size()) > kMaxPointsPerSession) {
-      return Status(StatusCode::kResourceExhausted,
-                    SessionName(cell_id, session_id) + " holds " + std::to_string(s->point_count) +
-                        " points; adding " + std::to_string(points.size()) +
-                        " would pass the limit of " + std::to_string(kMaxPointsPerSession) +
-                        " points per session; open a new session")
-          .set_reason(reason::kSessionFull);
+      return SessionFullError(cell_id, session_id, s->point_count, points.size());
     }
     return InsertPoints(c, cell_id, session_id, request_id, points, actor, source, peer);
   });
@@ -126,8 +106,7 @@ StatusOr<Point> SqliteStore::ExcludePoint(const std::string& cell_id, int64_t se
     if (!earlier.ok()) return earlier.status();
     if (earlier->has_value()) return p;
     if (p->excluded) {
-      return Status(StatusCode::kAlreadyExists,
-                    PointName(cell_id, session_id, point_id) + " is already excluded");
+      return PointAlreadyExcludedError(cell_id, session_id, point_id);
     }
     StatusOr<StatementRef> st = c.Prepare(
         "INSERT INTO point_exclusions (cell_id, session_id, point_id, "

@@ -235,8 +235,7 @@ StatusOr<ActivationEvent> SelectActivation(Connection& c, const std::string& cel
   StatusOr<bool> row = (*st)->Step();
   if (!row.ok()) return row.status();
   if (!*row) {
-    return NotFoundError("activation event " + std::to_string(seq) + " of " + CellName(cell) +
-                         " does not exist");
+    return ActivationNotFoundError(cell, seq);
   }
   ActivationEvent e = ReadActivation(**st);
   Status columns = (*st)->CheckColumns();

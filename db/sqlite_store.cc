@@ -5,7 +5,6 @@
 
 #include <algorithm>
 
-#include "core/error_reason.h"
 #include "core/resource_names.h"
 #include "db/audit.h"
 #include "db/migrations.h"
@@ -191,11 +190,7 @@ StatusOr<std::optional<AddPointsResult>> SqliteStore::Replay(Connection& c, cons
     first = (*st)->Int64(0);
     count = (*st)->Int64(1);
   }
-  const Status different =
-      InvalidArgumentError("request_id '" + request_id + "' was already used in " +
-                           SessionName(cell, session) +
-                           " for a different batch of points; use a new request_id")
-          .set_reason(reason::kRequestIdReused);
+  const Status different = AddPointsReusedIdError(cell, session, request_id);
   if (count != static_cast<int64_t>(points.size())) return different;
   StatusOr<StatementRef> st = PreparePointList(c);
   if (!st.ok()) return st.status();
@@ -297,9 +292,7 @@ Status SqliteStore::RequirePoints(Connection& c, const std::string& cell, int64_
   StatusOr<bool> row = (*st)->Step();
   if (!row.ok()) return row.status();
   if (*row) {
-    return FailedPreconditionError(
-        PointName(cell, session, (*st)->Int64(0)) +
-        " does not exist; a calibration must name points of its session");
+    return PointNotInSessionError(cell, session, (*st)->Int64(0));
   }
   return OkStatus();
 }

@@ -314,6 +314,28 @@ struct SqliteOptions {
   std::function<int64_t()> clock_us;
 };
 
+// The PostgreSQL engine (db/postgres_store.h). Several handclaspd may share
+// one database: numbering, exactly-once and the history rules hold across
+// them, because every write locks its cell's row first.
+struct PostgresOptions {
+  // Connections the store keeps open; a call waits (up to
+  // acquire_timeout_ms) when all are in use.
+  int pool_size = 16;
+  int acquire_timeout_ms = 10000;
+  // libpq connect_timeout, and the server-side statement_timeout of every
+  // connection: no call waits on the database longer than this.
+  int connect_timeout_ms = 5000;
+  int statement_timeout_ms = 30000;
+  // A write that fails with a serialization failure or a deadlock is run
+  // again, up to this many times, before kAborted.
+  int max_conflict_retries = 8;
+  // The password (handclaspd --db-password-file); empty: libpq's own
+  // (PGPASSFILE, ~/.pgpass). Never logged, never part of Describe().
+  std::string password;
+  // Microseconds since the Unix epoch, UTC. Default: the system clock.
+  std::function<int64_t()> clock_us;
+};
+
 // How the writes were committed (group commit: sqlite_store.h), since the
 // store was opened.
 struct WriteStats {
@@ -337,6 +359,17 @@ class Store {
   static StatusOr<std::unique_ptr<Store>> OpenSqlite(const std::string& path,
                                                      const SqliteOptions& options = {});
 
+  // Connects to a PostgreSQL database given as a libpq URI
+  // ("postgresql://user@host:5432/handclasp"), applies pending migrations
+  // under an advisory lock (two servers starting together apply each step
+  // once) and refuses a schema newer than this binary (kFailedPrecondition).
+  // An unreachable database is kUnavailable.
+  static StatusOr<std::unique_ptr<Store>> OpenPostgres(const std::string& uri,
+                                                       const PostgresOptions& options = {});
+  // True for "postgresql://..." and "postgres://...": what --db tells apart
+  // from a file path.
+  static bool IsPostgresUri(const std::string& db);
+
   // "sqlite 3.40.1, schema 5, /var/lib/handclasp/handclasp.db"
   virtual std::string Describe() const = 0;
   // A trivial read; for the health service.
@@ -344,6 +377,18 @@ class Store {
   // Counters of the write path (for metrics and tests); zeros when the
   // engine does not count.
   virtual WriteStats GetWriteStats() const { return {}; }
+  // Calls `on_activation(cell_id)`, from a thread of the store, after an
+  // activation event was appended to a cell, whichever server appended it
+  // (an engine shared by several servers tells each of them). Returns false
+  // when the engine has no such feed: then only the activations made through
+  // this process are known at once and watchers poll. Call at most once,
+  // before serving; the callback must be cheap and must not call the store.
+  // NOLINTNEXTLINE(performance-unnecessary-value-param): engines keep it
+  virtual bool SubscribeActivations(std::function<void(const std::string& cell_id)> on_activation) {
+    (void)on_activation;
+    return false;
+  }
+
 
   // --- cells -------------------------------------------------------------
   // kInvalidArgument: bad id or empty mount. kAlreadyExists: id taken.

@@ -8,6 +8,7 @@ packages=(
   libeigen3-dev libceres-dev
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler
   libsqlite3-dev sqlite3 libspdlog-dev
+  libpqxx-dev libpq-dev postgresql postgresql-contrib
   libgtest-dev libgmock-dev
   libcli11-dev nlohmann-json3-dev libbenchmark-dev
   prometheus-cpp-dev

@@ -16,6 +16,20 @@ if [ "${HANDCLASP_LINT:-1}" != 0 ]; then
   HANDCLASP_TIDY="${HANDCLASP_TIDY:-1}" "$root/deploy/lint.sh" "$build"
 fi
 
+# A throw-away PostgreSQL cluster (deploy/pg-cluster.sh): the store contract
+# suite, the PostgreSQL engine's own tests and the end-to-end tests marked
+# for it run against it too. Stopped and removed when this script ends, also
+# on failure or Ctrl-C. HANDCLASP_TEST_PG_URI set already: that cluster is
+# used instead (and left alone).
+if [ -z "${HANDCLASP_TEST_PG_URI:-}" ]; then
+  pg_dir="$(mktemp -d /tmp/handclasp-pg.XXXXXX)"
+  trap '"$root/deploy/pg-cluster.sh" stop "$pg_dir"' EXIT
+  trap 'exit 130' INT TERM
+  "$root/deploy/pg-cluster.sh" start "$pg_dir"
+  # shellcheck source=/dev/null
+  . "$pg_dir/env"
+fi
+
 (cd "$build" && ctest --output-on-failure -j"${HANDCLASP_JOBS:-2}" --timeout 600 "$@")
 
 # Under CI (CI=true) a skipped test fails the run: a guarantee whose test

@@ -38,14 +38,19 @@ suppressions="$root/deploy/tsan.supp"
 #                         streams open at once
 #   spool_e2e_test        the CLI's spool and its lock, a flush killed midway
 #   idempotency_e2e_test  lost answers retried, exactly once
+#   db_postgres_test      the PostgreSQL engine: its pool and watchdog, the
+#                         activation listener, two stores racing (with the
+#                         test cluster of deploy/test.sh; db_store_test runs
+#                         the contract tests on it too)
 tests=(
   "db_store_test tests/db/db_store_test *"
+  "db_postgres_test tests/db/db_postgres_test *"
   "e2e_test tests/e2e/e2e_test *"
   "hostile_concurrency tests/e2e/hostile_e2e_test HostileTest.Concurrent*:HostileTest.ManyWatchStreams*"
   "spool_e2e_test tests/e2e/spool_e2e_test *"
   "idempotency_e2e_test tests/e2e/idempotency_e2e_test *"
 )
-targets=(db_store_test handclaspd handclasp e2e_test hostile_e2e_test spool_e2e_test
+targets=(db_store_test db_postgres_test handclaspd handclasp e2e_test hostile_e2e_test spool_e2e_test
          idempotency_e2e_test tsan_canary_test)
 
 "$root/deploy/install-deps.sh"

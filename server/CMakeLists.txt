@@ -28,7 +28,10 @@ add_library(handclasp_server
   metrics.cc
   metered_store.cc
   backup.cc
+  migrate_command.cc
   failpoints.cc
+  store_open.cc
+  store_health.cc
 )
 target_include_directories(handclasp_server PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(handclasp_server

@@ -12,13 +12,11 @@
 #include "db/backup.h"
 #include "server/sha256.h"
 #include "server/solve.h"
+#include "server/store_open.h"
 
 namespace handclasp::server {
-namespace {
 
-// The hash the server records for a point set (server/solve.h), over the
-// points as verify-store reads them back.
-std::string PointSetSha256(const std::vector<db::PointSetEntry>& entries) {
+std::string StoredPointSetSha256(const std::vector<db::PointSetEntry>& entries) {
   std::vector<std::string> names;
   PointPairs pairs;
   for (const db::PointSetEntry& e : entries) {
@@ -30,8 +28,6 @@ std::string PointSetSha256(const std::vector<db::PointSetEntry>& entries) {
   }
   return Sha256Hex(PointSetContent(names, pairs));
 }
-
-}  // namespace
 
 int RunBackupCommand(int argc, char** argv) {
   CLI::App app{
@@ -53,6 +49,12 @@ int RunBackupCommand(int argc, char** argv) {
     app.parse(argc - 1, argv + 1);
   } catch (const CLI::ParseError& e) {
     return app.exit(e) == 0 ? 0 : 2;
+  }
+  if (db::Store::IsPostgresUri(db_path)) {
+    std::cerr << "handclaspd backup: --db " << DatabaseForLog(db_path)
+              << " is a PostgreSQL database; back it up with PostgreSQL's own tools (pg_dump, or "
+                 "pg_basebackup with WAL archiving): this command copies a SQLite store\n";
+    return 2;
   }
   auto result = db::BackupSqlite(db_path, to, options);
   if (!result.ok()) {
@@ -83,7 +85,13 @@ int RunVerifyStoreCommand(int argc, char** argv) {
   } catch (const CLI::ParseError& e) {
     return app.exit(e) == 0 ? 0 : 2;
   }
-  auto report = db::VerifySqlite(db_path, PointSetSha256);
+  if (db::Store::IsPostgresUri(db_path)) {
+    std::cerr << "handclaspd verify-store: --db " << DatabaseForLog(db_path)
+              << " is a PostgreSQL database; its rules are enforced by the database itself "
+                 "(triggers and constraints), and this command checks a SQLite file\n";
+    return 2;
+  }
+  auto report = db::VerifySqlite(db_path, StoredPointSetSha256);
   if (!report.ok()) {
     std::cerr << "handclaspd verify-store: " << report.status().message() << "\n";
     return 1;

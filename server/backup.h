@@ -10,7 +10,17 @@
 //       and the resource), 2 bad arguments, 1 the file cannot be checked.
 #pragma once
 
+#include <string>
+#include <vector>
+
+#include "db/backup.h"
+
 namespace handclasp::server {
+
+// The hash the server records for a point set (server/solve.h), over the
+// points as a maintenance command reads them back (verify-store, and
+// migrate-store on the target).
+std::string StoredPointSetSha256(const std::vector<db::PointSetEntry>& entries);
 
 // argv[1] is the subcommand's name.
 int RunBackupCommand(int argc, char** argv);

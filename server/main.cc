@@ -1,6 +1,7 @@
 // handclaspd: the handclasp gRPC service.
 //
 //   handclaspd --listen 127.0.0.1:50051 --db ./var/handclasp.db [--log-level info]
+//              [--db postgresql://USER@HOST:PORT/DB [--db-password-file F] [--db-pool-size 16]]
 //              [--shutdown-grace 5] [--max-message-mib 16] [--max-threads 256]
 //              [--solve-threads CORES] [--solve-queue 2xTHREADS] [--solve-priority idle]
 //              [--tls-cert FILE --tls-key FILE [--tls-client-ca FILE]]
@@ -9,6 +10,7 @@
 //              [--metrics-listen HOST:PORT] [--log-format text|json]
 //   handclaspd hash-token < token.txt     (prints the SHA-256 for --tokens)
 //   handclaspd backup --db FILE --to OUT.db | verify-store --db FILE  (backup.h)
+//   handclaspd migrate-store --from FILE.db --to postgresql://...  (migrate_store.h)
 //
 // Security: --tls-cert/--tls-key serve TLS; --tls-client-ca also requires and
 // verifies a client certificate (mutual TLS). --tokens FILE (server/auth.h)
@@ -63,10 +65,13 @@
 #include "server/log_format.h"
 #include "server/metered_store.h"
 #include "server/metrics.h"
+#include "server/migrate_command.h"
 #include "server/parse_error_interceptor.h"
 #include "server/service.h"
 #include "server/sha256.h"
 #include "server/solve_pool.h"
+#include "server/store_health.h"
+#include "server/store_open.h"
 #include "server/systemd.h"
 
 namespace {
@@ -152,6 +157,8 @@ int main(int argc, char** argv) try {
   if (argc >= 2 && std::string(argv[1]) == "verify-store") {
     return handclasp::server::RunVerifyStoreCommand(argc, argv);
   }
+  if (argc >= 2 && std::string(argv[1]) == "migrate-store")
+    return handclasp::server::RunMigrateStoreCommand(argc, argv);
   // Block the termination signals and SIGHUP (reload) in every thread; the
   // main thread takes them synchronously with sigwait(). First thing, before
   // any thread exists: threads inherit the mask, and gRPC starts its own as
@@ -170,8 +177,25 @@ int main(int argc, char** argv) try {
   double grace_s = 5.0;
   app.add_option("--listen", listen, "address to listen on, HOST:PORT (PORT 0 = any free port)")
       ->capture_default_str();
-  app.add_option("--db", db_path, "SQLite database file (its folder is created)")
+  app.add_option("--db", db_path,
+                 "SQLite database file (its folder is created), or a PostgreSQL URI "
+                 "postgresql://USER@HOST:PORT/DB (password: --db-password-file or PGPASSFILE)")
       ->capture_default_str();
+  std::string db_password_file;
+  app.add_option("--db-password-file", db_password_file,
+                 "file whose first line is the PostgreSQL password (never on the command line)")
+      ->check(CLI::ExistingFile);
+  int db_pool_size = 16;
+  app.add_option("--db-pool-size", db_pool_size,
+                 "PostgreSQL connections this server keeps (calls beyond wait for one)")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 1000));
+  int db_timeout_ms = 30000;
+  app.add_option("--db-timeout-ms", db_timeout_ms,
+                 "PostgreSQL: longest a statement may take (statement_timeout; a connection "
+                 "that stops answering is cut after it), ms")
+      ->capture_default_str()
+      ->check(CLI::Range(100, 3600000));
   app.add_option("--log-level", log_level, "trace|debug|info|warn|error|critical|off")
       ->capture_default_str()
       ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error", "critical", "off"}));
@@ -383,20 +407,23 @@ int main(int argc, char** argv) try {
     spdlog::info("TLS off: plaintext{}", loopback ? " on loopback" : "");
   }
 
-  std::error_code ec;
-  const auto db_dir = std::filesystem::path(db_path).parent_path();
-  if (!db_dir.empty()) {
-    std::filesystem::create_directories(db_dir, ec);
-    if (ec) {
-      spdlog::critical("cannot create the database folder {}: {}", db_dir.string(), ec.message());
-      return 1;
-    }
+  handclasp::server::StoreFlags store_flags;
+  store_flags.db = db_path;
+  store_flags.password_file = db_password_file;
+  store_flags.pool_size = db_pool_size;
+  store_flags.timeout_ms = db_timeout_ms;
+  store_flags.max_group_writes = max_group_writes;
+  if (auto s = handclasp::server::CheckStoreFlags(store_flags); !s.ok()) {
+    spdlog::critical("{}", s.message());
+    return 2;
   }
-  handclasp::db::SqliteOptions store_options;
-  store_options.max_group_writes = max_group_writes;
-  auto store = handclasp::db::Store::OpenSqlite(db_path, store_options);
+  const bool postgres = handclasp::db::Store::IsPostgresUri(db_path);
+  const std::string db_shown = handclasp::server::DatabaseForLog(db_path);
+  spdlog::info("store engine: {}, database {}", postgres ? "PostgreSQL" : "SQLite (embedded)",
+               db_shown);
+  auto store = handclasp::server::OpenStore(store_flags);
   if (!store.ok()) {
-    spdlog::critical("cannot open the database {}: {}", db_path, store.status().ToString());
+    spdlog::critical("cannot open the database {}: {}", db_shown, store.status().ToString());
     return 1;
   }
   spdlog::info("store: {}", (*store)->Describe());
@@ -407,7 +434,9 @@ int main(int argc, char** argv) try {
   if (!metrics_listen.empty()) {
     metered_store = std::make_unique<handclasp::server::MeteredStore>(store->get());
     served_store = metered_store.get();
-    auto started = handclasp::server::Metrics::Start(metrics_listen, store->get(), db_path);
+    // The file-size gauges are the SQLite file's; PostgreSQL reports its own.
+    auto started = handclasp::server::Metrics::Start(metrics_listen, store->get(),
+                                                     postgres ? std::string() : db_path);
     if (!started.ok()) {
       spdlog::critical("{}", started.status().message());
       return 1;
@@ -424,6 +453,16 @@ int main(int argc, char** argv) try {
   service_options.max_watches = max_watches;
   service_options.solve_pool = pool;
   handclasp::server::HandclaspServiceImpl service(served_store, service_options);
+  // Watches wake on every activation the store hears of, also those made
+  // through another server on the same database (PostgreSQL LISTEN/NOTIFY);
+  // "" (the feed reconnected and may have missed some) wakes them as well.
+  const bool activation_feed =
+      (*store)->SubscribeActivations([&service](const std::string&) { service.NotifyWatchers(); });
+  if (postgres) {
+    spdlog::info("watches: {}", activation_feed
+                                    ? "woken by the database's notifications (every instance)"
+                                    : "polled");
+  }
   // Registered instead of `service`: the same methods, each call
   // authenticated from its metadata and held to its token's share before its
   // request is decoded (server/call_gate.h).
@@ -462,8 +501,19 @@ int main(int argc, char** argv) try {
     health->SetServingStatus(true);
     health->SetServingStatus(kServiceName, true);
   }
+  // NOT_SERVING while the database cannot be reached, SERVING again after.
+  std::optional<handclasp::server::StoreHealthMonitor> store_health;
+  if (health != nullptr) {
+    store_health.emplace(
+        store->get(),
+        [health](bool serving) {
+          health->SetServingStatus(serving);
+          health->SetServingStatus(kServiceName, serving);
+        },
+        std::chrono::seconds(1));
+  }
   const std::string bound = HostOf(listen) + ":" + std::to_string(selected_port);
-  spdlog::info("listening on {} (db {})", bound, db_path);
+  spdlog::info("listening on {} (db {})", bound, db_shown);
   std::printf("listening on %s\n", bound.c_str());
   std::fflush(stdout);
   handclasp::server::NotifyReady("serving on " + bound);
@@ -481,6 +531,7 @@ int main(int argc, char** argv) try {
   handclasp::server::NotifyStopping("shutting down");
   spdlog::info("received {}; shutting down (grace {} s)", sig == SIGTERM ? "SIGTERM" : "SIGINT",
                grace_s);
+  store_health.reset();
   if (health != nullptr) health->SetServingStatus(false);
   service.BeginShutdown();
   // In-flight calls get the grace period. Then the running solves are

@@ -65,9 +65,11 @@ class StoreGauges final : public prometheus::Collectable {
                                   "Size of the SQLite database file and of its write-ahead log.",
                                   prometheus::MetricType::Gauge,
                                   {}};
-    size.metric.push_back(GaugeSample(FileBytes(db_path_), {{"file", "db"}}));
-    size.metric.push_back(GaugeSample(FileBytes(db_path_ + "-wal"), {{"file", "wal"}}));
-    out.push_back(std::move(size));
+    if (!db_path_.empty()) {  // a SQLite store
+      size.metric.push_back(GaugeSample(FileBytes(db_path_), {{"file", "db"}}));
+      size.metric.push_back(GaugeSample(FileBytes(db_path_ + "-wal"), {{"file", "wal"}}));
+      out.push_back(std::move(size));
+    }
 
     // Group commit: writes per transaction is the ratio of the two counters.
     const db::WriteStats writes = store_->GetWriteStats();

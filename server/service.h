@@ -100,6 +100,11 @@ class HandclaspServiceImpl final : public v1::HandclaspService::Service {
                                const v1::ListAuditEventsRequest* request,
                                v1::ListAuditEventsResponse* response) override;
 
+  // Wakes every watch stream to read the activation log again: after an
+  // activation through this server, or when the store reports one made
+  // through another (db::Store::SubscribeActivations).
+  void NotifyWatchers();
+
  private:
   // Runs one handler (handler.h): authentication and authorization when
   // options.tokens is set, exceptions to INTERNAL, one log line.
@@ -110,7 +115,6 @@ class HandclaspServiceImpl final : public v1::HandclaspService::Service {
   // (calibrations_service.cc).
   grpc::Status ResolveCalibration(const std::string& name,
                                   const google::protobuf::Timestamp* at_time, db::Calibration* out);
-  void NotifyWatchers();
 
   db::Store* store_;
   ServiceOptions options_;

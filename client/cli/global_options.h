@@ -7,11 +7,16 @@
 #include <CLI/CLI.hpp>
 #include <cstdlib>
 #include <string>
+#include <vector>
+
+#include "client/lib/server_list.h"
 
 namespace handclasp::cli {
 
 struct GlobalOptions {
-  // host:port of handclaspd; $HANDCLASP_SERVER when set.
+  // host:port of handclaspd, or several separated by commas (calls are
+  // spread over them and fail over, client/lib/client.h); $HANDCLASP_SERVER
+  // when set. Checked once parsing is done (CheckServerOption).
   std::string server = DefaultServer();
   std::string format = "table";  // "table" | "json"
   double timeout_s = 10;         // deadline of each server call
@@ -37,11 +42,30 @@ struct GlobalOptions {
   static std::string DefaultSpool() { return EnvOr("HANDCLASP_SPOOL"); }
 };
 
+// The error of a wrong --server (or $HANDCLASP_SERVER) value, naming the
+// flag: "--server \"a:1,,b:2\": address 2 of 3 is empty"; "" when fine.
+inline std::string ServerOptionError(const std::string& value, bool from_env) {
+  std::vector<std::string> addresses;
+  const Status status = client::ParseServerList(value, &addresses);
+  if (status.ok()) return {};
+  return std::string(from_env ? "--server (from $HANDCLASP_SERVER)" : "--server") + " \"" + value +
+         "\": " + status.message();
+}
+
 // Adds --server, --format, --timeout, --ca, --cert, --key, --token and
 // --spool to `app` (the top-level app).
 inline void AddGlobalOptions(CLI::App& app, GlobalOptions& options) {
-  app.add_option("--server", options.server, "handclaspd address host:port (env HANDCLASP_SERVER)")
-      ->capture_default_str();
+  CLI::Option* server =
+      app.add_option("--server", options.server,
+                     "handclaspd address host:port, or several: host1:port,host2:port (calls go "
+                     "round-robin and fail over; env HANDCLASP_SERVER)")
+          ->capture_default_str();
+  // Here rather than as a check of the option, so that the value from the
+  // environment is checked too; the error is a parse error (exit 2).
+  app.parse_complete_callback([server, &options] {
+    const std::string error = ServerOptionError(options.server, server->count() == 0);
+    if (!error.empty()) throw CLI::ValidationError(error);
+  });
   app.add_option("--format", options.format, "output format")
       ->check(CLI::IsMember({"table", "json"}))
       ->capture_default_str();

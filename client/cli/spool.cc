@@ -395,7 +395,11 @@ void FlushSpoolBeforeCall(const GlobalOptions& global) {
   const long long ms = std::llround(std::min(global.timeout_s, 3.0) * 1000.0);
   options.timeout = std::chrono::milliseconds(std::max<long long>(1, ms));
   options.actor = Actor();
-  options.retry.max_attempts = 1;  // quietly: one try, the command runs anyway
+  // The command's own token and TLS files, for every --server address.
+  options.token = global.token;
+  options.tls = {global.ca, global.cert, global.key};
+  // Quietly: one try (one pass over the --server addresses), the command runs anyway.
+  options.retry.max_attempts = 1;
   client::Client client(options);
   const SpoolFlushReport report =
       FlushSpool(global.spool, client, std::chrono::milliseconds(0),

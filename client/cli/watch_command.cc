@@ -1,7 +1,6 @@
 // `handclasp watch --cell ID [--count N] [--after-sequence S]`: the cell's
 // activation events as they happen, until interrupted (SIGINT / SIGTERM end
 // it with exit 0) or the server ends the stream.
-#include <grpcpp/grpcpp.h>
 #include <pthread.h>
 #include <signal.h>
 
@@ -21,7 +20,6 @@
 #include "client/cli/service_status.h"
 #include "client/cli/service_util.h"
 #include "client/lib/client.h"
-#include "client/lib/credentials.h"
 
 namespace handclasp::cli {
 namespace {
@@ -53,22 +51,14 @@ int RunWatch(const WatchFlags& f, const GlobalOptions& global) {
   sigaddset(&signals, SIGTERM);
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
 
-  std::string tls_error;
-  auto credentials =
-      client::MakeChannelCredentials({global.ca, global.cert, global.key}, &tls_error);
-  if (credentials == nullptr) {
-    PrintError(tls_error);
-    return kExitInvalidArgument;
-  }
-  auto channel = grpc::CreateChannel(global.server, credentials);
-  auto stub = v1::HandclaspService::NewStub(channel);
-  grpc::ClientContext context;
-  const std::string actor = Actor();
-  if (!actor.empty()) context.AddMetadata("x-handclasp-actor", actor);
-  if (!global.token.empty()) context.AddMetadata("authorization", "Bearer " + global.token);
+  // With several --server addresses the library reopens the stream on
+  // another one when its server goes away, after the last event seen
+  // (CalibrationWatch); the same TLS files and token serve every address.
+  client::Client client(Connection(global));
   v1::WatchCalibrationsRequest request;
   request.set_parent(CellName(f.cell));
   if (f.after_option->count() > 0) request.set_after_sequence(f.after_sequence);
+  std::unique_ptr<client::CalibrationWatch> watch = client.WatchCalibrations(request);
 
   std::atomic<bool> done{false};
   std::atomic<bool> interrupted{false};
@@ -77,24 +67,28 @@ int RunWatch(const WatchFlags& f, const GlobalOptions& global) {
     while (!done.load()) {
       if (sigtimedwait(&signals, nullptr, &tick) > 0) {
         interrupted = true;
-        context.TryCancel();
+        watch->Cancel();
         return;
       }
     }
   });
 
-  auto reader = stub->WatchCalibrations(&context, request);
-  reader->WaitForInitialMetadata();
+  watch->WaitSubscribed();
+  std::string target = watch->target();
   if (!interrupted.load()) {
     // The server sends its initial metadata once it is subscribed: events
     // from now on are seen. Scripts may wait for this line.
-    std::cerr << "watching " << request.parent() << " on " << global.server << " (Ctrl-C to stop)"
+    std::cerr << "watching " << request.parent() << " on " << target << " (Ctrl-C to stop)"
               << std::endl;
   }
   v1::ActivationEvent event;
   int64_t seen = 0;
   bool write_failed = false;
-  while (reader->Read(&event)) {
+  while (watch->Next(&event)) {
+    if (watch->target() != target) {
+      target = watch->target();
+      std::cerr << "resumed " << request.parent() << " on " << target << std::endl;
+    }
     if (global.json()) {
       std::cout << EventToJson(event).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace)
                 << std::endl;
@@ -103,15 +97,15 @@ int RunWatch(const WatchFlags& f, const GlobalOptions& global) {
     }
     if (!std::cout) {
       write_failed = true;
-      context.TryCancel();
+      watch->Cancel();
       break;
     }
     if (f.count > 0 && ++seen >= f.count) {
-      context.TryCancel();
+      watch->Cancel();
       break;
     }
   }
-  const Status status = client::FromGrpcStatus(reader->Finish());
+  const Status status = watch->Finish();
   done = true;
   signal_thread.join();
   if (write_failed) {

@@ -11,6 +11,6 @@ if(TARGET handclasp_proto)
           EXPORT handclaspTargets
           ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR} COMPONENT client
           INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/handclasp)
-  install(FILES client.h credentials.h
+  install(FILES client.h credentials.h server_list.h
           DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/handclasp/client/lib COMPONENT client)
 endif()

@@ -6,6 +6,7 @@
 #include <optional>
 #include <random>
 #include <thread>
+#include <vector>
 
 #include "proto/error_info.h"
 
@@ -36,11 +37,49 @@ std::optional<std::chrono::milliseconds> BusyPushback(const grpc::Status& status
   return std::chrono::milliseconds(static_cast<int64_t>(static_cast<double>(ms) * jitter(rng)));
 }
 
+// Adds the actor and token metadata of `options` to `context`.
+void AddCallMetadata(const ConnectionOptions& options, grpc::ClientContext* context) {
+  if (!options.actor.empty()) context->AddMetadata("x-handclasp-actor", options.actor);
+  if (!options.token.empty()) context->AddMetadata("authorization", "Bearer " + options.token);
+}
+
+// Whether `endpoint`'s channel is (or becomes, by `until`) READY, so that a
+// call started on it now goes to a server. False when it is in
+// TRANSIENT_FAILURE (the last connection attempt failed: refused, no route,
+// TLS handshake failed) or SHUTDOWN, or still connecting at `until`: a call
+// is then not started there at all, which is what makes trying another
+// address safe for every call. A Client made from a stub has no channel:
+// always true.
+bool Reachable(const internal::Endpoint& endpoint, Clock::time_point until) {
+  if (endpoint.channel == nullptr) return true;
+  grpc_connectivity_state state = endpoint.channel->GetState(/*try_to_connect=*/true);
+  while (state != GRPC_CHANNEL_READY) {
+    if (state == GRPC_CHANNEL_TRANSIENT_FAILURE || state == GRPC_CHANNEL_SHUTDOWN) return false;
+    if (!endpoint.channel->WaitForStateChange(state, until)) return false;
+    state = endpoint.channel->GetState(/*try_to_connect=*/true);
+  }
+  return true;
+}
+
+// The time a call may spend waiting for `endpoint`'s connection when
+// `untried` addresses (this one included) are still to be tried before
+// `deadline`: an equal share, so that an address whose connection hangs
+// (a host that drops packets) leaves time for the others.
+Clock::time_point ConnectBudget(Clock::time_point deadline, size_t untried) {
+  const auto now = Clock::now();
+  if (deadline <= now || untried == 0) return now;
+  return now + (deadline - now) / static_cast<int64_t>(untried);
+}
+
 }  // namespace
 
 // --- CalibrationWatch ---------------------------------------------------------
 
 CalibrationWatch::~CalibrationWatch() {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    cancelled_ = true;
+  }
   if (!finished_ && context_ != nullptr) {
     context_->TryCancel();
     if (reader_ != nullptr) {
@@ -52,13 +91,117 @@ CalibrationWatch::~CalibrationWatch() {
   }
 }
 
+void CalibrationWatch::Open() {
+  auto context = std::make_unique<grpc::ClientContext>();
+  if (deadline_) context->set_deadline(*deadline_);
+  AddCallMetadata(options_, context.get());
+  v1::WatchCalibrationsRequest request = request_;
+  // Resumed: after the last event seen, so that none is lost or repeated.
+  if (last_sequence_ >= 0) request.set_after_sequence(last_sequence_);
+  reader_.reset();  // the old stream (finished) before its context
+  grpc::ClientContext* raw = nullptr;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    context_ = std::move(context);
+    raw = context_.get();
+    if (cancelled_) raw->TryCancel();  // the call then ends as soon as it starts
+  }
+  opened_ = std::chrono::steady_clock::now();
+  got_event_since_open_ = false;
+  reader_ = (*endpoints_)[at_].stub->WatchCalibrations(raw, request);
+}
+
+bool CalibrationWatch::SleepUnlessCancelled(std::chrono::milliseconds duration) {
+  std::unique_lock<std::mutex> lock(mutex_);
+  return !cancel_cv_.wait_for(lock, duration, [this] { return cancelled_; });
+}
+
+bool CalibrationWatch::Resume(const grpc::Status& status) {
+  // Only a server that went away (or a stream that could not start there)
+  // is left for another address; any other end is the watch's answer. One
+  // address: no resume, as before (Finish() says UNAVAILABLE).
+  const size_t n = endpoints_->size();
+  if (n < 2 || status.error_code() != grpc::StatusCode::UNAVAILABLE) return false;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (cancelled_) return false;
+  }
+  const auto now = std::chrono::steady_clock::now();
+  // A stream that delivered an event or stayed open for a while worked: this
+  // is a new outage. Within one outage the watch keeps trying the addresses
+  // for `timeout` (the calls' deadline) and then ends with UNAVAILABLE.
+  constexpr auto kWorkedAfter = std::chrono::seconds(1);
+  if (!outage_since_ || got_event_since_open_ || now - opened_ >= kWorkedAfter) {
+    outage_since_ = now;
+  }
+  const auto give_up = *outage_since_ + options_.timeout;
+  auto backoff = options_.retry.initial_backoff;
+  while (true) {
+    // One pass: the other addresses in order, the one that failed last (its
+    // server may be back already).
+    for (size_t k = 1; k <= n; ++k) {
+      const size_t candidate = (at_ + k) % n;
+      const auto steady_left = give_up - std::chrono::steady_clock::now();
+      if (steady_left <= std::chrono::steady_clock::duration::zero()) return false;
+      if (deadline_ && Clock::now() >= *deadline_) return false;
+      // Waits for the connection in slices, so that Cancel() is not kept
+      // waiting behind a slow connect.
+      const auto until = Clock::now() + std::chrono::duration_cast<Clock::duration>(steady_left) /
+                                            static_cast<int64_t>(n - k + 1);
+      bool reachable = false;
+      while (!reachable && Clock::now() < until) {
+        {
+          std::lock_guard<std::mutex> lock(mutex_);
+          if (cancelled_) return false;
+        }
+        const auto slice = std::min(until, Clock::now() + std::chrono::milliseconds(100));
+        reachable = Reachable((*endpoints_)[candidate], slice);
+        grpc::Channel* channel = (*endpoints_)[candidate].channel.get();
+        if (!reachable && channel != nullptr &&
+            channel->GetState(false) == GRPC_CHANNEL_TRANSIENT_FAILURE) {
+          break;  // refused: the next address, not more waiting here
+        }
+      }
+      if (!reachable) continue;
+      {
+        std::lock_guard<std::mutex> lock(mutex_);
+        at_ = candidate;
+        ++resumes_;
+      }
+      Open();
+      return true;
+    }
+    // No address connected in this pass: wait and try them all again.
+    if (std::chrono::steady_clock::now() + backoff >= give_up) return false;
+    if (!SleepUnlessCancelled(backoff)) return false;
+    backoff =
+        std::min(options_.retry.max_backoff, std::chrono::duration_cast<std::chrono::milliseconds>(
+                                                 backoff * options_.retry.backoff_multiplier));
+  }
+}
+
 bool CalibrationWatch::Next(v1::ActivationEvent* event) {
-  if (finished_ || reader_ == nullptr) return false;
-  return reader_->Read(event);
+  while (true) {
+    if (finished_ || reader_ == nullptr) return false;
+    if (reader_->Read(event)) {
+      last_sequence_ = event->sequence();
+      got_event_since_open_ = true;
+      return true;
+    }
+    const grpc::Status status = reader_->Finish();
+    if (!Resume(status)) {
+      final_status_ = FromGrpcStatus(status);
+      finished_ = true;
+      return false;
+    }
+  }
 }
 
 void CalibrationWatch::Cancel() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  cancelled_ = true;
   if (context_ != nullptr) context_->TryCancel();
+  cancel_cv_.notify_all();
 }
 
 Status CalibrationWatch::Finish() {
@@ -72,15 +215,37 @@ Status CalibrationWatch::Finish() {
   return final_status_;
 }
 
+void CalibrationWatch::WaitSubscribed() {
+  if (!finished_ && reader_ != nullptr) reader_->WaitForInitialMetadata();
+}
+
+std::string CalibrationWatch::target() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return endpoints_ != nullptr && at_ < endpoints_->size() ? (*endpoints_)[at_].target
+                                                           : options_.target;
+}
+
+int CalibrationWatch::resumes() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return resumes_;
+}
+
 // --- Client -------------------------------------------------------------------
 
 Client::Client(ConnectionOptions options) : options_(std::move(options)) {
+  std::vector<std::string> targets;
+  const Status listed = options_.targets.empty() ? ParseServerList(options_.target, &targets)
+                                                 : CheckServerList(options_.targets, &targets);
+  if (!listed.ok()) {
+    init_status_ = InvalidArgumentError("server address: " + listed.message());
+    targets = {options_.target};  // never used for a call
+  }
   auto credentials = options_.credentials;
   if (credentials == nullptr) {
     std::string error;
     credentials = MakeChannelCredentials(options_.tls, &error);
     if (credentials == nullptr) {
-      init_status_ = InvalidArgumentError(error);
+      if (init_status_.ok()) init_status_ = InvalidArgumentError(error);
       credentials = grpc::InsecureChannelCredentials();  // never used for a call
     }
   }
@@ -95,16 +260,52 @@ Client::Client(ConnectionOptions options) : options_(std::move(options)) {
   args.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, 250);
   args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, 5000);
   args.SetInt(GRPC_ARG_DNS_MIN_TIME_BETWEEN_RESOLUTIONS_MS, 1000);
-  channel_ = grpc::CreateCustomChannel(options_.target, credentials, args);
-  stub_ = v1::HandclaspService::NewStub(channel_);
+  // One channel per address, all with the same credentials (TLS checks each
+  // server's certificate against its own host name) and the same token.
+  auto endpoints = std::make_shared<std::vector<internal::Endpoint>>();
+  for (const auto& target : targets) {
+    internal::Endpoint endpoint;
+    endpoint.target = target;
+    endpoint.channel = grpc::CreateCustomChannel(target, credentials, args);
+    endpoint.stub = v1::HandclaspService::NewStub(endpoint.channel);
+    endpoints->push_back(std::move(endpoint));
+  }
+  endpoints_ = std::move(endpoints);
+  // Each Client starts its round robin at a random address, so that many
+  // short-lived processes (a `handclasp` run makes a call or two) spread over
+  // the servers too, not only the calls of one long-lived client.
+  next_->store(std::random_device{}());
 }
 
 Client::Client(std::shared_ptr<v1::HandclaspService::StubInterface> stub, ConnectionOptions options)
-    : options_(std::move(options)), stub_(std::move(stub)) {}
+    : options_(std::move(options)) {
+  auto endpoints = std::make_shared<std::vector<internal::Endpoint>>();
+  endpoints->push_back({options_.target, nullptr, std::move(stub)});
+  endpoints_ = std::move(endpoints);
+}
+
+std::vector<std::string> Client::targets() const {
+  std::vector<std::string> out;
+  for (const auto& endpoint : *endpoints_) out.push_back(endpoint.target);
+  return out;
+}
 
 bool Client::WaitForConnected(std::chrono::milliseconds timeout) {
-  if (channel_ == nullptr) return true;
-  return channel_->WaitForConnected(Clock::now() + timeout);
+  const auto deadline = Clock::now() + timeout;
+  if (endpoints_->size() == 1) {
+    const auto& channel = endpoints_->front().channel;
+    return channel == nullptr || channel->WaitForConnected(deadline);
+  }
+  while (true) {
+    for (const auto& endpoint : *endpoints_) {
+      if (endpoint.channel == nullptr ||
+          endpoint.channel->GetState(/*try_to_connect=*/true) == GRPC_CHANNEL_READY) {
+        return true;
+      }
+    }
+    if (Clock::now() >= deadline) return false;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
 }
 
 std::string Client::NewRequestId() {
@@ -131,53 +332,77 @@ std::string Client::RequestIdOrNew(const std::string& request_id) {
 
 void Client::Prepare(grpc::ClientContext* context, Clock::time_point deadline) const {
   context->set_deadline(deadline);
-  if (!options_.actor.empty()) {
-    context->AddMetadata("x-handclasp-actor", options_.actor);
-  }
-  if (!options_.token.empty()) {
-    context->AddMetadata("authorization", "Bearer " + options_.token);
-  }
+  AddCallMetadata(options_, context);
 }
 
+// One call: round-robin over the addresses, failover, retries (README).
+//
+// An attempt is one pass over the addresses, starting at the call's
+// round-robin position. Before every address but the pass's last the call
+// checks that the channel is READY (Reachable, within a share of the time
+// left); when it is not, the call is not started there (nothing reached a
+// server) and goes on to the next address: this is safe for every call,
+// CreateCell included. A call that was started and failed with UNAVAILABLE
+// may have reached a server; only the retryable calls (`idempotent`: reads,
+// and writes carrying a request id, which the server answers exactly once
+// from the shared database) go on to the next address then. When the pass
+// is over (every address tried once) the RetryPolicy decides as it always
+// did: back off and make another pass, up to max_attempts, within the
+// deadline. With one address this is exactly the single-channel behaviour.
 template <typename Request, typename Response, typename Method>
 StatusOr<Response> Client::Call(const Request& request, bool idempotent, Method method) {
   if (!init_status_.ok()) return init_status_;
   const auto deadline = Clock::now() + options_.timeout;
+  const auto& endpoints = *endpoints_;
+  const size_t n = endpoints.size();
+  size_t at = n > 1 ? static_cast<size_t>(next_->fetch_add(1) % n) : 0;
   const int attempts = idempotent ? std::max(1, options_.retry.max_attempts) : 1;
   auto backoff = options_.retry.initial_backoff;
   grpc::Status status;
-  for (int attempt = 1; attempt <= attempts; ++attempt) {
+  int attempt = 1;
+  size_t tried_in_pass = 0;
+  while (true) {
+    const internal::Endpoint& endpoint = endpoints[at % n];
+    ++tried_in_pass;
+    const bool more_in_pass = tried_in_pass < n;
+    ++at;
+    if (more_in_pass && !Reachable(endpoint, ConnectBudget(deadline, n - tried_in_pass + 1))) {
+      status = grpc::Status(grpc::StatusCode::UNAVAILABLE,
+                            "cannot connect to " + endpoint.target + " (not tried)");
+      continue;  // not started: the next address
+    }
     grpc::ClientContext context;
     Prepare(&context, deadline);
     Response response;
-    status = method(&context, request, &response);
+    status = method(*endpoint.stub, &context, request, &response);
     if (status.ok()) return response;
     if (idempotent && options_.retry.wait_when_busy) {
       if (const auto wait = BusyPushback(status, context); wait.has_value()) {
         if (Clock::now() + *wait >= deadline) break;
         std::this_thread::sleep_for(*wait);
-        --attempt;  // a refusal by a busy server is not a failed attempt
+        tried_in_pass = 0;  // a refusal by a busy server is not a failed attempt
         continue;
       }
     }
-    if (status.error_code() != grpc::StatusCode::UNAVAILABLE || attempt == attempts ||
-        Clock::now() + backoff >= deadline) {
-      break;
-    }
+    if (!idempotent || status.error_code() != grpc::StatusCode::UNAVAILABLE) break;
+    if (more_in_pass) continue;  // failover: the next address at once
+    if (attempt == attempts || Clock::now() + backoff >= deadline) break;
     std::this_thread::sleep_for(backoff);
     backoff =
         std::min(options_.retry.max_backoff, std::chrono::duration_cast<std::chrono::milliseconds>(
                                                  backoff * options_.retry.backoff_multiplier));
+    ++attempt;
+    tried_in_pass = 0;
   }
   return FromGrpcStatus(status);
 }
 
 // Req and Resp are type names: they cannot take parentheses.
 // NOLINTBEGIN(bugprone-macro-parentheses)
-#define HANDCLASP_CALL(Method, Req, Resp, idempotent)                                            \
-  Call<Req, Resp>(request, idempotent, [this](grpc::ClientContext* c, const Req& r, Resp* out) { \
-    return stub_->Method(c, r, out);                                                             \
-  })
+#define HANDCLASP_CALL(Method, Req, Resp, idempotent)                                   \
+  Call<Req, Resp>(request, idempotent,                                                  \
+                  [](v1::HandclaspService::StubInterface& stub, grpc::ClientContext* c, \
+                     const Req& r, Resp* out) { return stub.Method(c, r, out); })
 // NOLINTEND(bugprone-macro-parentheses)
 
 StatusOr<v1::Cell> Client::CreateCell(const std::string& cell_id, const v1::Cell& cell) {
@@ -303,20 +528,27 @@ StatusOr<v1::CompareCalibrationsResponse> Client::CompareCalibrations(
 std::unique_ptr<CalibrationWatch> Client::WatchCalibrations(
     const v1::WatchCalibrationsRequest& request, std::optional<std::chrono::milliseconds> timeout) {
   std::unique_ptr<CalibrationWatch> watch(new CalibrationWatch());
-  watch->context_ = std::make_unique<grpc::ClientContext>();
-  if (timeout) watch->context_->set_deadline(Clock::now() + *timeout);
-  if (!options_.actor.empty()) {
-    watch->context_->AddMetadata("x-handclasp-actor", options_.actor);
-  }
-  if (!options_.token.empty()) {
-    watch->context_->AddMetadata("authorization", "Bearer " + options_.token);
-  }
+  watch->endpoints_ = endpoints_;
+  watch->options_ = options_;
+  watch->request_ = request;
+  if (timeout) watch->deadline_ = Clock::now() + *timeout;
   if (!init_status_.ok()) {
+    watch->context_ = std::make_unique<grpc::ClientContext>();
     watch->finished_ = true;
     watch->final_status_ = init_status_;
     return watch;
   }
-  watch->reader_ = stub_->WatchCalibrations(watch->context_.get(), request);
+  // The first address (round-robin) whose channel connects; the last one is
+  // opened whatever its state, and a stream that fails goes on through
+  // Resume like a stream whose server went away.
+  const size_t n = endpoints_->size();
+  size_t at = n > 1 ? static_cast<size_t>(next_->fetch_add(1) % n) : 0;
+  const auto connect_deadline = Clock::now() + (timeout ? *timeout : options_.timeout);
+  for (size_t k = 1; k < n; ++k, ++at) {
+    if (Reachable((*endpoints_)[at % n], ConnectBudget(connect_deadline, n - k + 1))) break;
+  }
+  watch->at_ = at % n;
+  watch->Open();
   return watch;
 }
 

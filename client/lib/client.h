@@ -9,6 +9,13 @@
 // answer lands once (the server returns the first call's result).
 // CreateCell is never retried (a repeat is ALREADY_EXISTS).
 //
+// Several servers (handclaspd instances on one shared database): `target`
+// "h1:50051,h2:50051" (or `targets`). Calls are spread over them round-robin,
+// one address per call, and a call whose address cannot be reached fails
+// over to the next within its deadline (client/README.md says which calls
+// and why that is safe); watches resume on another address after the last
+// event seen.
+//
 //   handclasp::client::ConnectionOptions options;
 //   options.target = "127.0.0.1:50051";
 //   handclasp::client::Client client(options);
@@ -18,13 +25,19 @@
 
 #include <grpcpp/grpcpp.h>
 
+#include <atomic>
 #include <chrono>
+#include <condition_variable>
+#include <cstdint>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <string>
 #include <utility>
+#include <vector>
 
 #include "client/lib/credentials.h"
+#include "client/lib/server_list.h"
 #include "core/status.h"
 #include "handclasp/v1/handclasp.grpc.pb.h"
 
@@ -53,7 +66,11 @@ struct RetryPolicy {
 };
 
 struct ConnectionOptions {
-  std::string target = "127.0.0.1:50051";  // HOST:PORT or any gRPC target
+  // HOST:PORT, several separated by commas ("h1:50051,h2:50051"; checked by
+  // ParseServerList, server_list.h), or one target with a gRPC scheme.
+  std::string target = "127.0.0.1:50051";
+  // The addresses as a list; when non-empty it is used instead of `target`.
+  std::vector<std::string> targets;
   // Deadline of each call, counted from its start (retries included).
   std::chrono::milliseconds timeout{10000};
   // Sent as metadata "x-handclasp-actor" (who is calling), if non-empty.
@@ -67,6 +84,16 @@ struct ConnectionOptions {
   // Default (null, no tls files): insecure (plain TCP), for loopback and tests.
   std::shared_ptr<grpc::ChannelCredentials> credentials;
 };
+
+namespace internal {
+// One server address of a Client: its channel (null when the Client was made
+// from a stub) and stub.
+struct Endpoint {
+  std::string target;
+  std::shared_ptr<grpc::Channel> channel;
+  std::shared_ptr<v1::HandclaspService::StubInterface> stub;
+};
+}  // namespace internal
 
 // A WatchCalibrations stream. Not copyable; destroying it cancels the call.
 class CalibrationWatch {
@@ -82,10 +109,40 @@ class CalibrationWatch {
   // After Next() returned false: why the stream ended (CANCELLED after
   // Cancel(), UNAVAILABLE when the server shuts down, ...).
   Status Finish();
+  // Blocks until the server has subscribed the stream (it sends its initial
+  // metadata then: events from now on are seen) or the stream ended.
+  void WaitSubscribed();
+  // The address the stream is open on now, and how often it was reopened on
+  // an address after its server went away (several addresses only).
+  std::string target() const;
+  int resumes() const;
 
  private:
   friend class Client;
   CalibrationWatch() = default;
+  // Opens the stream on endpoints_[at_] (request_ with after_sequence the
+  // last event seen, if any).
+  void Open();
+  // After the stream ended with `status`: reopens it on the next address
+  // whose channel connects (true), or gives up (false).
+  bool Resume(const grpc::Status& status);
+  // Sleeps up to `duration`; false when cancelled meanwhile.
+  bool SleepUnlessCancelled(std::chrono::milliseconds duration);
+
+  std::shared_ptr<const std::vector<internal::Endpoint>> endpoints_;
+  ConnectionOptions options_;
+  v1::WatchCalibrationsRequest request_;
+  std::optional<std::chrono::system_clock::time_point> deadline_;
+  size_t at_ = 0;
+  int64_t last_sequence_ = -1;  // of the last event delivered; -1: none yet
+  std::chrono::steady_clock::time_point opened_;
+  bool got_event_since_open_ = false;
+  std::optional<std::chrono::steady_clock::time_point> outage_since_;
+  int resumes_ = 0;
+
+  mutable std::mutex mutex_;  // guards context_ (for Cancel), at_ (for target), cancelled_
+  std::condition_variable cancel_cv_;
+  bool cancelled_ = false;
   std::unique_ptr<grpc::ClientContext> context_;
   std::unique_ptr<grpc::ClientReaderInterface<v1::ActivationEvent>> reader_;
   bool finished_ = false;
@@ -99,7 +156,10 @@ class Client {
   Client(std::shared_ptr<v1::HandclaspService::StubInterface> stub, ConnectionOptions options);
 
   const ConnectionOptions& options() const { return options_; }
-  // Waits until the channel is connected or the deadline passes.
+  // The server addresses, in the order given.
+  std::vector<std::string> targets() const;
+  // Waits until the channel (with several addresses: one of them) is
+  // connected or the deadline passes.
   bool WaitForConnected(std::chrono::milliseconds timeout);
 
   // --- cells
@@ -155,10 +215,14 @@ class Client {
   StatusOr<Response> Call(const Request& request, bool idempotent, Method method);
 
   ConnectionOptions options_;
-  // Not OK when the TLS files could not be read: every call returns it.
+  // Not OK when the TLS files could not be read or the address list is
+  // wrong: every call returns it.
   Status init_status_;
-  std::shared_ptr<grpc::Channel> channel_;  // null when built from a stub
-  std::shared_ptr<v1::HandclaspService::StubInterface> stub_;
+  // One per address (one built from a stub); shared with the watches.
+  std::shared_ptr<const std::vector<internal::Endpoint>> endpoints_;
+  // The round-robin position (random at first): each call starts at the
+  // next address. Shared by copies of this Client.
+  std::shared_ptr<std::atomic<uint64_t>> next_ = std::make_shared<std::atomic<uint64_t>>(0);
 };
 
 }  // namespace handclasp::client

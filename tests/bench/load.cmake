@@ -14,6 +14,10 @@ if(TARGET handclaspd AND TARGET handclasp_client)
   handclasp_warnings(load_bench)
   add_test(NAME bench.load_check COMMAND load_bench --check)
   set_tests_properties(bench.load_check PROPERTIES LABELS bench-check TIMEOUT 60)
+  # The same mixed workload on PostgreSQL (deploy/test.sh's test cluster).
+  add_test(NAME bench.load_check.pg COMMAND load_bench --check)
+  set_tests_properties(bench.load_check.pg PROPERTIES LABELS bench-check TIMEOUT 60
+                       ENVIRONMENT "HANDCLASP_TEST_ENGINE=postgres")
 endif()
 # How durable writes scale with clients (group commit): 1-64 writers against
 # the RPC ceiling and the bare fsync rate: build/tests/e2e/write_scaling_bench.

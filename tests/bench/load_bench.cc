@@ -30,7 +30,8 @@
 //
 // Usage: load_bench [--target HOST:PORT] [--clients 32] [--seconds 180] [--seed 1] [--check]
 // Without --target it starts build's handclaspd on 127.0.0.1:0 with a fresh
-// database in a temp folder (removed at the end). Built by
+// database in a temp folder (removed at the end); with HANDCLASP_TEST_ENGINE=postgres
+// on a fresh PostgreSQL database of the test cluster (tests/e2e/server_process.h). Built by
 // tests/bench/load.cmake (target load_bench).
 //
 // --check (ctest bench.load_check): --seconds 5 by default, then the README's
@@ -670,11 +671,16 @@ int main(int argc, char** argv) {
       std::fprintf(stderr, "handclaspd exited with %d\n", code);
       status = 1;
     }
-    // After a clean shutdown the WAL is checkpointed into the file.
-    std::printf(
-        "database: %.1f MiB file + %.1f MiB WAL at the end of the load; %.1f MiB after "
-        "shutdown\n",
-        db_mib, wal_mib, FileMiB(db_path) + FileMiB(db_path + "-wal"));
+    if (handclasp::testing::TestEngineIsPostgres()) {
+      std::printf("database: PostgreSQL (%s)\n",
+                  handclasp::testing::TestDatabaseFor(db_path).c_str());
+    } else {
+      // After a clean shutdown the WAL is checkpointed into the file.
+      std::printf(
+          "database: %.1f MiB file + %.1f MiB WAL at the end of the load; %.1f MiB after "
+          "shutdown\n",
+          db_mib, wal_mib, FileMiB(db_path) + FileMiB(db_path + "-wal"));
+    }
     handclasp::testing::RemoveDir(dir);
   } else {
     std::printf("database size: n/a (server not started here)\n");

@@ -11,6 +11,15 @@
 //   baseline        AddPoints x1 and x32 against a second handclaspd started
 //                   with --max-group-writes 1 (a commit and an fsync per
 //                   write: the store before group commit), in the same run
+//   PostgreSQL      with a test cluster (HANDCLASP_TEST_PG_URI, deploy/pg-cluster.sh;
+//                   deploy/test.sh starts one): AddPoints x1 ... x64 and x32 on
+//                   one cell against handclaspd on a fresh PostgreSQL database,
+//                   and x32, x64 with the clients spread over two handclaspd
+//                   on one database
+//   watch           activations through one instance, each timed until a
+//                   watch stream on the other instance delivers it (two
+//                   handclaspd on PostgreSQL: LISTEN/NOTIFY), and on SQLite
+//                   through the same instance
 // and prints calls/s, p50 and p99 per row, and the ratios the README quotes.
 // At the end every acknowledged point is counted back (GetSession's
 // point_count): exit 1 when any is missing or an error occurred.
@@ -50,6 +59,12 @@ constexpr int kMaxWriters = 64;
 // the throughput of the same server committing each write alone (1.9-2.0x on
 // the 2-core development machine, where a commit costs more CPU than fsync).
 constexpr double kCheckGroupGainFloor = 1.3;
+// --check on PostgreSQL: 32 writers over 1 writer (PostgreSQL shares one WAL
+// flush among concurrent commits), and the p99 of an activation made through
+// one instance until a watch on the other delivers it.
+constexpr double kCheckPostgresScaleFloor = 2.0;
+constexpr double kCheckWatchP99CeilingMs = 250.0;
+constexpr int kWatchActivations = 40;
 
 struct Row {
   std::string name;
@@ -162,8 +177,8 @@ v1::AddPointsRequest OnePoint(const std::string& session, int client, int64_t se
 // One handclaspd with its clients: cells w0..w{n-1} and "shared", one open
 // session each, and the points each client had acknowledged.
 struct Fleet {
-  std::unique_ptr<handclasp::testing::ServerProcess> server;
-  std::vector<std::unique_ptr<Client>> connections;
+  std::vector<std::unique_ptr<handclasp::testing::ServerProcess>> servers;
+  std::vector<std::unique_ptr<Client>> connections;  // client i on servers[i % n]
   std::vector<std::string> sessions;
   std::string shared_session;
   std::mutex acked_mu;
@@ -171,14 +186,22 @@ struct Fleet {
   int64_t acked_shared = 0;
 
   // Empty, or what failed.
+  // `db`: a SQLite file name in `dir`, or a PostgreSQL URI that `instances`
+  // servers share.
   std::string SetUp(const std::string& dir, const std::string& db,
-                    const std::vector<std::string>& extra_args, int clients) {
-    server = std::make_unique<handclasp::testing::ServerProcess>(dir, dir + "/" + db);
-    server->set_extra_args(extra_args);
-    std::string error;
-    if (!server->Start(&error) || !server->WaitServing())
-      return "cannot start handclaspd: " + error;
-    for (int i = 0; i < clients; ++i) connections.push_back(Connect(server->target()));
+                    const std::vector<std::string>& extra_args, int clients, int instances = 1) {
+    const bool uri = db.rfind("postgresql://", 0) == 0;
+    for (int k = 0; k < instances; ++k) {
+      servers.push_back(
+          std::make_unique<handclasp::testing::ServerProcess>(dir, uri ? db : dir + "/" + db));
+      servers.back()->set_extra_args(extra_args);
+      std::string error;
+      if (!servers.back()->Start(&error) || !servers.back()->WaitServing())
+        return "cannot start handclaspd on " + db + ": " + error + servers.back()->stderr_text();
+    }
+    for (int i = 0; i < clients; ++i) {
+      connections.push_back(Connect(servers[static_cast<size_t>(i) % servers.size()]->target()));
+    }
     acked.assign(static_cast<size_t>(clients), 0);
     for (int i = 0; i < clients; ++i) sessions.push_back(MakeCell("w" + std::to_string(i)));
     shared_session = MakeCell("shared");
@@ -216,7 +239,74 @@ struct Fleet {
     }
     return missing;
   }
+  // SIGTERM to every server: 0 when all exited 0.
+  int Terminate() {
+    int status = 0;
+    for (auto& server : servers) {
+      const int exit_status = server->Terminate();
+      if (exit_status != 0) status = exit_status;
+    }
+    return status;
+  }
 };
+
+// Activations through `writer`, each timed from the call until `reader`'s
+// watch stream delivers its event: the row's calls/s is activations/s.
+Row WatchRow(const std::string& name, Fleet& fleet, Client& writer, Client& reader,
+             int activations) {
+  Row row;
+  row.name = name;
+  auto fail = [&row] {
+    row.errors = 1;
+    return row;
+  };
+  v1::AddPointsRequest points;
+  const std::string session = fleet.MakeCell("watched");
+  if (session.empty()) return fail();
+  points.set_parent(session);
+  for (int i = 0; i < 8; ++i) {
+    v1::Point* p = points.add_points();
+    const double a_mm = 100.0 * i;
+    p->mutable_b1_p_mm()->set_x(a_mm);
+    p->mutable_b1_p_mm()->set_y(i * i * 7.0);
+    p->mutable_b1_p_mm()->set_z(300.0 + (i % 3) * 90.0);
+    p->mutable_b2_p_mm()->set_x(a_mm + 1000.0);
+    p->mutable_b2_p_mm()->set_y(i * i * 7.0 - 200.0);
+    p->mutable_b2_p_mm()->set_z(300.0 + (i % 3) * 90.0 + 50.0);
+  }
+  if (!writer.AddPoints(points).ok()) return fail();
+  std::vector<std::string> versions;
+  for (int v = 0; v < 2; ++v) {
+    v1::SolveSessionRequest solve;
+    solve.set_name(session);
+    auto solved = writer.SolveSession(solve);
+    if (!solved.ok()) return fail();
+    versions.push_back(solved->name());
+  }
+  const std::string cell = session.substr(0, session.find("/sessions/"));
+  v1::WatchCalibrationsRequest request;
+  request.set_parent(cell);
+  auto watch = reader.WatchCalibrations(request);
+  watch->WaitSubscribed();
+  std::vector<double> ms;
+  const auto start = Clock::now();
+  for (int a = 0; a < activations; ++a) {
+    const auto t = Clock::now();
+    if (!writer.ActivateCalibration(versions[static_cast<size_t>(a) % 2], "bench").ok()) {
+      ++row.errors;
+      continue;
+    }
+    v1::ActivationEvent event;
+    if (!watch->Next(&event)) return fail();
+    ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t).count());
+  }
+  const double elapsed_s = std::chrono::duration<double>(Clock::now() - start).count();
+  watch->Cancel();
+  row.calls_per_s = static_cast<double>(ms.size()) / elapsed_s;
+  row.p50_ms = handclasp::testing::Quantile(ms, 0.5);
+  row.p99_ms = handclasp::testing::Quantile(ms, 0.99);
+  return row;
+}
 
 }  // namespace
 
@@ -271,9 +361,42 @@ int main(int argc, char** argv) {
                           alone.connections, add_own(alone)));
   }
 
-  const int64_t missing = grouped.Missing() + alone.Missing();
-  const int grouped_exit = grouped.server->Terminate();
-  const int alone_exit = alone.server->Terminate();
+  rows.push_back(WatchRow("watch (SQLite, same instance)", grouped, *grouped.connections[0],
+                          *grouped.connections[1], kWatchActivations));
+
+  // PostgreSQL: one instance, then two on one database.
+  const std::string pg1_db = handclasp::testing::PostgresDatabaseFor("write_scaling_pg1");
+  const std::string pg2_db = handclasp::testing::PostgresDatabaseFor("write_scaling_pg2");
+  Fleet pg1, pg2;
+  const bool postgres = !pg1_db.empty();
+  if (postgres) {
+    error = pg1.SetUp(dir, pg1_db, {}, kMaxWriters);
+    if (error.empty()) error = pg2.SetUp(dir, pg2_db, {}, kMaxWriters, 2);
+    if (!error.empty()) {
+      std::fprintf(stderr, "%s\n", error.c_str());
+      handclasp::testing::RemoveDir(dir);
+      return 1;
+    }
+    for (int n : {1, 4, 16, 32, 64}) {
+      rows.push_back(RunRow("PG AddPoints x" + std::to_string(n) + " (own cells)", n, seconds,
+                            pg1.connections, add_own(pg1)));
+    }
+    rows.push_back(RunRow("PG AddPoints x32 (one cell)", 32, seconds, pg1.connections,
+                          [&](Client& c, int i, int64_t seq) { return pg1.Add(c, i, seq, true); }));
+    for (int n : {32, 64}) {
+      rows.push_back(RunRow("PG2 AddPoints x" + std::to_string(n) + " (own cells)", n, seconds,
+                            pg2.connections, add_own(pg2)));
+    }
+    // connections[0] is on the first instance, [1] on the second.
+    rows.push_back(WatchRow("watch (PG, across instances)", pg2, *pg2.connections[1],
+                            *pg2.connections[0], kWatchActivations));
+  }
+
+  const int64_t missing =
+      grouped.Missing() + alone.Missing() + (postgres ? pg1.Missing() + pg2.Missing() : 0);
+  const int grouped_exit = grouped.Terminate();
+  const int alone_exit = alone.Terminate();
+  const int pg_exit = postgres ? std::max(pg1.Terminate(), pg2.Terminate()) : 0;
   handclasp::testing::RemoveDir(dir);
 
   std::printf(
@@ -309,10 +432,48 @@ int main(int argc, char** argv) {
   std::printf("        32 writers / 32 readers (GetCell): %.0f%%; 1 writer / bare fsync: %.2fx\n",
               100.0 * ratio(w32.calls_per_s, r32.calls_per_s),
               ratio(w1.calls_per_s, rows.front().calls_per_s));
-  std::printf("acknowledged points missing: %lld; errors: %lld; handclaspd exits %d %d\n",
+  const Row& sqlite_watch = find("watch (SQLite, same instance)");
+  std::printf("        watch, same instance (SQLite): p50 %.1f ms, p99 %.1f ms\n",
+              sqlite_watch.p50_ms, sqlite_watch.p99_ms);
+  bool pg_pass = true;
+  if (postgres) {
+    const Row& p1 = find("PG AddPoints x1 (own cells)");
+    const Row& p32 = find("PG AddPoints x32 (own cells)");
+    const Row& two32 = find("PG2 AddPoints x32 (own cells)");
+    const Row& watch = find("watch (PG, across instances)");
+    const double pg_scale = ratio(p32.calls_per_s, p1.calls_per_s);
+    const double pg_of_sqlite = ratio(p32.calls_per_s, w32.calls_per_s);
+    std::printf(
+        "        PostgreSQL 32 writers over 1: %.2fx throughput, p50 %.2fx; 32 writers: %.0f%% of "
+        "SQLite's; two instances / one: %.2fx\n",
+        pg_scale, ratio(p32.p50_ms, p1.p50_ms), 100.0 * pg_of_sqlite,
+        ratio(two32.calls_per_s, p32.calls_per_s));
+    std::printf("        watch across instances (PostgreSQL NOTIFY): p50 %.1f ms, p99 %.1f ms\n",
+                watch.p50_ms, watch.p99_ms);
+    if (check) {
+      const bool scale_ok = pg_scale >= kCheckPostgresScaleFloor;
+      const bool watch_ok = watch.p99_ms <= kCheckWatchP99CeilingMs;
+      std::printf("%s PostgreSQL 32 writers over 1: %.2fx >= %.1fx\n", scale_ok ? "PASS" : "FAIL",
+                  pg_scale, kCheckPostgresScaleFloor);
+      std::printf("%s watch across instances p99 %.1f ms <= %.0f ms\n", watch_ok ? "PASS" : "FAIL",
+                  watch.p99_ms, kCheckWatchP99CeilingMs);
+      pg_pass = scale_ok && watch_ok;
+    }
+  } else {
+    std::printf(
+        "PostgreSQL rows not run: no test cluster (deploy/pg-cluster.sh start DIR; . DIR/env)\n");
+    if (check && std::getenv("CI") != nullptr) {
+      std::printf("FAIL --check under CI needs the PostgreSQL rows\n");
+      pg_pass = false;
+    }
+  }
+  std::printf("acknowledged points missing: %lld; errors: %lld; handclaspd exits %d %d %d\n",
               static_cast<long long>(missing), static_cast<long long>(errors), grouped_exit,
-              alone_exit);
-  int status = (missing == 0 && errors == 0 && grouped_exit == 0 && alone_exit == 0) ? 0 : 1;
+              alone_exit, pg_exit);
+  int status = (missing == 0 && errors == 0 && grouped_exit == 0 && alone_exit == 0 &&
+                pg_exit == 0 && pg_pass)
+                   ? 0
+                   : 1;
   if (check) {
     const bool pass = gain >= kCheckGroupGainFloor;
     std::printf("%s group commit over a commit per write, 32 writers: %.2fx >= %.1fx\n",

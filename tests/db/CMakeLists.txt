@@ -9,7 +9,7 @@ add_executable(db_store_test
   group_commit_test.cc
   checkpoint_test.cc
 )
-target_link_libraries(db_store_test PRIVATE handclasp_db GTest::gtest_main)
+target_link_libraries(db_store_test PRIVATE handclasp_db PkgConfig::PQXX GTest::gtest_main)
 handclasp_warnings(db_store_test)
 gtest_discover_tests(db_store_test TEST_PREFIX "db." DISCOVERY_TIMEOUT 60)
 
@@ -28,3 +28,11 @@ add_executable(db_power_loss_test
 target_link_libraries(db_power_loss_test PRIVATE handclasp_db GTest::gtest_main)
 handclasp_warnings(db_power_loss_test)
 gtest_discover_tests(db_power_loss_test TEST_PREFIX "db." DISCOVERY_TIMEOUT 60)
+
+# The PostgreSQL engine's own tests (the contract runs in db_store_test):
+# against the throw-away cluster of deploy/pg-cluster.sh; they skip without
+# HANDCLASP_TEST_PG_URI.
+add_executable(db_postgres_test postgres_store_test.cc)
+target_link_libraries(db_postgres_test PRIVATE handclasp_db PkgConfig::PQXX GTest::gtest_main)
+handclasp_warnings(db_postgres_test)
+gtest_discover_tests(db_postgres_test TEST_PREFIX "db." DISCOVERY_TIMEOUT 60)

@@ -6,28 +6,14 @@
 #include <vector>
 
 #include "db/store.h"
+#include "tests/db/store_fixture.h"
 #include "tests/db/test_util.h"
 
 namespace handclasp::db {
 namespace {
 
-using testing::FakeClock;
-using testing::MakeCalibration;
-using testing::MakeCell;
-using testing::MakePoints;
-using testing::RawDb;
-using testing::TempDir;
-
-class AuditTest : public ::testing::Test {
+class AuditTest : public StoreTest {
  protected:
-  void SetUp() override {
-    SqliteOptions options;
-    options.clock_us = clock_.Fn();
-    auto opened = Store::OpenSqlite(dir_.File("h.db"), options);
-    ASSERT_TRUE(opened.ok()) << opened.status().ToString();
-    store_ = std::move(*opened);
-  }
-
   std::vector<AuditEvent> All(const std::string& cell) {
     std::vector<AuditEvent> events;
     std::string token;
@@ -40,13 +26,9 @@ class AuditTest : public ::testing::Test {
     } while (!token.empty());
     return events;
   }
-
-  TempDir dir_;
-  FakeClock clock_;
-  std::unique_ptr<Store> store_;
 };
 
-TEST_F(AuditTest, EveryChangeIsRecordedWithWhoWhatWhenAndWhere) {
+TEST_P(AuditTest, EveryChangeIsRecordedWithWhoWhatWhenAndWhere) {
   const std::string peer = "ipv4:10.1.2.3:40000";
   clock_.Set(1000);
   ASSERT_TRUE(store_->CreateCell(MakeCell("c1"), peer).ok());
@@ -111,7 +93,7 @@ TEST_F(AuditTest, EveryChangeIsRecordedWithWhoWhatWhenAndWhere) {
   EXPECT_NE(events[6].details_json.find(R"("points":3)"), std::string::npos);
 }
 
-TEST_F(AuditTest, FailedChangesAndReplaysAddNothing) {
+TEST_P(AuditTest, FailedChangesAndReplaysAddNothing) {
   ASSERT_TRUE(store_->CreateCell(MakeCell("c1")).ok());
   Session s;
   s.cell_id = "c1";
@@ -131,19 +113,20 @@ TEST_F(AuditTest, FailedChangesAndReplaysAddNothing) {
   EXPECT_EQ(All("c1").size(), before + 1);  // only the one exclusion
 }
 
-TEST_F(AuditTest, TheLogIsAppendOnlyEvenForRawSql) {
+TEST_P(AuditTest, TheLogIsAppendOnlyEvenForRawSql) {
   ASSERT_TRUE(store_->CreateCell(MakeCell("c1")).ok());
-  RawDb raw(dir_.File("h.db"));
-  EXPECT_NE(raw.Exec("UPDATE audit_events SET actor = 'mallory'"), SQLITE_OK);
-  EXPECT_NE(raw.Message().find("append-only"), std::string::npos) << raw.Message();
-  EXPECT_NE(raw.Exec("DELETE FROM audit_events"), SQLITE_OK);
-  EXPECT_EQ(raw.Int("SELECT count(*) FROM audit_events"), 1);
+  const RawOutcome update = RawExec("UPDATE audit_events SET actor = 'mallory'");
+  EXPECT_TRUE(update.refused) << update.message;
+  EXPECT_NE(update.message.find("append-only"), std::string::npos) << update.message;
+  const RawOutcome remove = RawExec("DELETE FROM audit_events");
+  EXPECT_TRUE(remove.refused) << remove.message;
+  EXPECT_EQ(RawInt("SELECT count(*) FROM audit_events"), 1);
   const std::vector<AuditEvent> events = All("c1");
   ASSERT_EQ(events.size(), 1u);
   EXPECT_EQ(events[0].actor, "alice");
 }
 
-TEST_F(AuditTest, UnknownCellAndForeignPageTokensAreRefused) {
+TEST_P(AuditTest, UnknownCellAndForeignPageTokensAreRefused) {
   EXPECT_EQ(store_->ListAuditEvents("nope", 0, "").status().code(), StatusCode::kNotFound);
   ASSERT_TRUE(store_->CreateCell(MakeCell("c1")).ok());
   ASSERT_TRUE(store_->CreateCell(MakeCell("c2")).ok());
@@ -158,7 +141,7 @@ TEST_F(AuditTest, UnknownCellAndForeignPageTokensAreRefused) {
   EXPECT_EQ(All("c2")[0].resource, "cells/c2");
 }
 
-TEST_F(AuditTest, ASessionHoldsAtMostTheLimitOfPoints) {
+TEST_P(AuditTest, ASessionHoldsAtMostTheLimitOfPoints) {
   ASSERT_TRUE(store_->CreateCell(MakeCell("c1")).ok());
   Session s;
   s.cell_id = "c1";
@@ -182,6 +165,8 @@ TEST_F(AuditTest, ASessionHoldsAtMostTheLimitOfPoints) {
   ASSERT_TRUE(replay.ok()) << replay.status().ToString();
   EXPECT_TRUE(replay->replayed);
 }
+
+HANDCLASP_BOTH_ENGINES(AuditTest);
 
 }  // namespace
 }  // namespace handclasp::db

@@ -17,7 +17,7 @@ namespace {
 constexpr int kWriters = 16;
 constexpr int kWritesEach = 40;
 
-class GroupCommitTest : public StoreTest {
+class GroupCommitTest : public SqliteStoreTest {
  protected:
   // Cells w0..w15, each with session 1 open and session 2 closed.
   void MakeCells() {

@@ -51,9 +51,8 @@ class RequestLogTest : public StoreTest {
     ASSERT_EQ(Insert("c1"), 1);
     ASSERT_EQ(Insert("c1"), 2);
   }
-  int64_t Count(const std::string& table, const std::string& where = "1") {
-    RawDb raw(path_);
-    return raw.Int("SELECT count(*) FROM " + table + " WHERE " + where);
+  int64_t Count(const std::string& table, const std::string& where = "1 = 1") {
+    return RawInt("SELECT count(*) FROM " + table + " WHERE " + where);
   }
   int64_t Audited(const std::string& action) {
     return Count("audit_events", "action = '" + action + "'");
@@ -74,7 +73,7 @@ void ExpectRefused(const Status& status, const std::vector<std::string>& words) 
   }
 }
 
-TEST_F(RequestLogTest, CreateSessionReplayReturnsTheFirstSessionAndWritesNothing) {
+TEST_P(RequestLogTest, CreateSessionReplayReturnsTheFirstSessionAndWritesNothing) {
   SetUpCell();
   const RequestKey key = Key("open-1", {{"session.description", "line 1"}});
   clock_.Set(2'000'000);
@@ -109,7 +108,7 @@ TEST_F(RequestLogTest, CreateSessionReplayReturnsTheFirstSessionAndWritesNothing
   EXPECT_EQ(Count("request_log"), 1);
 }
 
-TEST_F(RequestLogTest, CloseSessionReplayReturnsTheClosedSession) {
+TEST_P(RequestLogTest, CloseSessionReplayReturnsTheClosedSession) {
   SetUpCell();
   const RequestKey key = Key("close-1", {{"name", "cells/c1/sessions/1"}});
   clock_.Set(2'000'000);
@@ -131,7 +130,7 @@ TEST_F(RequestLogTest, CloseSessionReplayReturnsTheClosedSession) {
   EXPECT_EQ(Count("point_exclusions"), 0);
 }
 
-TEST_F(RequestLogTest, ExcludePointReplayReturnsThePointAndWritesNothing) {
+TEST_P(RequestLogTest, ExcludePointReplayReturnsThePointAndWritesNothing) {
   SetUpCell();
   const RequestKey key =
       Key("ex-1", {{"name", "cells/c1/sessions/1/points/2"}, {"reason", "bumped"}});
@@ -154,7 +153,7 @@ TEST_F(RequestLogTest, ExcludePointReplayReturnsThePointAndWritesNothing) {
             StatusCode::kAlreadyExists);
 }
 
-TEST_F(RequestLogTest, InsertCalibrationReplayReturnsTheFirstVersion) {
+TEST_P(RequestLogTest, InsertCalibrationReplayReturnsTheFirstVersion) {
   SetUpCell();
   const RequestKey key = Key("solve-1", {{"name", "cells/c1/sessions/1"}, {"label", "a"}});
   Calibration record = testing::MakeCalibration("c1", 1, {1, 2, 3});
@@ -197,7 +196,7 @@ TEST_F(RequestLogTest, InsertCalibrationReplayReturnsTheFirstVersion) {
   EXPECT_EQ(Count("calibrations"), 3);
 }
 
-TEST_F(RequestLogTest, ActivateReplayReturnsTheFirstEventAndAppendsNone) {
+TEST_P(RequestLogTest, ActivateReplayReturnsTheFirstEventAndAppendsNone) {
   SetUpCell();
   const RequestKey key = Key("act-1", {{"name", "cells/c1/calibrations/1"}, {"reason", "go"}});
   clock_.Set(2'000'000);
@@ -225,7 +224,7 @@ TEST_F(RequestLogTest, ActivateReplayReturnsTheFirstEventAndAppendsNone) {
                 {"'act-1'", "ActivateCalibration (cells/c1/calibrations/1)", "name differs"});
 }
 
-TEST_F(RequestLogTest, RejectReplayReturnsTheFirstRejection) {
+TEST_P(RequestLogTest, RejectReplayReturnsTheFirstRejection) {
   SetUpCell();
   const RequestKey key = Key("rej-1", {{"name", "cells/c1/calibrations/2"}, {"reason", "bad"}});
   clock_.Set(2'000'000);
@@ -244,7 +243,7 @@ TEST_F(RequestLogTest, RejectReplayReturnsTheFirstRejection) {
   ExpectRefused(store_->Reject("c1", 2, "bob", "worse", "", other).status(), {"reason differs"});
 }
 
-TEST_F(RequestLogTest, AnIdIsPerCellAndEveryIdIsChecked) {
+TEST_P(RequestLogTest, AnIdIsPerCellAndEveryIdIsChecked) {
   SetUpCell();
   ASSERT_TRUE(store_->CreateCell(testing::MakeCell("c2")).ok());
   const RequestKey key = Key("same", {{"parent", "x"}});
@@ -269,31 +268,31 @@ TEST_F(RequestLogTest, AnIdIsPerCellAndEveryIdIsChecked) {
             StatusCode::kNotFound);
 }
 
-TEST_F(RequestLogTest, TheLogIsAppendOnlyEvenForRawSql) {
+TEST_P(RequestLogTest, TheLogIsAppendOnlyEvenForRawSql) {
   SetUpCell();
   ASSERT_TRUE(store_->Activate("c1", 1, "bob", "go", "", Key("a", {{"reason", "go"}})).ok());
-  RawDb raw(path_);
   for (const char* sql :
        {"UPDATE request_log SET result_key = 2",
         "UPDATE request_log SET content_sha256 = content_sha256", "DELETE FROM request_log"}) {
-    EXPECT_EQ(raw.Exec(sql), SQLITE_CONSTRAINT_TRIGGER) << sql;
-    EXPECT_NE(raw.Message().find("append-only"), std::string::npos) << raw.Message();
+    const RawOutcome raw = RawExec(sql);
+    EXPECT_TRUE(raw.refused) << sql << " -> " << raw.message;
+    EXPECT_NE(raw.message.find("append-only"), std::string::npos) << raw.message;
   }
-  EXPECT_EQ(raw.Int("SELECT count(*) FROM request_log"), 1);
-  EXPECT_EQ(raw.Exec("INSERT INTO request_log VALUES ('c1', 'x', 'Other', '" +
-                     std::string(64, 'a') + "', '{}', 'r', 1, 0)"),
-            SQLITE_CONSTRAINT_CHECK);
+  EXPECT_EQ(RawInt("SELECT count(*) FROM request_log"), 1);
+  const RawOutcome other_method = RawExec("INSERT INTO request_log VALUES ('c1', 'x', 'Other', '" +
+                                          std::string(64, 'a') + "', '{}', 'r', 1, 0)");
+  EXPECT_TRUE(other_method.refused) << other_method.message;
+  EXPECT_NE(other_method.lower().find("check constraint"), std::string::npos)
+      << other_method.message;
 }
 
 // Threads on one store and on a second store of the same file (another
 // process) retry each of the six writes at once with one id: every call
 // answers the same result, and exactly one wrote.
-TEST_F(RequestLogTest, ConcurrentRetriesOfEachWriteLandOnce) {
+TEST_P(RequestLogTest, ConcurrentRetriesOfEachWriteLandOnce) {
   SetUpCell();
-  SqliteOptions options;
-  options.clock_us = clock_.Fn();
-  StatusOr<std::unique_ptr<Store>> second = Store::OpenSqlite(path_, options);
-  ASSERT_TRUE(second.ok());
+  StatusOr<std::unique_ptr<Store>> second = OpenAnother();
+  ASSERT_TRUE(second.ok()) << second.status().ToString();
   Store* stores[] = {store_.get(),  second->get(), store_.get(),
                      second->get(), store_.get(),  second->get()};
   constexpr int kThreads = 6;
@@ -375,7 +374,7 @@ TEST_F(RequestLogTest, ConcurrentRetriesOfEachWriteLandOnce) {
     const std::string table =
         w.table.find(' ') == std::string::npos ? w.table : w.table.substr(0, w.table.find(' '));
     const std::string where = w.table.find("WHERE ") == std::string::npos
-                                  ? "1"
+                                  ? "1 = 1"
                                   : w.table.substr(w.table.find("WHERE ") + 6);
     const int64_t expected = std::string(w.what) == "CreateSession" ? 2 : 1;
     EXPECT_EQ(Count(table, where), expected);
@@ -388,6 +387,8 @@ TEST_F(RequestLogTest, ConcurrentRetriesOfEachWriteLandOnce) {
   EXPECT_EQ(Audited("ActivateCalibration"), 1);
   EXPECT_EQ(Audited("RejectCalibration"), 1);
 }
+
+HANDCLASP_BOTH_ENGINES(RequestLogTest);
 
 }  // namespace
 }  // namespace handclasp::db

@@ -39,7 +39,7 @@ static_assert(!HasUpdateCalibration<Store>::value);
 static_assert(!HasDeleteCalibration<Store>::value);
 static_assert(!HasDeleteActivation<Store>::value);
 
-TEST_F(StoreTest, HistoryCannotBeChangedEvenWithRawSql) {
+TEST_P(StoreTest, HistoryCannotBeChangedEvenWithRawSql) {
   MakeCellWithPoints("c1", 3);
   ASSERT_EQ(Insert("c1"), 1);
   ASSERT_EQ(Insert("c1"), 2);
@@ -48,7 +48,6 @@ TEST_F(StoreTest, HistoryCannotBeChangedEvenWithRawSql) {
   ASSERT_TRUE(store_->ExcludePoint("c1", 1, 2, "outlier", "bob").ok());
   ASSERT_TRUE(store_->CloseSession("c1", 1, "bob").ok());
 
-  RawDb raw(path_);
   struct Attempt {
     const char* sql;
     const char* message;
@@ -75,11 +74,19 @@ TEST_F(StoreTest, HistoryCannotBeChangedEvenWithRawSql) {
       {"INSERT INTO activations VALUES ('c1', 5, 1, 10, 'x', 'y', 1)", "seq and time order"},
   };
   for (const Attempt& a : attempts) {
-    EXPECT_EQ(raw.Exec(a.sql), SQLITE_CONSTRAINT_TRIGGER) << a.sql;
-    EXPECT_NE(raw.Message().find(a.message), std::string::npos) << a.sql << " -> " << raw.Message();
+    const RawOutcome raw = RawExec(a.sql);
+    EXPECT_TRUE(raw.refused) << a.sql << " -> " << raw.message;
+    EXPECT_NE(raw.message.find(a.message), std::string::npos) << a.sql << " -> " << raw.message;
   }
-  EXPECT_EQ(raw.Int("SELECT count(*) FROM calibrations"), 2);
-  EXPECT_EQ(raw.Int("SELECT count(*) FROM activations"), 1);
+  if (engine() == Engine::kPostgres) {
+    // TRUNCATE bypasses row triggers: a statement trigger refuses it.
+    for (const char* table : {"calibrations", "activations", "audit_events", "points"}) {
+      const RawOutcome raw = RawExec(std::string("TRUNCATE ") + table + " CASCADE");
+      EXPECT_TRUE(raw.refused) << table << " -> " << raw.message;
+    }
+  }
+  EXPECT_EQ(RawInt("SELECT count(*) FROM calibrations"), 2);
+  EXPECT_EQ(RawInt("SELECT count(*) FROM activations"), 1);
   EXPECT_EQ(StateOf("c1", 1), CalibrationState::kActive);
   EXPECT_EQ(StateOf("c1", 2), CalibrationState::kRejected);
 }
@@ -87,7 +94,7 @@ TEST_F(StoreTest, HistoryCannotBeChangedEvenWithRawSql) {
 // --- state derivation
 // ----------------------------------------------------------
 
-TEST_F(StoreTest, StatesFollowTheActivationAndRejectionLogs) {
+TEST_P(StoreTest, StatesFollowTheActivationAndRejectionLogs) {
   MakeCellWithPoints("c1", 3);
   for (int i = 1; i <= 4; ++i) ASSERT_EQ(Insert("c1"), i);
   for (int v = 1; v <= 4; ++v) {
@@ -163,7 +170,7 @@ TEST_F(StoreTest, StatesFollowTheActivationAndRejectionLogs) {
 // --- active at T
 // -----------------------------------------------------------------
 
-TEST_F(StoreTest, ActiveAtTimeAtTheBoundaries) {
+TEST_P(StoreTest, ActiveAtTimeAtTheBoundaries) {
   MakeCellWithPoints("c1", 3);
   for (int i = 1; i <= 3; ++i) ASSERT_EQ(Insert("c1"), i);
   const int64_t t1 = 1'700'000'000'000'000;  // 2023-11-14, in us
@@ -218,7 +225,7 @@ TEST_F(StoreTest, ActiveAtTimeAtTheBoundaries) {
 // --- history paging
 // ----------------------------------------------------------------
 
-TEST_F(StoreTest, ListCalibrationsNewestFirstWithFiltersAndTokens) {
+TEST_P(StoreTest, ListCalibrationsNewestFirstWithFiltersAndTokens) {
   MakeCellWithPoints("c1", 3);
   MakeCellWithPoints("c2", 3);
   for (int i = 1; i <= 25; ++i) {
@@ -309,7 +316,7 @@ TEST_F(StoreTest, ListCalibrationsNewestFirstWithFiltersAndTokens) {
   EXPECT_EQ(page->items.size(), 5u);
 }
 
-TEST_F(StoreTest, CreateTimesNeverGoBackwards) {
+TEST_P(StoreTest, CreateTimesNeverGoBackwards) {
   MakeCellWithPoints("c1", 3);
   clock_.Set(5000);
   ASSERT_EQ(Insert("c1"), 1);
@@ -322,7 +329,7 @@ TEST_F(StoreTest, CreateTimesNeverGoBackwards) {
 // --- reopen
 // ------------------------------------------------------------------------
 
-TEST_F(StoreTest, ReopenKeepsEverything) {
+TEST_P(StoreTest, ReopenKeepsEverything) {
   MakeCellWithPoints("c1", 4);
   ASSERT_EQ(Insert("c1"), 1);
   ASSERT_EQ(Insert("c1"), 2);
@@ -355,7 +362,7 @@ TEST_F(StoreTest, ReopenKeepsEverything) {
 // --- concurrency
 // -------------------------------------------------------------------
 
-TEST_F(StoreTest, ManyThreadsReadAndWriteConsistently) {
+TEST_P(StoreTest, ManyThreadsReadAndWriteConsistently) {
   MakeCellWithPoints("c1", 3);
   std::atomic<int> failures{0};
   std::vector<std::thread> threads;
@@ -385,7 +392,7 @@ TEST_F(StoreTest, ManyThreadsReadAndWriteConsistently) {
   EXPECT_EQ(page->items[0].version, 100);
 }
 
-TEST_F(StoreTest, AWriterHeldElsewhereIsUnavailableNotAHang) {
+TEST_F(SqliteStoreTest, AWriterHeldElsewhereIsUnavailableNotAHang) {
   MakeCellWithPoints("c1", 3);
   SqliteOptions options;
   options.busy_timeout_ms = 50;
@@ -421,7 +428,7 @@ std::vector<std::string> ExplainQueryPlan(sqlite3* db, const char* sql) {
   return details;
 }
 
-TEST_F(StoreTest, HotQueriesUseIndexesNotScans) {
+TEST_F(SqliteStoreTest, HotQueriesUseIndexesNotScans) {
   // Several cells, so that statistics (after ANALYZE) look like a real
   // file: one cell is a small part of each table.
   for (const char* cell : {"a", "b", "c", "d", "e", "f"}) {
@@ -467,6 +474,8 @@ TEST_F(StoreTest, HotQueriesUseIndexesNotScans) {
     }
   }
 }
+
+// (StoreTest is instantiated on both engines in store_test.cc.)
 
 }  // namespace
 }  // namespace handclasp::db

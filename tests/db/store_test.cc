@@ -13,15 +13,13 @@
 #include <type_traits>
 #include <vector>
 
-#include "db/sqlite_connection.h"
-#include "db/sqlite_queries.h"
 #include "tests/db/store_fixture.h"
 #include "tests/db/test_util.h"
 
 namespace handclasp::db {
 namespace {
 
-TEST_F(StoreTest, CellsCreateGetAndRefuseDuplicatesAndBadIds) {
+TEST_P(StoreTest, CellsCreateGetAndRefuseDuplicatesAndBadIds) {
   clock_.Set(42);
   StatusOr<Cell> made = store_->CreateCell(MakeCell("weld-1"));
   ASSERT_TRUE(made.ok()) << made.status().ToString();
@@ -49,7 +47,7 @@ TEST_F(StoreTest, CellsCreateGetAndRefuseDuplicatesAndBadIds) {
   EXPECT_EQ(missing.status().message(), "cells/nope does not exist");
 }
 
-TEST_F(StoreTest, ListCellsPagesInIdOrder) {
+TEST_P(StoreTest, ListCellsPagesInIdOrder) {
   for (const char* id : {"e", "b", "d", "a", "c"}) {
     ASSERT_TRUE(store_->CreateCell(MakeCell(id)).ok());
   }
@@ -76,7 +74,7 @@ TEST_F(StoreTest, ListCellsPagesInIdOrder) {
 
 // --- sessions ----------------------------------------------------------------
 
-TEST_F(StoreTest, SessionsCopyTheCellSetupAndCloseOnce) {
+TEST_P(StoreTest, SessionsCopyTheCellSetupAndCloseOnce) {
   ASSERT_TRUE(store_->CreateCell(MakeCell("c1")).ok());
   Session s;
   s.cell_id = "c1";
@@ -121,7 +119,7 @@ TEST_F(StoreTest, SessionsCopyTheCellSetupAndCloseOnce) {
   EXPECT_EQ(store_->ListSessions("zz", 1, "").status().code(), StatusCode::kNotFound);
 }
 
-TEST_F(StoreTest, SessionOfAMissingCellFailsCleanly) {
+TEST_P(StoreTest, SessionOfAMissingCellFailsCleanly) {
   Session s;
   s.cell_id = "ghost";
   StatusOr<Session> made = store_->CreateSession(s);
@@ -129,17 +127,18 @@ TEST_F(StoreTest, SessionOfAMissingCellFailsCleanly) {
   EXPECT_EQ(made.status().message(), "cells/ghost does not exist");
   EXPECT_EQ(store_->GetSession("ghost", 1).status().code(), StatusCode::kNotFound);
   // And the foreign key holds behind the store's back too.
-  RawDb raw(path_);
-  EXPECT_EQ(raw.Exec("INSERT INTO sessions (cell_id, id, state, mount1, "
-                     "mount2, tool1_x, tool1_y, tool1_z, tool2_x, tool2_y, "
-                     "tool2_z, opened_by, open_time) VALUES ('ghost', 1, 1, "
-                     "'floor', 'floor', 0, 0, 0, 0, 0, 0, 'x', 1)"),
-            SQLITE_CONSTRAINT_FOREIGNKEY);
+  const RawOutcome raw = RawExec(
+      "INSERT INTO sessions (cell_id, id, state, mount1, "
+      "mount2, tool1_x, tool1_y, tool1_z, tool2_x, tool2_y, "
+      "tool2_z, opened_by, open_time) VALUES ('ghost', 1, 1, "
+      "'floor', 'floor', 0, 0, 0, 0, 0, 0, 'x', 1)");
+  EXPECT_TRUE(raw.refused) << raw.message;
+  EXPECT_NE(raw.lower().find("foreign key"), std::string::npos) << raw.message;
 }
 
 // --- points ------------------------------------------------------------------
 
-TEST_F(StoreTest, AddPointsIsExactlyOncePerRequestId) {
+TEST_P(StoreTest, AddPointsIsExactlyOncePerRequestId) {
   MakeCellWithPoints("c1", 2);  // ids 1, 2 under request "r0"
   std::vector<NewPoint> batch = MakePoints(3, 0.5);
   batch[1].raw_pose1_json = R"({"convention":"kuka","values":[1,2,3,4,5,6]})";
@@ -198,14 +197,12 @@ TEST_F(StoreTest, AddPointsIsExactlyOncePerRequestId) {
   EXPECT_EQ(p4.p2_mm, batch[1].p2_mm);
 }
 
-TEST_F(StoreTest, ConcurrentRetriesLandOnce) {
+TEST_P(StoreTest, ConcurrentRetriesLandOnce) {
   MakeCellWithPoints("c1", 1);
   // Two threads on one store, plus a second store (another process's view)
   // on the same file: BEGIN IMMEDIATE serialises them all.
-  SqliteOptions options;
-  options.clock_us = clock_.Fn();
-  StatusOr<std::unique_ptr<Store>> second = Store::OpenSqlite(path_, options);
-  ASSERT_TRUE(second.ok());
+  StatusOr<std::unique_ptr<Store>> second = OpenAnother();
+  ASSERT_TRUE(second.ok()) << second.status().ToString();
   Store* stores[] = {store_.get(), second->get(), store_.get(), second->get()};
   for (int round = 0; round < 20; ++round) {
     const std::string request = "retry-" + std::to_string(round);
@@ -230,7 +227,7 @@ TEST_F(StoreTest, ConcurrentRetriesLandOnce) {
   EXPECT_EQ(store_->GetSession("c1", 1)->point_count, 1 + 20 * 4);
 }
 
-TEST_F(StoreTest, AddPointsValidatesBeforeWriting) {
+TEST_P(StoreTest, AddPointsValidatesBeforeWriting) {
   MakeCellWithPoints("c1", 1);
   std::vector<NewPoint> nan = MakePoints(3);
   nan[2].p2_mm[1] = std::numeric_limits<double>::infinity();
@@ -257,7 +254,7 @@ TEST_F(StoreTest, AddPointsValidatesBeforeWriting) {
   EXPECT_FALSE(ok->replayed);
 }
 
-TEST_F(StoreTest, ExcludePointIsOneWayAndPointsPage) {
+TEST_P(StoreTest, ExcludePointIsOneWayAndPointsPage) {
   MakeCellWithPoints("c1", 7);
   clock_.Set(777);
   StatusOr<Point> excluded = store_->ExcludePoint("c1", 1, 3, "outlier", "bob");
@@ -296,7 +293,7 @@ TEST_F(StoreTest, ExcludePointIsOneWayAndPointsPage) {
 // --- calibrations: constraints
 // -------------------------------------------------
 
-TEST_F(StoreTest, InsertCalibrationAllocatesVersionsPerCellAndValidates) {
+TEST_P(StoreTest, InsertCalibrationAllocatesVersionsPerCellAndValidates) {
   MakeCellWithPoints("c1", 5);
   MakeCellWithPoints("c2", 5);
   clock_.Set(10'000);
@@ -348,7 +345,7 @@ TEST_F(StoreTest, InsertCalibrationAllocatesVersionsPerCellAndValidates) {
   EXPECT_EQ(store_->GetCalibration("zz", 1).status().code(), StatusCode::kNotFound);
 }
 
-TEST_F(StoreTest, VersionIsUniquePerCellEvenBehindTheStoresBack) {
+TEST_F(SqliteStoreTest, VersionIsUniquePerCellEvenBehindTheStoresBack) {
   MakeCellWithPoints("c1", 3);
   ASSERT_EQ(Insert("c1"), 1);
   RawDb raw(path_);
@@ -369,6 +366,8 @@ TEST_F(StoreTest, VersionIsUniquePerCellEvenBehindTheStoresBack) {
   EXPECT_EQ(with_version("3"), SQLITE_CONSTRAINT_TRIGGER) << raw.Message();
   EXPECT_EQ(with_version("2"), SQLITE_OK) << raw.Message();
 }
+
+HANDCLASP_BOTH_ENGINES(StoreTest);
 
 }  // namespace
 }  // namespace handclasp::db

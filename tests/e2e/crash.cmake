@@ -25,4 +25,11 @@ if(TARGET handclaspd AND TARGET handclasp_client)
     handclasp_warnings(${name})
     gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 150)
   endforeach()
+  # The crash test on PostgreSQL as well (SIGKILL of handclaspd under load;
+  # the database server stays up). The disk tests are SQLite's own.
+  # RUN_SERIAL: it restarts the shared test cluster (pg_ctl restart -m
+  # immediate), which every other PostgreSQL test would feel.
+  gtest_discover_tests(crash_e2e_test TEST_PREFIX "pg." DISCOVERY_TIMEOUT 60
+                       PROPERTIES TIMEOUT 150 RUN_SERIAL TRUE
+                                  ENVIRONMENT "HANDCLASP_TEST_ENGINE=postgres")
 endif()

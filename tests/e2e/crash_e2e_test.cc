@@ -13,12 +13,19 @@
 //     once; the log is a chain (each event's previous version is the version
 //     of the event before it), sequences gapless; states agree with it;
 //   - PRAGMA integrity_check says ok.
+// On PostgreSQL (the "pg." copy, HANDCLASP_TEST_ENGINE=postgres) two
+// handclaspd instances serve one database, the client threads are spread
+// over both, each kill takes one of them (the other keeps serving), and once,
+// half-way, the PostgreSQL server itself is restarted with
+// `pg_ctl restart -m immediate` (a crash of the database: WAL replay); the
+// same checks then hold across instances.
 // The kill delays and the points come from a seeded RNG; the seed is printed
 // (HANDCLASP_CRASH_SEED=N replays the same kill schedule and data; the
 // threads' interleaving is the machine's).
 #include <google/protobuf/util/time_util.h>
 #include <gtest/gtest.h>
 #include <openssl/evp.h>
+#include <unistd.h>
 
 #include <Eigen/Core>
 #include <algorithm>
@@ -327,20 +334,38 @@ uint64_t TestSeed() {
   return std::random_device{}();
 }
 
+// `pg_ctl restart -m immediate` of the test cluster (deploy/pg-cluster.sh):
+// the database crashes and recovers from its WAL. "" or what went wrong.
+std::string RestartPostgresImmediately() {
+  const char* dir = std::getenv("HANDCLASP_TEST_PG_DIR");
+  const char* bin = std::getenv("HANDCLASP_TEST_PG_BIN");
+  if (dir == nullptr || bin == nullptr) return "HANDCLASP_TEST_PG_DIR/BIN are not set";
+  const std::string pg_ctl = std::string(bin) + "/pg_ctl -D " + dir + "/data -l " + dir +
+                             "/server.log -m immediate -w -t 60 restart >/dev/null";
+  const std::string command = (geteuid() == 0 ? "runuser -u postgres -- " : "") + pg_ctl;
+  return std::system(command.c_str()) == 0 ? "" : "failed: " + command;
+}
+
 class CrashE2e : public ::testing::Test {
  protected:
   void SetUp() override {
     dir_ = testing::MakeTempDir();
     ASSERT_FALSE(dir_.empty());
     db_path_ = dir_ + "/var/handclasp.db";
-    server_ = std::make_unique<ServerProcess>(dir_, db_path_);
-    std::string error;
-    ASSERT_TRUE(server_->Start(&error)) << error;
-    ASSERT_TRUE(server_->WaitServing()) << server_->stderr_text();
-    target_ = server_->target();
+    // Several instances share a PostgreSQL database; SQLite is one process's.
+    const int instances = testing::TestEngineIsPostgres() ? 2 : 1;
+    for (int i = 0; i < instances; ++i) {
+      servers_.push_back(std::make_unique<ServerProcess>(dir_, db_path_));
+      std::string error;
+      ASSERT_TRUE(servers_.back()->Start(&error)) << error;
+      ASSERT_TRUE(servers_.back()->WaitServing()) << servers_.back()->stderr_text();
+      targets_.push_back(servers_.back()->target());
+    }
+    server_ = servers_.front().get();
+    target_ = targets_.front();
   }
   void TearDown() override {
-    server_.reset();  // SIGKILLs a server still running
+    servers_.clear();  // SIGKILLs the servers still running
     if (!HasFailure()) testing::RemoveDir(dir_);
   }
 
@@ -355,8 +380,10 @@ class CrashE2e : public ::testing::Test {
 
   std::string dir_;
   std::string db_path_;
-  std::string target_;
-  std::unique_ptr<ServerProcess> server_;
+  std::vector<std::unique_ptr<ServerProcess>> servers_;
+  std::vector<std::string> targets_;  // of servers_, in order
+  ServerProcess* server_ = nullptr;   // the first instance
+  std::string target_;                // its address
 };
 
 TEST_F(CrashE2e, KilledServerKeepsExactlyWhatItAcknowledged) {
@@ -406,11 +433,14 @@ TEST_F(CrashE2e, KilledServerKeepsExactlyWhatItAcknowledged) {
   std::vector<ActivateAttempt> activations;
   std::vector<std::thread> threads;
   threads.reserve(kPusherThreads);
+  // Thread t talks to instance t mod n: writes of one kind reach every
+  // instance, so numbering and exactly-once are shared through the database.
+  auto target_of = [&](int thread) { return targets_[thread % targets_.size()]; };
   for (int t = 0; t < kPusherThreads; ++t) {
-    threads.emplace_back(Pusher, t, seed, target_, push_session->name(), &shared, &batches[t]);
+    threads.emplace_back(Pusher, t, seed, target_of(t), push_session->name(), &shared, &batches[t]);
   }
-  threads.emplace_back(Solver, seed, target_, solve_sessions, &shared, &solves);
-  threads.emplace_back(Activator, seed, target_, &shared, &activations);
+  threads.emplace_back(Solver, seed, target_of(kSolverThread), solve_sessions, &shared, &solves);
+  threads.emplace_back(Activator, seed, target_of(kActivatorThread), &shared, &activations);
   JoinGuard join_guard{&shared, &threads};
 
   std::mt19937_64 kill_rng(seed + 3);
@@ -433,13 +463,20 @@ TEST_F(CrashE2e, KilledServerKeepsExactlyWhatItAcknowledged) {
     recovery_ms_sum += recovery_ms;
     recovery_ms_max = std::max(recovery_ms_max, recovery_ms);
     std::this_thread::sleep_for(std::chrono::milliseconds(kill_delay_ms(kill_rng)));
-    server_->Kill9();
+    ServerProcess& victim = *servers_[kill_rng() % servers_.size()];
+    const std::string victim_target = victim.target();
+    victim.Kill9();
     if (kill == kKills) break;
     const auto killed_at = Clock::now();
+    if (testing::TestEngineIsPostgres() && kill == kKills / 2) {
+      // The database crashes too while the other instance is under load.
+      const std::string restarted = RestartPostgresImmediately();
+      ASSERT_EQ(restarted, "");
+    }
     std::string error;
-    ASSERT_TRUE(server_->Restart(&error)) << "restart " << kill << ": " << error;
-    ASSERT_EQ(server_->target(), target_);
-    ASSERT_TRUE(server_->WaitServing()) << server_->stderr_text();
+    ASSERT_TRUE(victim.Restart(&error)) << "restart " << kill << ": " << error;
+    ASSERT_EQ(victim.target(), victim_target);
+    ASSERT_TRUE(victim.WaitServing()) << victim.stderr_text();
     restarted_at = Clock::now();
     const double restart_ms =
         std::chrono::duration<double, std::milli>(restarted_at - killed_at).count();
@@ -452,6 +489,7 @@ TEST_F(CrashE2e, KilledServerKeepsExactlyWhatItAcknowledged) {
   for (const std::string& e : shared.unexpected) ADD_FAILURE() << "unexpected error: " << e;
 
   // --- the store after the last kill, through a cleanly restarted server.
+  for (auto& server : servers_) server->Kill9();
   {
     std::string error;
     ASSERT_TRUE(server_->Restart(&error)) << error;

@@ -20,4 +20,6 @@ if(TARGET handclaspd AND TARGET handclasp_client)
   add_dependencies(hostile_e2e_test handclaspd)
   handclasp_warnings(hostile_e2e_test)
   gtest_discover_tests(hostile_e2e_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
+  gtest_discover_tests(hostile_e2e_test TEST_PREFIX "pg." DISCOVERY_TIMEOUT 60
+                       PROPERTIES TIMEOUT 120 ENVIRONMENT "HANDCLASP_TEST_ENGINE=postgres")
 endif()

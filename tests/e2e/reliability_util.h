@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "client/lib/client.h"
+#include "tests/e2e/server_process.h"
 
 namespace handclasp::testing {
 
@@ -81,7 +82,11 @@ inline handclasp::Status ListAllCalibrations(client::Client& client, const std::
 
 // PRAGMA integrity_check and foreign_key_check on the file (with no server
 // running on it): "" when both are clean, else what they reported.
+// On PostgreSQL (TestEngineIsPostgres) there is no file: the database checks
+// its own pages (WAL replay after a crash), so nothing is checked here and
+// the callers' API-level checks are what counts.
 inline std::string StoreFileProblems(const std::string& path) {
+  if (TestEngineIsPostgres()) return {};
   sqlite3* db = nullptr;
   if (sqlite3_open_v2(path.c_str(), &db, SQLITE_OPEN_READONLY, nullptr) != SQLITE_OK) {
     std::string error = "cannot open " + path + ": " + sqlite3_errmsg(db);

@@ -12,9 +12,12 @@
 #include <algorithm>
 #include <atomic>
 #include <cerrno>
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <map>
+#include <mutex>
 #include <sstream>
 #include <thread>
 #include <vector>
@@ -67,6 +70,71 @@ void RemoveDir(const std::string& dir) {
   if (!dir.empty()) std::filesystem::remove_all(dir, ec);
 }
 
+bool TestEngineIsPostgres() {
+  const char* engine = std::getenv("HANDCLASP_TEST_ENGINE");
+  return engine != nullptr && std::string(engine) == "postgres";
+}
+
+namespace {
+
+// The PostgreSQL databases made for database paths, dropped at exit. psql
+// (postgresql-client) does the admin work, so that every e2e program need
+// not link libpqxx.
+class PgDatabases {
+ public:
+  ~PgDatabases() {
+    for (const auto& [path, name] : names_) {
+      (void)path;
+      Admin("DROP DATABASE IF EXISTS " + name + " WITH (FORCE)");
+    }
+  }
+  std::string UriFor(const std::string& db_path) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    const std::string admin = AdminUri();
+    auto it = names_.find(db_path);
+    if (it == names_.end()) {
+      const std::string name =
+          "hc_e_" + std::to_string(getpid()) + "_" + std::to_string(names_.size());
+      if (!Admin("CREATE DATABASE " + name)) {
+        std::fprintf(stderr, "server_process: cannot create the PostgreSQL database %s\n",
+                     name.c_str());
+      }
+      it = names_.emplace(db_path, name).first;
+    }
+    const size_t slash = admin.rfind('/');
+    return admin.substr(0, slash + 1) + it->second;
+  }
+
+ private:
+  static std::string AdminUri() {
+    const char* uri = std::getenv("HANDCLASP_TEST_PG_URI");
+    return uri == nullptr ? std::string() : std::string(uri);
+  }
+  // Names and URIs are [a-z0-9_:/@.] only: safe in a shell word.
+  static bool Admin(const std::string& sql) {
+    const std::string command =
+        "psql '" + AdminUri() + "' -qAt -v ON_ERROR_STOP=1 -c '" + sql + "' >/dev/null";
+    return std::system(command.c_str()) == 0;
+  }
+
+  std::mutex mutex_;
+  std::map<std::string, std::string> names_;
+};
+
+}  // namespace
+
+std::string PostgresDatabaseFor(const std::string& key) {
+  const char* admin = std::getenv("HANDCLASP_TEST_PG_URI");
+  if (admin == nullptr || *admin == '\0') return {};
+  static PgDatabases databases;
+  return databases.UriFor(key);
+}
+
+std::string TestDatabaseFor(const std::string& db_path) {
+  if (!TestEngineIsPostgres()) return db_path;
+  return PostgresDatabaseFor(db_path);
+}
+
 ServerProcess::ServerProcess(std::string dir, std::string db_path)
     : dir_(std::move(dir)), db_path_(std::move(db_path)) {}
 
@@ -88,7 +156,8 @@ bool ServerProcess::Start(std::string* error, const std::string& listen,
   }
   port_ = 0;
   // The argument vector is built before fork (no allocation in the child).
-  std::vector<std::string> args = {HANDCLASPD_PATH, "--listen", listen, "--db", db_path_};
+  std::vector<std::string> args = {HANDCLASPD_PATH, "--listen", listen, "--db",
+                                   TestDatabaseFor(db_path_)};
   if (!log_level_.empty()) args.insert(args.end(), {"--log-level", log_level_});
   args.insert(args.end(), extra_args_.begin(), extra_args_.end());
   std::vector<char*> argv;

@@ -87,6 +87,21 @@ class ServerProcess {
   std::shared_ptr<grpc::ChannelCredentials> credentials_;
 };
 
+// The store engine the end-to-end tests run on: HANDCLASP_TEST_ENGINE=postgres
+// (CTest sets it for the "pg." copies of the workflow, crash and hostile
+// suites) turns every database file a test names into a PostgreSQL database
+// of the throw-away test cluster (HANDCLASP_TEST_PG_URI, deploy/pg-cluster.sh):
+// one database per path, created at its first use, so that a restart on the
+// same "file" finds the same data, and dropped when the test program ends.
+bool TestEngineIsPostgres();
+// What ServerProcess passes as --db for `db_path`: the path itself, or with
+// TestEngineIsPostgres() that path's PostgreSQL URI.
+std::string TestDatabaseFor(const std::string& db_path);
+// The URI of a PostgreSQL database of the test cluster for `key`, whatever
+// the engine setting (created at the first call for that key); "" without a
+// cluster (HANDCLASP_TEST_PG_URI unset). For programs that run both engines.
+std::string PostgresDatabaseFor(const std::string& key);
+
 // A fresh, empty folder under the system temp dir (removed by the caller).
 std::string MakeTempDir();
 void RemoveDir(const std::string& dir);

@@ -1,0 +1,175 @@
+// A loopback TCP proxy that injects network faults between handclaspd and
+// its PostgreSQL server (tests only): it forwards both directions and, on
+// command,
+//   set_delay_ms(N)   holds every chunk N ms before forwarding it (a slow link)
+//   DropAll()         cuts every open connection (a lost network path; new
+//                     connections are taken again at once)
+//   set_stalled(true) stops forwarding in both directions but keeps the
+//                     sockets open, new ones included: the peer waits for an
+//                     answer that never comes (a connection that stops
+//                     answering, e.g. mid-COMMIT); the kernel still ACKs, so
+//                     TCP keepalives do not notice
+//   refuse(true)      closes new connections at once (the database is gone)
+// Listens on 127.0.0.1 (a port the kernel picks); its threads stop in the
+// destructor.
+#pragma once
+
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <poll.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <chrono>
+#include <cstdint>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <vector>
+
+namespace handclasp::testing {
+
+class FaultProxy {
+ public:
+  explicit FaultProxy(int server_port) : server_port_(server_port) {
+    listen_fd_ = socket(AF_INET, SOCK_STREAM, 0);
+    sockaddr_in addr{};
+    addr.sin_family = AF_INET;
+    addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    addr.sin_port = 0;
+    if (listen_fd_ < 0 || bind(listen_fd_, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) != 0 ||
+        listen(listen_fd_, 64) != 0) {
+      return;
+    }
+    socklen_t len = sizeof(addr);
+    getsockname(listen_fd_, reinterpret_cast<sockaddr*>(&addr), &len);
+    port_ = ntohs(addr.sin_port);
+    accept_thread_ = std::thread([this] { AcceptLoop(); });
+  }
+  ~FaultProxy() {
+    stop_ = true;
+    DropAll();
+    if (accept_thread_.joinable()) accept_thread_.join();
+    std::vector<std::thread> pumps;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      pumps.swap(pumps_);
+    }
+    for (auto& t : pumps) t.join();
+    if (listen_fd_ >= 0) close(listen_fd_);
+  }
+  FaultProxy(const FaultProxy&) = delete;
+  FaultProxy& operator=(const FaultProxy&) = delete;
+
+  bool ok() const { return port_ > 0; }
+  int port() const { return port_; }
+
+  void set_delay_ms(int delay_ms) { delay_ms_ = delay_ms; }
+  void set_stalled(bool stalled) { stalled_ = stalled; }
+  void refuse(bool refuse) { refuse_ = refuse; }
+  void DropAll() {
+    std::lock_guard<std::mutex> lock(mu_);
+    for (const auto& weak : links_) {
+      if (auto link = weak.lock()) link->Cut();
+    }
+    ++drops_;
+  }
+  int64_t connections() const { return accepted_.load(); }
+
+ private:
+  struct Link {
+    int client_fd = -1;
+    int server_fd = -1;
+    std::atomic<bool> cut{false};
+    ~Link() {
+      if (client_fd >= 0) close(client_fd);
+      if (server_fd >= 0) close(server_fd);
+    }
+    void Cut() {
+      if (!cut.exchange(true)) {
+        shutdown(client_fd, SHUT_RDWR);
+        shutdown(server_fd, SHUT_RDWR);
+      }
+    }
+  };
+
+  static bool WriteAll(int fd, const char* data, size_t size) {
+    while (size > 0) {
+      const ssize_t n = send(fd, data, size, MSG_NOSIGNAL);
+      if (n <= 0) return false;
+      data += n;
+      size -= static_cast<size_t>(n);
+    }
+    return true;
+  }
+
+  void AcceptLoop() {
+    while (!stop_) {
+      pollfd p{listen_fd_, POLLIN, 0};
+      if (poll(&p, 1, 50) <= 0) continue;
+      const int client_fd = accept(listen_fd_, nullptr, nullptr);
+      if (client_fd < 0) continue;
+      if (refuse_) {
+        close(client_fd);
+        continue;
+      }
+      auto link = std::make_shared<Link>();
+      link->client_fd = client_fd;
+      link->server_fd = socket(AF_INET, SOCK_STREAM, 0);
+      sockaddr_in addr{};
+      addr.sin_family = AF_INET;
+      addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+      addr.sin_port = htons(static_cast<uint16_t>(server_port_));
+      if (connect(link->server_fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) != 0) {
+        continue;  // the link closes both
+      }
+      ++accepted_;
+      std::lock_guard<std::mutex> lock(mu_);
+      links_.push_back(link);
+      pumps_.emplace_back([this, link] { Pump(link, link->client_fd, link->server_fd); });
+      pumps_.emplace_back([this, link] { Pump(link, link->server_fd, link->client_fd); });
+    }
+  }
+
+  // One direction. While stalled nothing is read, so the sender's data waits
+  // in the socket buffers and no answer ever arrives.
+  void Pump(const std::shared_ptr<Link>& link, int from, int to) {
+    char buffer[16384];
+    while (!stop_ && !link->cut) {
+      if (stalled_) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(10));
+        continue;
+      }
+      pollfd p{from, POLLIN, 0};
+      const int ready = poll(&p, 1, 50);
+      if (ready == 0) continue;
+      if (ready < 0) break;
+      if (stalled_) continue;
+      const ssize_t n = recv(from, buffer, sizeof(buffer), 0);
+      if (n <= 0) break;
+      if (const int delay = delay_ms_.load(); delay > 0) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(delay));
+      }
+      if (!WriteAll(to, buffer, static_cast<size_t>(n))) break;
+    }
+    link->Cut();
+  }
+
+  const int server_port_;
+  int listen_fd_ = -1;
+  int port_ = 0;
+  std::atomic<bool> stop_{false};
+  std::atomic<int> delay_ms_{0};
+  std::atomic<bool> stalled_{false};
+  std::atomic<bool> refuse_{false};
+  std::atomic<int64_t> accepted_{0};
+  std::atomic<int64_t> drops_{0};
+  std::thread accept_thread_;
+  std::mutex mu_;
+  std::vector<std::weak_ptr<Link>> links_;  // guarded by mu_
+  std::vector<std::thread> pumps_;          // guarded by mu_
+};
+
+}  // namespace handclasp::testing
