@@ -351,7 +351,82 @@ CREATE TRIGGER request_log_no_truncate BEFORE TRUNCATE ON request_log
 INSERT INTO handclasp_schema (application, version) VALUES ('handclasp', 1);
 )sql";
 
-constexpr const char* kPgMigrations[] = {kPgMigration1};
+// Schema 2: AddPoints as one function, so that a call is one statement run
+// in autocommit (one round trip, COMMIT included) instead of BEGIN, six
+// statements and COMMIT. It does what the C++ side did, in the same order
+// and under the same cell row lock: lock the cell, read the session, look up
+// the request_id, check the session is open and has room, then insert the
+// points, the point_requests row and the audit event. The point count is
+// max(id) (ids are gapless 1..n per session, and points are never deleted):
+// O(log n) on the primary key, where count(*) read every point. The store
+// builds every message from the outcome (db/store_contract.cc):
+//   1 no such cell, 2 no such session, 3 the request_id was seen (o_first,
+//   o_count: that batch), 4 the session is closed, 5 the session is full
+//   (o_count: its points), 0 written (o_first: the first new id).
+// The audit details are p_details_head || o_first || p_details_tail.
+constexpr const char* kPgMigration2 = R"sql(
+CREATE FUNCTION handclasp_add_points(
+    p_cell TEXT, p_session BIGINT, p_request TEXT, p_max_points BIGINT,
+    p_p1x DOUBLE PRECISION[], p_p1y DOUBLE PRECISION[], p_p1z DOUBLE PRECISION[],
+    p_p2x DOUBLE PRECISION[], p_p2y DOUBLE PRECISION[], p_p2z DOUBLE PRECISION[],
+    p_raw1 TEXT[], p_raw2 TEXT[], p_actor TEXT, p_source TEXT, p_now BIGINT, p_peer TEXT,
+    p_resource TEXT, p_details_head TEXT, p_details_tail TEXT,
+    OUT o_outcome INT, OUT o_first BIGINT, OUT o_count BIGINT)
+LANGUAGE plpgsql AS $$
+DECLARE
+  v_state BIGINT;
+  v_n BIGINT := cardinality(p_p1x);
+BEGIN
+  PERFORM 1 FROM cells c WHERE c.id = p_cell FOR UPDATE;
+  IF NOT FOUND THEN
+    o_outcome := 1;
+    RETURN;
+  END IF;
+  SELECT s.state INTO v_state FROM sessions s WHERE s.cell_id = p_cell AND s.id = p_session;
+  IF NOT FOUND THEN
+    o_outcome := 2;
+    RETURN;
+  END IF;
+  IF p_request <> '' THEN
+    SELECT r.first_point_id, r.point_count INTO o_first, o_count FROM point_requests r
+      WHERE r.cell_id = p_cell AND r.session_id = p_session AND r.request_id = p_request;
+    IF FOUND THEN
+      o_outcome := 3;
+      RETURN;
+    END IF;
+  END IF;
+  IF v_state = 2 THEN
+    o_outcome := 4;
+    RETURN;
+  END IF;
+  SELECT coalesce(max(p.id), 0) INTO o_count FROM points p
+    WHERE p.cell_id = p_cell AND p.session_id = p_session;
+  IF o_count + v_n > p_max_points THEN
+    o_outcome := 5;
+    RETURN;
+  END IF;
+  o_first := o_count + 1;
+  INSERT INTO points (cell_id, session_id, id, p1_x, p1_y, p1_z, p2_x, p2_y, p2_z, raw_pose1,
+                      raw_pose2, request_id, actor, source, create_time)
+    SELECT p_cell, p_session, o_first + t.k - 1, t.p1x, t.p1y, t.p1z, t.p2x, t.p2y, t.p2z,
+           t.r1, t.r2, p_request, p_actor, p_source, p_now
+    FROM unnest(p_p1x, p_p1y, p_p1z, p_p2x, p_p2y, p_p2z, p_raw1, p_raw2) WITH ORDINALITY
+      AS t(p1x, p1y, p1z, p2x, p2y, p2z, r1, r2, k);
+  IF p_request <> '' THEN
+    INSERT INTO point_requests (cell_id, session_id, request_id, first_point_id, point_count,
+                                create_time)
+      VALUES (p_cell, p_session, p_request, o_first, v_n, p_now);
+  END IF;
+  INSERT INTO audit_events (cell_id, event_time, actor, peer, action, resource, details)
+    VALUES (p_cell, p_now, p_actor, p_peer, 'AddPoints', p_resource,
+            p_details_head || o_first::text || p_details_tail);
+  o_count := v_n;
+  o_outcome := 0;
+END
+$$;
+)sql";
+
+constexpr const char* kPgMigrations[] = {kPgMigration1, kPgMigration2};
 static_assert(sizeof(kPgMigrations) / sizeof(kPgMigrations[0]) == kLatestPgSchemaVersion);
 
 // What the database holds now: nullopt = no handclasp_schema table.

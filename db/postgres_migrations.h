@@ -12,8 +12,9 @@
 
 namespace handclasp::db::internal {
 
-// 1: the tables, keys, checks, indexes and the history triggers.
-inline constexpr int kLatestPgSchemaVersion = 1;
+// 1: the tables, keys, checks, indexes and the history triggers; 2: the
+// AddPoints function (handclasp_add_points).
+inline constexpr int kLatestPgSchemaVersion = 2;
 
 // The advisory lock of the migrations: "HCLP", as SQLite's application_id.
 inline constexpr int64_t kPgMigrationLockKey = 0x48434C50;

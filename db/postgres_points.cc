@@ -7,27 +7,24 @@
 namespace handclasp::db::internal {
 namespace {
 
-constexpr PgQuery kFindPointRequest{"find_point_request",
-                                    "SELECT first_point_id, point_count FROM point_requests "
-                                    "WHERE cell_id = $1 AND session_id = $2 AND request_id = $3"};
-constexpr PgQuery kNextPoint{
-    "next_point",
-    "SELECT coalesce(max(id), 0) + 1 FROM points WHERE cell_id = $1 AND session_id = $2"};
-// A whole batch in one statement: each column is one array parameter, and
-// row k (from 1) of the unnest becomes point id $3 + k - 1.
-constexpr PgQuery kInsertPoints{
-    "insert_points",
-    "INSERT INTO points (cell_id, session_id, id, p1_x, p1_y, p1_z, p2_x, p2_y, p2_z, raw_pose1, "
-    "raw_pose2, request_id, actor, source, create_time) "
-    "SELECT $1, $2, $3::bigint + t.k - 1, t.p1x, t.p1y, t.p1z, t.p2x, t.p2y, t.p2z, t.r1, t.r2, "
-    "$12, $13, $14, $15 "
-    "FROM unnest($4::float8[], $5::float8[], $6::float8[], $7::float8[], $8::float8[], "
-    "$9::float8[], $10::text[], $11::text[]) WITH ORDINALITY "
-    "AS t(p1x, p1y, p1z, p2x, p2y, p2z, r1, r2, k)"};
-constexpr PgQuery kInsertPointRequest{
-    "insert_point_request",
-    "INSERT INTO point_requests (cell_id, session_id, request_id, first_point_id, point_count, "
-    "create_time) VALUES ($1, $2, $3, $4, $5, $6)"};
+// The whole AddPoints in one autocommitted statement (schema 2,
+// db/postgres_migrations.cc has the function and its outcomes). Each point
+// column is one array parameter: a batch is one statement whatever its size.
+constexpr PgQuery kAddPoints{
+    "add_points",
+    "SELECT o_outcome, o_first, o_count FROM handclasp_add_points($1::text, $2::bigint, "
+    "$3::text, $4::bigint, $5::float8[], $6::float8[], $7::float8[], $8::float8[], "
+    "$9::float8[], $10::float8[], $11::text[], $12::text[], $13::text, $14::text, $15::bigint, "
+    "$16::text, $17::text, $18::text, $19::text)"};
+// What the function answers.
+enum AddPointsOutcome : int64_t {
+  kPointsAdded = 0,
+  kNoCell = 1,
+  kNoSession = 2,
+  kRequestSeen = 3,
+  kSessionClosed = 4,
+  kSessionFull = 5,
+};
 constexpr PgQuery kInsertExclusion{
     "insert_exclusion",
     "INSERT INTO point_exclusions (cell_id, session_id, point_id, reason, actor, exclusion_time) "
@@ -49,37 +46,95 @@ StatusOr<AddPointsResult> PostgresStore::AddPoints(const std::string& cell_id, i
     if (json.ok()) json = CheckJsonField(points[i].raw_pose2_json, at + "raw_pose2_json");
     if (!json.ok()) return json;
   }
-  return Write<AddPointsResult>(
-      SessionName(cell_id, session_id), [&](PgTx& tx) -> StatusOr<AddPointsResult> {
-        StatusOr<Cell> cell = PgLockCell(tx, cell_id);
-        if (!cell.ok()) return cell.status();
-        StatusOr<Session> s = PgSelectSession(tx, cell_id, session_id);
-        if (!s.ok()) return s.status();
-        if (!request_id.empty()) {
-          StatusOr<std::optional<AddPointsResult>> replay =
-              ReplayPoints(tx, cell_id, session_id, request_id, points);
-          if (!replay.ok()) return replay.status();
-          if (replay->has_value()) return std::move(**replay);
-        }
-        if (s->state != SessionState::kOpen)
-          return SessionClosedForPointsError(cell_id, session_id);
-        if (s->point_count + static_cast<int64_t>(points.size()) > kMaxPointsPerSession) {
-          return SessionFullError(cell_id, session_id, s->point_count, points.size());
-        }
-        return InsertPoints(tx, cell_id, session_id, request_id, points, actor, source, peer);
+  const std::string what = SessionName(cell_id, session_id);
+  const auto n = static_cast<int64_t>(points.size());
+  std::vector<std::vector<double>> columns(6);
+  std::vector<const std::string*> raw1;
+  std::vector<const std::string*> raw2;
+  for (auto& column : columns) column.reserve(points.size());
+  raw1.reserve(points.size());
+  raw2.reserve(points.size());
+  for (const NewPoint& p : points) {
+    for (int k = 0; k < 3; ++k) {
+      columns[k].push_back(p.p1_mm[k]);
+      columns[3 + k].push_back(p.p2_mm[k]);
+    }
+    raw1.push_back(&p.raw_pose1_json);
+    raw2.push_back(&p.raw_pose2_json);
+  }
+  std::vector<PgParam> params = {
+      ToPgParam(cell_id),
+      ToPgParam(session_id),
+      ToPgParam(request_id),
+      ToPgParam(kMaxPointsPerSession),
+      PgDoubleArray(columns[0]),
+      PgDoubleArray(columns[1]),
+      PgDoubleArray(columns[2]),
+      PgDoubleArray(columns[3]),
+      PgDoubleArray(columns[4]),
+      PgDoubleArray(columns[5]),
+      PgTextArrayOrNulls(raw1),
+      PgTextArrayOrNulls(raw2),
+      ToPgParam(actor),
+      ToPgParam(source),
+      PgParam(),  // $15, the time: set per attempt
+      ToPgParam(peer),
+      ToPgParam(what),
+  };
+  // The audit details are the function's head || first id || tail, exactly
+  // JsonObject's text with the first id in place of the 0.
+  JsonObject details = JsonObject().Add("points", n).Add("first_point", int64_t{0});
+  std::string head = details.str();
+  head.resize(head.size() - 2);  // "0}"
+  params.push_back(head);
+  params.push_back(
+      details.Add("request_id", request_id).Add("source", source).str().substr(head.size() + 1));
+  struct Outcome {
+    int64_t outcome;
+    int64_t first;
+    int64_t count;
+  };
+  StatusOr<Outcome> done = Autocommit<Outcome>(what, [&](PgTx& tx) -> StatusOr<Outcome> {
+    params[14] = ToPgParam(options_.clock_us());
+    const pqxx::result r = tx.ExecParams(kAddPoints, params);
+    if (r.size() != 1) return InternalError(what + ": handclasp_add_points returned no row");
+    return Outcome{PgInt64(r[0][0]), PgOptionalInt64(r[0][1]).value_or(0),
+                   PgOptionalInt64(r[0][2]).value_or(0)};
+  });
+  if (!done.ok()) return done.status();
+  switch (done->outcome) {
+    case kPointsAdded: {
+      AddPointsResult result;
+      result.point_ids.reserve(points.size());
+      for (int64_t i = 0; i < n; ++i) result.point_ids.push_back(done->first + i);
+      return result;
+    }
+    case kNoCell:
+      return NotFound(CellName(cell_id));
+    case kNoSession:
+      return NotFound(what);
+    case kRequestSeen:
+      if (done->count != n) return AddPointsReusedIdError(cell_id, session_id, request_id);
+      // The batch and its points never change: a read of them now is what
+      // the function saw.
+      return Read<AddPointsResult>(what, [&](PgTx& tx) -> StatusOr<AddPointsResult> {
+        return ReplayPoints(tx, cell_id, session_id, request_id, points, done->first, done->count);
       });
+    case kSessionClosed:
+      return SessionClosedForPointsError(cell_id, session_id);
+    case kSessionFull:
+      return SessionFullError(cell_id, session_id, done->count, points.size());
+    default:
+      return InternalError(what + ": handclasp_add_points answered " +
+                           std::to_string(done->outcome));
+  }
 }
 
-StatusOr<std::optional<AddPointsResult>> PostgresStore::ReplayPoints(
-    PgTx& tx, const std::string& cell, int64_t session, const std::string& request_id,
-    const std::vector<NewPoint>& points) {
-  const pqxx::result found = tx.Exec(kFindPointRequest, cell, session, request_id);
-  if (found.empty()) return std::optional<AddPointsResult>();
-  const int64_t first = PgInt64(found[0][0]);
-  const int64_t count = PgInt64(found[0][1]);
-  if (count != static_cast<int64_t>(points.size())) {
-    return AddPointsReusedIdError(cell, session, request_id);
-  }
+StatusOr<AddPointsResult> PostgresStore::ReplayPoints(PgTx& tx, const std::string& cell,
+                                                      int64_t session,
+                                                      const std::string& request_id,
+                                                      const std::vector<NewPoint>& points,
+                                                      int64_t first, int64_t count) {
   const pqxx::result stored = tx.Exec(kPgPointList, cell, session, first - 1, count);
   if (static_cast<int64_t>(stored.size()) != count) {
     return DataLossError("points of request_id '" + request_id + "' in " +
@@ -96,49 +151,6 @@ StatusOr<std::optional<AddPointsResult>> PostgresStore::ReplayPoints(
     }
     result.point_ids.push_back(have.id);
   }
-  return std::optional<AddPointsResult>(std::move(result));
-}
-
-StatusOr<AddPointsResult> PostgresStore::InsertPoints(
-    PgTx& tx, const std::string& cell, int64_t session, const std::string& request_id,
-    const std::vector<NewPoint>& points, const std::string& actor, const std::string& source,
-    const std::string& peer) {
-  const int64_t first = PgInt64(tx.Exec(kNextPoint, cell, session)[0][0]);
-  const int64_t now = options_.clock_us();
-  std::vector<std::vector<double>> columns(6);
-  std::vector<const std::string*> raw1;
-  std::vector<const std::string*> raw2;
-  for (auto& column : columns) column.reserve(points.size());
-  raw1.reserve(points.size());
-  raw2.reserve(points.size());
-  for (const NewPoint& p : points) {
-    for (int k = 0; k < 3; ++k) {
-      columns[k].push_back(p.p1_mm[k]);
-      columns[3 + k].push_back(p.p2_mm[k]);
-    }
-    raw1.push_back(&p.raw_pose1_json);
-    raw2.push_back(&p.raw_pose2_json);
-  }
-  tx.Exec(kInsertPoints, cell, session, first, PgDoubleArray(columns[0]), PgDoubleArray(columns[1]),
-          PgDoubleArray(columns[2]), PgDoubleArray(columns[3]), PgDoubleArray(columns[4]),
-          PgDoubleArray(columns[5]), PgTextArrayOrNulls(raw1), PgTextArrayOrNulls(raw2), request_id,
-          actor, source, now);
-  AddPointsResult result;
-  result.point_ids.reserve(points.size());
-  for (size_t i = 0; i < points.size(); ++i) {
-    result.point_ids.push_back(first + static_cast<int64_t>(i));
-  }
-  if (!request_id.empty()) {
-    tx.Exec(kInsertPointRequest, cell, session, request_id, first,
-            static_cast<int64_t>(points.size()), now);
-  }
-  PgAppendAudit(tx, {cell, now, actor, peer, "AddPoints", SessionName(cell, session),
-                     JsonObject()
-                         .Add("points", static_cast<int64_t>(points.size()))
-                         .Add("first_point", first)
-                         .Add("request_id", request_id)
-                         .Add("source", source)
-                         .str()});
   return result;
 }
 

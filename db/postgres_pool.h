@@ -84,10 +84,11 @@ class PgConnection {
   bool broken_ = false;
 };
 
-// Statement execution inside one transaction on a leased connection.
+// Statement execution inside one transaction on a leased connection (or, on
+// a pqxx::nontransaction, each statement its own autocommitted transaction).
 class PgTx {
  public:
-  PgTx(PgConnection& connection, pqxx::dbtransaction& tx) : connection_(connection), tx_(tx) {}
+  PgTx(PgConnection& connection, pqxx::transaction_base& tx) : connection_(connection), tx_(tx) {}
 
   template <typename... Args>
   pqxx::result Exec(const PgQuery& query, const Args&... args) {
@@ -96,11 +97,11 @@ class PgTx {
   pqxx::result ExecParams(const PgQuery& query, const std::vector<PgParam>& params);
   // An unprepared statement without parameters (DDL, SET, SHOW).
   pqxx::result ExecRaw(const std::string& sql) { return tx_.exec(sql); }
-  pqxx::dbtransaction& raw() { return tx_; }
+  pqxx::transaction_base& raw() { return tx_; }
 
  private:
   PgConnection& connection_;
-  pqxx::dbtransaction& tx_;
+  pqxx::transaction_base& tx_;
 };
 
 struct PgConnectSettings {

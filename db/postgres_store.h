@@ -17,7 +17,11 @@
 //   pause, then ABORTED;
 // - acknowledged = COMMIT returned, with synchronous_commit = on; a
 //   connection lost during COMMIT is an unknown outcome (UNAVAILABLE saying
-//   so; the request log makes a retry with the same request_id safe).
+//   so; the request log makes a retry with the same request_id safe);
+// - AddPoints is one call of a PL/pgSQL function (handclasp_add_points,
+//   schema 2) in autocommit: the one statement is the whole transaction,
+//   cell row lock included, and commits before its answer arrives, so a
+//   connection lost during it is an unknown outcome too.
 #pragma once
 
 #include <atomic>
@@ -97,7 +101,7 @@ class PostgresStore final : public Store {
                                                      const RequestKey& request) override;
 
  private:
-  enum class TxKind { kRead, kWrite };
+  enum class TxKind { kRead, kWrite, kAutocommit };
 
   template <typename T, typename Body>
   StatusOr<T> Read(const std::string& what, Body&& body) {
@@ -106,6 +110,14 @@ class PostgresStore final : public Store {
   template <typename T, typename Body>
   StatusOr<T> Write(const std::string& what, Body&& body) {
     return Run<T>(TxKind::kWrite, what, body);
+  }
+  // body runs ONE statement outside a transaction block: PostgreSQL runs it
+  // as its own transaction and commits it before answering (one round trip
+  // instead of BEGIN, statement, COMMIT). A lost connection during it is an
+  // unknown outcome.
+  template <typename T, typename Body>
+  StatusOr<T> Autocommit(const std::string& what, Body&& body) {
+    return Run<T>(TxKind::kAutocommit, what, body);
   }
 
   // body(PgTx&) -> StatusOr<T> in one transaction; the whole transaction
@@ -136,6 +148,12 @@ class PostgresStore final : public Store {
                              bool* conflict) {
     bool committing = false;
     try {
+      if (kind == TxKind::kAutocommit) {
+        pqxx::nontransaction tx(c.raw());
+        PgTx t(c, tx);
+        committing = true;  // the statement commits itself
+        return body(t);
+      }
       if (kind == TxKind::kRead) {
         pqxx::transaction<pqxx::repeatable_read, pqxx::read_only> tx(c.raw());
         PgTx t(c, tx);
@@ -154,7 +172,7 @@ class PostgresStore final : public Store {
       return result;
     } catch (const std::exception& e) {
       *conflict = IsPgConflict(e);
-      Status s = PgError(e, what, committing && kind == TxKind::kWrite);
+      Status s = PgError(e, what, committing && kind != TxKind::kRead);
       if (!c.raw().is_open() || s.code() == StatusCode::kUnavailable) c.MarkBroken();
       return s;
     }
@@ -162,16 +180,12 @@ class PostgresStore final : public Store {
 
   void PauseBeforeRetry(int attempt);
 
-  // The earlier result of this AddPoints request_id, or nullopt if it is new.
-  static StatusOr<std::optional<AddPointsResult>> ReplayPoints(PgTx& tx, const std::string& cell,
-                                                               int64_t session,
-                                                               const std::string& request_id,
-                                                               const std::vector<NewPoint>& points);
-  StatusOr<AddPointsResult> InsertPoints(PgTx& tx, const std::string& cell, int64_t session,
-                                         const std::string& request_id,
-                                         const std::vector<NewPoint>& points,
-                                         const std::string& actor, const std::string& source,
-                                         const std::string& peer);
+  // The earlier result of this AddPoints request_id: the stored batch
+  // first .. first + count - 1 compared with `points`.
+  static StatusOr<AddPointsResult> ReplayPoints(PgTx& tx, const std::string& cell, int64_t session,
+                                                const std::string& request_id,
+                                                const std::vector<NewPoint>& points, int64_t first,
+                                                int64_t count);
 
   const PgConnectSettings settings_;
   PostgresOptions options_;

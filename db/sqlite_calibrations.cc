@@ -143,21 +143,11 @@ StatusOr<Page<Calibration>> SqliteStore::ListCalibrations(const std::string& cel
                                                           const CalibrationFilter& filter,
                                                           int page_size,
                                                           const std::string& page_token) {
-  StatusOr<int> size = EffectivePageSize(page_size);
-  if (!size.ok()) return size.status();
+  StatusOr<ListPosition> list =
+      StartList(CalibrationListFingerprint(cell_id, filter), page_size, page_token, kMaxInt64);
+  if (!list.ok()) return list.status();
+  const int64_t below = list->cursor;  // versions < below
   const int state = filter.state.has_value() ? static_cast<int>(*filter.state) : 0;
-  auto opt = [](const std::optional<int64_t>& v) {
-    return v.has_value() ? std::to_string(*v) : std::string("-");
-  };
-  const std::string fingerprint = "calibrations|" + cell_id + "|" + opt(filter.since_us) + "|" +
-                                  opt(filter.until_us) + "|" + std::to_string(state) + "|" +
-                                  (filter.view == CalibrationView::kFull ? "full" : "basic");
-  int64_t below = kMaxInt64;  // versions < below
-  if (!page_token.empty()) {
-    StatusOr<int64_t> cursor = ParseIntCursor(page_token, fingerprint);
-    if (!cursor.ok()) return cursor.status();
-    below = *cursor;
-  }
   return Read<Page<Calibration>>([&](Connection& c) -> StatusOr<Page<Calibration>> {
     Status cell = RequireCell(c, cell_id);
     if (!cell.ok()) return cell;
@@ -182,11 +172,11 @@ StatusOr<Page<Calibration>> SqliteStore::ListCalibrations(const std::string& cel
     StatusOr<StatementRef> st = c.Prepare(internal::kListCalibrationsSql);
     if (!st.ok()) return st.status();
     const int full = filter.view == CalibrationView::kFull ? 1 : 0;
-    Status bound = (*st)->BindAll(cell_id, *active, full, lo, hi, state, *size + 1);
+    Status bound = (*st)->BindAll(cell_id, *active, full, lo, hi, state, list->page_size + 1);
     if (!bound.ok()) return bound;
     return CollectPage<Calibration>(
-        **st, *size, &page, ReadCalibration, [&](const Calibration& last) {
-          return MakePageToken(fingerprint, std::to_string(last.version));
+        **st, list->page_size, &page, ReadCalibration, [&](const Calibration& last) {
+          return MakePageToken(list->fingerprint, std::to_string(last.version));
         });
   });
 }
@@ -329,15 +319,9 @@ StatusOr<std::vector<ActivationEvent>> SqliteStore::ListActivations(const std::s
 
 StatusOr<Page<AuditEvent>> SqliteStore::ListAuditEvents(const std::string& cell_id, int page_size,
                                                         const std::string& page_token) {
-  StatusOr<int> size = EffectivePageSize(page_size);
-  if (!size.ok()) return size.status();
-  const std::string fingerprint = "audit|" + cell_id;
-  int64_t before = kMaxInt64;
-  if (!page_token.empty()) {
-    StatusOr<int64_t> cursor = ParseIntCursor(page_token, fingerprint);
-    if (!cursor.ok()) return cursor.status();
-    before = *cursor;
-  }
+  StatusOr<ListPosition> list = StartList("audit|" + cell_id, page_size, page_token, kMaxInt64);
+  if (!list.ok()) return list.status();
+  const int64_t before = list->cursor;
   return Read<Page<AuditEvent>>([&](Connection& c) -> StatusOr<Page<AuditEvent>> {
     Status cell = RequireCell(c, cell_id);
     if (!cell.ok()) return cell;
@@ -346,11 +330,11 @@ StatusOr<Page<AuditEvent>> SqliteStore::ListAuditEvents(const std::string& cell_
         "resource, details FROM audit_events "
         "WHERE cell_id = ?1 AND seq < ?2 ORDER BY seq DESC LIMIT ?3");
     if (!st.ok()) return st.status();
-    Status bound = (*st)->BindAll(cell_id, before, *size + 1);
+    Status bound = (*st)->BindAll(cell_id, before, list->page_size + 1);
     if (!bound.ok()) return bound;
     Page<AuditEvent> page;
     return CollectPage<AuditEvent>(
-        **st, *size, &page,
+        **st, list->page_size, &page,
         [](internal::Statement& r) -> StatusOr<AuditEvent> {
           AuditEvent e;
           e.seq = r.Int64(0);
@@ -364,7 +348,7 @@ StatusOr<Page<AuditEvent>> SqliteStore::ListAuditEvents(const std::string& cell_
           return e;
         },
         [&](const AuditEvent& last) {
-          return MakePageToken(fingerprint, std::to_string(last.seq));
+          return MakePageToken(list->fingerprint, std::to_string(last.seq));
         });
   });
 }

@@ -85,15 +85,7 @@ StatusOr<Session> SqliteStore::CreateSession(const Session& session, const std::
         FindLoggedRequest(c, session.cell_id, RequestMethod::kCreateSession, request);
     if (!earlier.ok()) return earlier.status();
     if (earlier->has_value()) return SelectSession(c, session.cell_id, (*earlier)->result_key);
-    Session s = session;
-    if (s.mount1.empty()) {
-      s.mount1 = cell->robot1.mount;
-      s.tool_offset1_mm = cell->robot1.tool_offset_mm;
-    }
-    if (s.mount2.empty()) {
-      s.mount2 = cell->robot2.mount;
-      s.tool_offset2_mm = cell->robot2.tool_offset_mm;
-    }
+    Session s = WithCellSetup(session, *cell);
     StatusOr<StatementRef> next =
         c.Prepare("SELECT coalesce(max(id), 0) + 1 FROM sessions WHERE cell_id = ?1");
     if (!next.ok()) return next.status();
@@ -137,15 +129,9 @@ StatusOr<Session> SqliteStore::GetSession(const std::string& cell_id, int64_t se
 
 StatusOr<Page<Session>> SqliteStore::ListSessions(const std::string& cell_id, int page_size,
                                                   const std::string& page_token) {
-  StatusOr<int> size = EffectivePageSize(page_size);
-  if (!size.ok()) return size.status();
-  const std::string fingerprint = "sessions|" + cell_id;
-  int64_t before = kMaxInt64;
-  if (!page_token.empty()) {
-    StatusOr<int64_t> cursor = ParseIntCursor(page_token, fingerprint);
-    if (!cursor.ok()) return cursor.status();
-    before = *cursor;
-  }
+  StatusOr<ListPosition> list = StartList("sessions|" + cell_id, page_size, page_token, kMaxInt64);
+  if (!list.ok()) return list.status();
+  const int64_t before = list->cursor;
   return Read<Page<Session>>([&](Connection& c) -> StatusOr<Page<Session>> {
     Status cell = RequireCell(c, cell_id);
     if (!cell.ok()) return cell;
@@ -153,13 +139,15 @@ StatusOr<Page<Session>> SqliteStore::ListSessions(const std::string& cell_id, in
                                           "WHERE s.cell_id = ?1 AND s.id < ?2 "
                                           "ORDER BY s.id DESC LIMIT ?3");
     if (!st.ok()) return st.status();
-    Status bound = (*st)->BindAll(cell_id, before, *size + 1);
+    Status bound = (*st)->BindAll(cell_id, before, list->page_size + 1);
     if (!bound.ok()) return bound;
     Page<Session> page;
     return CollectPage<Session>(
-        **st, *size, &page,
+        **st, list->page_size, &page,
         [](internal::Statement& s) -> StatusOr<Session> { return ReadSession(s); },
-        [&](const Session& last) { return MakePageToken(fingerprint, std::to_string(last.id)); });
+        [&](const Session& last) {
+          return MakePageToken(list->fingerprint, std::to_string(last.id));
+        });
   });
 }
 

@@ -46,26 +46,24 @@ StatusOr<AddPointsResult> SqliteStore::AddPoints(const std::string& cell_id, int
 
 StatusOr<Page<Point>> SqliteStore::ListPoints(const std::string& cell_id, int64_t session_id,
                                               int page_size, const std::string& page_token) {
-  StatusOr<int> size = EffectivePageSize(page_size);
-  if (!size.ok()) return size.status();
-  const std::string fingerprint = "points|" + cell_id + "|" + std::to_string(session_id);
-  int64_t after = 0;
-  if (!page_token.empty()) {
-    StatusOr<int64_t> cursor = ParseIntCursor(page_token, fingerprint);
-    if (!cursor.ok()) return cursor.status();
-    after = *cursor;
-  }
+  StatusOr<ListPosition> list =
+      StartList("points|" + cell_id + "|" + std::to_string(session_id), page_size, page_token, 0);
+  if (!list.ok()) return list.status();
+  const int64_t after = list->cursor;
   return Read<Page<Point>>([&](Connection& c) -> StatusOr<Page<Point>> {
     StatusOr<Session> s = SelectSession(c, cell_id, session_id);
     if (!s.ok()) return s.status();
     StatusOr<StatementRef> st = PreparePointList(c);
     if (!st.ok()) return st.status();
-    Status bound = (*st)->BindAll(cell_id, session_id, after, *size + 1);
+    Status bound = (*st)->BindAll(cell_id, session_id, after, list->page_size + 1);
     if (!bound.ok()) return bound;
     Page<Point> page;
     return CollectPage<Point>(
-        **st, *size, &page, [](internal::Statement& r) -> StatusOr<Point> { return ReadPoint(r); },
-        [&](const Point& last) { return MakePageToken(fingerprint, std::to_string(last.id)); });
+        **st, list->page_size, &page,
+        [](internal::Statement& r) -> StatusOr<Point> { return ReadPoint(r); },
+        [&](const Point& last) {
+          return MakePageToken(list->fingerprint, std::to_string(last.id));
+        });
   });
 }
 

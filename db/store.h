@@ -389,7 +389,6 @@ class Store {
     return false;
   }
 
-
   // --- cells -------------------------------------------------------------
   // kInvalidArgument: bad id or empty mount. kAlreadyExists: id taken.
   // `peer` (every write function has one): where the change came from, for

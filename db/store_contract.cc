@@ -101,6 +101,44 @@ StatusOr<int64_t> ParseIntCursor(const std::string& token, const std::string& fi
   return InvalidArgumentError("invalid page_token");
 }
 
+StatusOr<ListPosition> StartList(std::string fingerprint, int page_size,
+                                 const std::string& page_token, int64_t start) {
+  StatusOr<int> size = EffectivePageSize(page_size);
+  if (!size.ok()) return size.status();
+  ListPosition list;
+  list.page_size = *size;
+  list.fingerprint = std::move(fingerprint);
+  list.cursor = start;
+  if (!page_token.empty()) {
+    StatusOr<int64_t> cursor = ParseIntCursor(page_token, list.fingerprint);
+    if (!cursor.ok()) return cursor.status();
+    list.cursor = *cursor;
+  }
+  return list;
+}
+
+std::string CalibrationListFingerprint(const std::string& cell_id,
+                                       const CalibrationFilter& filter) {
+  const int state = filter.state.has_value() ? static_cast<int>(*filter.state) : 0;
+  auto opt = [](const std::optional<int64_t>& v) {
+    return v.has_value() ? std::to_string(*v) : std::string("-");
+  };
+  return "calibrations|" + cell_id + "|" + opt(filter.since_us) + "|" + opt(filter.until_us) + "|" +
+         std::to_string(state) + "|" + (filter.view == CalibrationView::kFull ? "full" : "basic");
+}
+
+Session WithCellSetup(Session session, const Cell& cell) {
+  if (session.mount1.empty()) {
+    session.mount1 = cell.robot1.mount;
+    session.tool_offset1_mm = cell.robot1.tool_offset_mm;
+  }
+  if (session.mount2.empty()) {
+    session.mount2 = cell.robot2.mount;
+    session.tool_offset2_mm = cell.robot2.tool_offset_mm;
+  }
+  return session;
+}
+
 std::string PointIdsJson(const std::vector<int64_t>& ids) {
   std::string out = "[";
   for (size_t i = 0; i < ids.size(); ++i) {

@@ -44,6 +44,24 @@ StatusOr<std::string> ParsePageToken(const std::string& token, const std::string
 
 StatusOr<int64_t> ParseIntCursor(const std::string& token, const std::string& fingerprint);
 
+// A list call's arguments, checked: the page size to use, the list's
+// fingerprint (what its page tokens are bound to: the list, its parent and
+// filter) and the integer cursor, from the token or `start` on the first page.
+struct ListPosition {
+  int page_size = 0;
+  std::string fingerprint;
+  int64_t cursor = 0;
+};
+StatusOr<ListPosition> StartList(std::string fingerprint, int page_size,
+                                 const std::string& page_token, int64_t start);
+
+// The fingerprint of a ListCalibrations call: its cell and its filter.
+std::string CalibrationListFingerprint(const std::string& cell_id, const CalibrationFilter& filter);
+
+// A new session as stored: a robot whose mount is empty takes the cell's
+// mount and tool offset.
+Session WithCellSetup(Session session, const Cell& cell);
+
 std::string PointIdsJson(const std::vector<int64_t>& ids);
 
 // Parses the "[1,2,3]" this file writes.

@@ -21,6 +21,7 @@
 #include <thread>
 #include <vector>
 
+#include "db/postgres_migrations.h"
 #include "db/store.h"
 #include "tests/db/pg_test_db.h"
 #include "tests/db/test_util.h"
@@ -184,8 +185,44 @@ TEST(PostgresStoreTest, ConcurrentOpensOfANewDatabaseMigrateOnce) {
   // A step applied twice would fail (its tables exist): every open succeeded.
   for (const Status& s : results) EXPECT_TRUE(s.ok()) << s.ToString();
   EXPECT_EQ(RawInt(db, "SELECT count(*) FROM handclasp_schema"), 1);
-  EXPECT_EQ(RawInt(db, "SELECT version FROM handclasp_schema"), 1);
+  EXPECT_EQ(RawInt(db, "SELECT version FROM handclasp_schema"), 2);
   EXPECT_EQ(RawInt(db, "SELECT count(*) FROM pg_trigger WHERE tgname = 'activations_in_order'"), 1);
+  EXPECT_EQ(RawInt(db, "SELECT count(*) FROM pg_proc WHERE proname = 'handclasp_add_points'"), 1);
+}
+
+// A database left at schema 1 (tables, no AddPoints function) is upgraded
+// on open, and AddPoints then numbers on from the points it holds.
+TEST(PostgresStoreTest, SchemaOneIsUpgradedOnOpen) {
+  SKIP_WITHOUT_POSTGRES();
+  PgTestDatabase db;
+  {
+    pqxx::connection c(db.uri());
+    ASSERT_TRUE(internal::PgMigrate(c, 1).ok());
+    pqxx::work tx(c);
+    tx.exec(
+        "INSERT INTO cells SELECT 'c1', '', '', 'r1', 'm', 'floor', 0, 0, 0, 'r2', 'm', "
+        "'floor', 0, 0, 0, 'alice', 1");
+    tx.exec(
+        "INSERT INTO sessions (cell_id, id, state, mount1, mount2, tool1_x, tool1_y, "
+        "tool1_z, tool2_x, tool2_y, tool2_z, opened_by, open_time) "
+        "VALUES ('c1', 1, 1, 'floor', 'floor', 0, 0, 0, 0, 0, 0, 'alice', 1)");
+    tx.exec(
+        "INSERT INTO points (cell_id, session_id, id, p1_x, p1_y, p1_z, p2_x, p2_y, p2_z, "
+        "request_id, actor, source, create_time) "
+        "SELECT 'c1', 1, i, 0, 0, 0, 0, 0, 0, '', 'alice', 'pc', 1 "
+        "FROM generate_series(1, 2) AS i");
+    tx.commit();
+  }
+  EXPECT_EQ(RawInt(db, "SELECT version FROM handclasp_schema"), 1);
+  std::unique_ptr<Store> store = Open(db);
+  ASSERT_NE(store, nullptr);
+  EXPECT_EQ(RawInt(db, "SELECT version FROM handclasp_schema"), internal::kLatestPgSchemaVersion);
+  StatusOr<AddPointsResult> added = store->AddPoints("c1", 1, "r", MakePoints(2), "a", "pc");
+  ASSERT_TRUE(added.ok()) << added.status().ToString();
+  EXPECT_EQ(added->point_ids, (std::vector<int64_t>{3, 4}));
+  StatusOr<Session> s = store->GetSession("c1", 1);
+  ASSERT_TRUE(s.ok()) << s.status().ToString();
+  EXPECT_EQ(s->point_count, 4);
 }
 
 TEST(PostgresStoreTest, NewerSchemaIsRefusedAndLeftUntouched) {
@@ -260,7 +297,7 @@ TEST(PostgresStoreTest, DescribeNamesServerSchemaAndPlaceButNoPassword) {
   ASSERT_NE(store, nullptr);
   const std::string d = store->Describe();
   EXPECT_EQ(d.rfind("postgresql 15.", 0), 0u) << d;
-  EXPECT_NE(d.find(", schema 1, handclasp@127.0.0.1:"), std::string::npos) << d;
+  EXPECT_NE(d.find(", schema 2, handclasp@127.0.0.1:"), std::string::npos) << d;
   EXPECT_NE(d.find("/" + db.name()), std::string::npos) << d;
   EXPECT_TRUE(store->Ping().ok());
 }

@@ -14,8 +14,6 @@
 // destructor.
 #pragma once
 
-#include <arpa/inet.h>
-#include <netinet/in.h>
 #include <poll.h>
 #include <sys/socket.h>
 #include <unistd.h>
@@ -29,23 +27,15 @@
 #include <thread>
 #include <vector>
 
+#include "tests/e2e/proxy_link.h"
+
 namespace handclasp::testing {
 
 class FaultProxy {
  public:
   explicit FaultProxy(int server_port) : server_port_(server_port) {
-    listen_fd_ = socket(AF_INET, SOCK_STREAM, 0);
-    sockaddr_in addr{};
-    addr.sin_family = AF_INET;
-    addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-    addr.sin_port = 0;
-    if (listen_fd_ < 0 || bind(listen_fd_, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) != 0 ||
-        listen(listen_fd_, 64) != 0) {
-      return;
-    }
-    socklen_t len = sizeof(addr);
-    getsockname(listen_fd_, reinterpret_cast<sockaddr*>(&addr), &len);
-    port_ = ntohs(addr.sin_port);
+    listen_fd_ = ListenOnLoopback(64, &port_);
+    if (listen_fd_ < 0) return;
     accept_thread_ = std::thread([this] { AcceptLoop(); });
   }
   ~FaultProxy() {
@@ -79,32 +69,6 @@ class FaultProxy {
   int64_t connections() const { return accepted_.load(); }
 
  private:
-  struct Link {
-    int client_fd = -1;
-    int server_fd = -1;
-    std::atomic<bool> cut{false};
-    ~Link() {
-      if (client_fd >= 0) close(client_fd);
-      if (server_fd >= 0) close(server_fd);
-    }
-    void Cut() {
-      if (!cut.exchange(true)) {
-        shutdown(client_fd, SHUT_RDWR);
-        shutdown(server_fd, SHUT_RDWR);
-      }
-    }
-  };
-
-  static bool WriteAll(int fd, const char* data, size_t size) {
-    while (size > 0) {
-      const ssize_t n = send(fd, data, size, MSG_NOSIGNAL);
-      if (n <= 0) return false;
-      data += n;
-      size -= static_cast<size_t>(n);
-    }
-    return true;
-  }
-
   void AcceptLoop() {
     while (!stop_) {
       pollfd p{listen_fd_, POLLIN, 0};
@@ -115,16 +79,10 @@ class FaultProxy {
         close(client_fd);
         continue;
       }
-      auto link = std::make_shared<Link>();
+      auto link = std::make_shared<ProxyLink>();
       link->client_fd = client_fd;
-      link->server_fd = socket(AF_INET, SOCK_STREAM, 0);
-      sockaddr_in addr{};
-      addr.sin_family = AF_INET;
-      addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-      addr.sin_port = htons(static_cast<uint16_t>(server_port_));
-      if (connect(link->server_fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) != 0) {
-        continue;  // the link closes both
-      }
+      link->server_fd = ConnectToLoopback(server_port_);
+      if (link->server_fd < 0) continue;  // the link closes the client's socket
       ++accepted_;
       std::lock_guard<std::mutex> lock(mu_);
       links_.push_back(link);
@@ -135,7 +93,7 @@ class FaultProxy {
 
   // One direction. While stalled nothing is read, so the sender's data waits
   // in the socket buffers and no answer ever arrives.
-  void Pump(const std::shared_ptr<Link>& link, int from, int to) {
+  void Pump(const std::shared_ptr<ProxyLink>& link, int from, int to) {
     char buffer[16384];
     while (!stop_ && !link->cut) {
       if (stalled_) {
@@ -168,8 +126,8 @@ class FaultProxy {
   std::atomic<int64_t> drops_{0};
   std::thread accept_thread_;
   std::mutex mu_;
-  std::vector<std::weak_ptr<Link>> links_;  // guarded by mu_
-  std::vector<std::thread> pumps_;          // guarded by mu_
+  std::vector<std::weak_ptr<ProxyLink>> links_;  // guarded by mu_
+  std::vector<std::thread> pumps_;               // guarded by mu_
 };
 
 }  // namespace handclasp::testing

@@ -10,8 +10,6 @@
 // stops its threads in the destructor.
 #pragma once
 
-#include <arpa/inet.h>
-#include <netinet/in.h>
 #include <poll.h>
 #include <sys/socket.h>
 #include <unistd.h>
@@ -25,23 +23,15 @@
 #include <thread>
 #include <vector>
 
+#include "tests/e2e/proxy_link.h"
+
 namespace handclasp::testing {
 
 class LostAnswerProxy {
  public:
   explicit LostAnswerProxy(int server_port) : server_port_(server_port) {
-    listen_fd_ = socket(AF_INET, SOCK_STREAM, 0);
-    sockaddr_in addr{};
-    addr.sin_family = AF_INET;
-    addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-    addr.sin_port = 0;
-    if (listen_fd_ < 0 || bind(listen_fd_, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) != 0 ||
-        listen(listen_fd_, 16) != 0) {
-      return;
-    }
-    socklen_t len = sizeof(addr);
-    getsockname(listen_fd_, reinterpret_cast<sockaddr*>(&addr), &len);
-    port_ = ntohs(addr.sin_port);
+    listen_fd_ = ListenOnLoopback(16, &port_);
+    if (listen_fd_ < 0) return;
     accept_thread_ = std::thread([this] { AcceptLoop(); });
   }
   ~LostAnswerProxy() {
@@ -72,32 +62,6 @@ class LostAnswerProxy {
   int64_t answers_lost() const { return lost_.load(); }
 
  private:
-  struct Link {
-    int client_fd = -1;
-    int server_fd = -1;
-    std::atomic<bool> cut{false};
-    ~Link() {
-      if (client_fd >= 0) close(client_fd);
-      if (server_fd >= 0) close(server_fd);
-    }
-    void Cut() {
-      if (!cut.exchange(true)) {
-        shutdown(client_fd, SHUT_RDWR);
-        shutdown(server_fd, SHUT_RDWR);
-      }
-    }
-  };
-
-  static bool WriteAll(int fd, const char* data, size_t size) {
-    while (size > 0) {
-      const ssize_t n = send(fd, data, size, MSG_NOSIGNAL);
-      if (n <= 0) return false;
-      data += n;
-      size -= static_cast<size_t>(n);
-    }
-    return true;
-  }
-
   // Reads what is there within 50 ms; 0 on nothing yet, -1 on the end.
   ssize_t ReadSome(int fd, char* buffer, size_t size) const {
     pollfd p{fd, POLLIN, 0};
@@ -114,23 +78,17 @@ class LostAnswerProxy {
       if (poll(&p, 1, 50) <= 0) continue;
       const int client_fd = accept(listen_fd_, nullptr, nullptr);
       if (client_fd < 0) continue;
-      auto link = std::make_shared<Link>();
+      auto link = std::make_shared<ProxyLink>();
       link->client_fd = client_fd;
-      link->server_fd = socket(AF_INET, SOCK_STREAM, 0);
-      sockaddr_in addr{};
-      addr.sin_family = AF_INET;
-      addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-      addr.sin_port = htons(static_cast<uint16_t>(server_port_));
-      if (connect(link->server_fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) != 0) {
-        continue;  // the link closes both
-      }
+      link->server_fd = ConnectToLoopback(server_port_);
+      if (link->server_fd < 0) continue;  // the link closes the client's socket
       std::lock_guard<std::mutex> lock(mu_);
       pumps_.emplace_back([this, link] { ClientToServer(link); });
       pumps_.emplace_back([this, link] { ServerToClient(link); });
     }
   }
 
-  void ClientToServer(const std::shared_ptr<Link>& link) {
+  void ClientToServer(const std::shared_ptr<ProxyLink>& link) {
     char buffer[16384];
     while (!stop_ && !link->cut) {
       const ssize_t n = ReadSome(link->client_fd, buffer, sizeof(buffer));
@@ -141,7 +99,7 @@ class LostAnswerProxy {
 
   // Forwards whole HTTP/2 frames (9-byte header: 24-bit length, type,
   // flags, 31-bit stream id), so that a lost answer loses all of its frame.
-  void ServerToClient(const std::shared_ptr<Link>& link) {
+  void ServerToClient(const std::shared_ptr<ProxyLink>& link) {
     std::string pending;
     std::set<uint32_t> answered;
     char buffer[16384];

@@ -17,7 +17,6 @@
 #include <stdlib.h>
 #include <sys/stat.h>
 
-#include <Eigen/Core>
 #include <chrono>
 #include <filesystem>
 #include <fstream>
@@ -31,8 +30,8 @@
 #include <vector>
 
 #include "client/lib/client.h"
-#include "core/rotation.h"
 #include "tests/e2e/cli_process.h"
+#include "tests/e2e/floor_wall_points.h"
 #include "tests/e2e/server_process.h"
 
 namespace handclasp {
@@ -40,33 +39,13 @@ namespace {
 
 using client::Client;
 using nlohmann::json;
+using testing::AddPointsTo;
 using testing::CliProcess;
 using testing::RunResult;
 using testing::ServerProcess;
 using Clock = std::chrono::steady_clock;
 
 constexpr const char* kActor = "multi-e2e";
-
-// floor:wall points of a fixed pose with 0.05 mm noise.
-void AddPointsTo(v1::AddPointsRequest* request, int n, int salt) {
-  const Eigen::Matrix3d b1_R_b2 = Rz(DegToRad(30.0)) * Ry(DegToRad(90.0)) * Rz(DegToRad(-50.0));
-  const Eigen::Vector3d b1_t_b2_mm(1500.0, -200.0, 800.0);
-  std::mt19937 rng(7 + salt);
-  std::uniform_real_distribution<double> pos(-800.0, 800.0);
-  std::normal_distribution<double> noise(0.0, 0.05);
-  for (int i = 0; i < n; ++i) {
-    const Eigen::Vector3d b2_p(pos(rng), pos(rng), pos(rng) + 1000.0);
-    const Eigen::Vector3d b1_p =
-        b1_R_b2 * b2_p + b1_t_b2_mm + Eigen::Vector3d(noise(rng), noise(rng), noise(rng));
-    v1::Point* p = request->add_points();
-    p->mutable_b1_p_mm()->set_x(b1_p.x());
-    p->mutable_b1_p_mm()->set_y(b1_p.y());
-    p->mutable_b1_p_mm()->set_z(b1_p.z());
-    p->mutable_b2_p_mm()->set_x(b2_p.x());
-    p->mutable_b2_p_mm()->set_y(b2_p.y());
-    p->mutable_b2_p_mm()->set_z(b2_p.z());
-  }
-}
 
 v1::Cell FloorWall() {
   v1::Cell c;
