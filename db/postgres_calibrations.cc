@@ -210,21 +210,11 @@ StatusOr<Page<Calibration>> PostgresStore::ListCalibrations(const std::string& c
                                                             const CalibrationFilter& filter,
                                                             int page_size,
                                                             const std::string& page_token) {
-  StatusOr<int> size = EffectivePageSize(page_size);
-  if (!size.ok()) return size.status();
+  StatusOr<ListPosition> list =
+      StartList(CalibrationListFingerprint(cell_id, filter), page_size, page_token, kMaxInt64);
+  if (!list.ok()) return list.status();
+  const int64_t below = list->cursor;  // versions < below
   const int state = filter.state.has_value() ? static_cast<int>(*filter.state) : 0;
-  auto opt = [](const std::optional<int64_t>& v) {
-    return v.has_value() ? std::to_string(*v) : std::string("-");
-  };
-  const std::string fingerprint = "calibrations|" + cell_id + "|" + opt(filter.since_us) + "|" +
-                                  opt(filter.until_us) + "|" + std::to_string(state) + "|" +
-                                  (filter.view == CalibrationView::kFull ? "full" : "basic");
-  int64_t below = kMaxInt64;  // versions < below
-  if (!page_token.empty()) {
-    StatusOr<int64_t> cursor = ParseIntCursor(page_token, fingerprint);
-    if (!cursor.ok()) return cursor.status();
-    below = *cursor;
-  }
   return Read<Page<Calibration>>(CellName(cell_id), [&](PgTx& tx) -> StatusOr<Page<Calibration>> {
     Status cell = PgRequireCell(tx, cell_id);
     if (!cell.ok()) return cell;
@@ -248,10 +238,10 @@ StatusOr<Page<Calibration>> PostgresStore::ListCalibrations(const std::string& c
     if (!active.ok()) return active.status();
     const bool full = filter.view == CalibrationView::kFull;
     for (const pqxx::row& row :
-         tx.Exec(kListCalibrations, cell_id, *active, full, lo, hi, state, *size + 1)) {
-      if (static_cast<int>(page.items.size()) == *size) {
+         tx.Exec(kListCalibrations, cell_id, *active, full, lo, hi, state, list->page_size + 1)) {
+      if (static_cast<int>(page.items.size()) == list->page_size) {
         page.next_page_token =
-            MakePageToken(fingerprint, std::to_string(page.items.back().version));
+            MakePageToken(list->fingerprint, std::to_string(page.items.back().version));
         break;
       }
       StatusOr<Calibration> c = PgReadCalibration(row);
@@ -372,22 +362,17 @@ StatusOr<std::vector<ActivationEvent>> PostgresStore::ListActivations(const std:
 
 StatusOr<Page<AuditEvent>> PostgresStore::ListAuditEvents(const std::string& cell_id, int page_size,
                                                           const std::string& page_token) {
-  StatusOr<int> size = EffectivePageSize(page_size);
-  if (!size.ok()) return size.status();
-  const std::string fingerprint = "audit|" + cell_id;
-  int64_t before = kMaxInt64;
-  if (!page_token.empty()) {
-    StatusOr<int64_t> cursor = ParseIntCursor(page_token, fingerprint);
-    if (!cursor.ok()) return cursor.status();
-    before = *cursor;
-  }
+  StatusOr<ListPosition> list = StartList("audit|" + cell_id, page_size, page_token, kMaxInt64);
+  if (!list.ok()) return list.status();
+  const int64_t before = list->cursor;
   return Read<Page<AuditEvent>>(CellName(cell_id), [&](PgTx& tx) -> StatusOr<Page<AuditEvent>> {
     Status cell = PgRequireCell(tx, cell_id);
     if (!cell.ok()) return cell;
     Page<AuditEvent> page;
-    for (const pqxx::row& row : tx.Exec(kListAudit, cell_id, before, *size + 1)) {
-      if (static_cast<int>(page.items.size()) == *size) {
-        page.next_page_token = MakePageToken(fingerprint, std::to_string(page.items.back().seq));
+    for (const pqxx::row& row : tx.Exec(kListAudit, cell_id, before, list->page_size + 1)) {
+      if (static_cast<int>(page.items.size()) == list->page_size) {
+        page.next_page_token =
+            MakePageToken(list->fingerprint, std::to_string(page.items.back().seq));
         break;
       }
       AuditEvent e;

@@ -101,15 +101,7 @@ StatusOr<Session> PostgresStore::CreateSession(const Session& session, const std
         PgFindLoggedRequest(tx, session.cell_id, RequestMethod::kCreateSession, request);
     if (!earlier.ok()) return earlier.status();
     if (earlier->has_value()) return PgSelectSession(tx, session.cell_id, (*earlier)->result_key);
-    Session s = session;
-    if (s.mount1.empty()) {
-      s.mount1 = cell->robot1.mount;
-      s.tool_offset1_mm = cell->robot1.tool_offset_mm;
-    }
-    if (s.mount2.empty()) {
-      s.mount2 = cell->robot2.mount;
-      s.tool_offset2_mm = cell->robot2.tool_offset_mm;
-    }
+    Session s = WithCellSetup(session, *cell);
     const int64_t id = PgInt64(tx.Exec(kNextSession, s.cell_id)[0][0]);
     tx.Exec(kInsertSession, s.cell_id, id, s.description, s.mount1, s.mount2, s.tool_offset1_mm[0],
             s.tool_offset1_mm[1], s.tool_offset1_mm[2], s.tool_offset2_mm[0], s.tool_offset2_mm[1],
@@ -133,22 +125,17 @@ StatusOr<Session> PostgresStore::GetSession(const std::string& cell_id, int64_t 
 
 StatusOr<Page<Session>> PostgresStore::ListSessions(const std::string& cell_id, int page_size,
                                                     const std::string& page_token) {
-  StatusOr<int> size = EffectivePageSize(page_size);
-  if (!size.ok()) return size.status();
-  const std::string fingerprint = "sessions|" + cell_id;
-  int64_t before = kMaxInt64;
-  if (!page_token.empty()) {
-    StatusOr<int64_t> cursor = ParseIntCursor(page_token, fingerprint);
-    if (!cursor.ok()) return cursor.status();
-    before = *cursor;
-  }
+  StatusOr<ListPosition> list = StartList("sessions|" + cell_id, page_size, page_token, kMaxInt64);
+  if (!list.ok()) return list.status();
+  const int64_t before = list->cursor;
   return Read<Page<Session>>(CellName(cell_id), [&](PgTx& tx) -> StatusOr<Page<Session>> {
     Status cell = PgRequireCell(tx, cell_id);
     if (!cell.ok()) return cell;
     Page<Session> page;
-    for (const pqxx::row& row : tx.Exec(kListSessions, cell_id, before, *size + 1)) {
-      if (static_cast<int>(page.items.size()) == *size) {
-        page.next_page_token = MakePageToken(fingerprint, std::to_string(page.items.back().id));
+    for (const pqxx::row& row : tx.Exec(kListSessions, cell_id, before, list->page_size + 1)) {
+      if (static_cast<int>(page.items.size()) == list->page_size) {
+        page.next_page_token =
+            MakePageToken(list->fingerprint, std::to_string(page.items.back().id));
         break;
       }
       page.items.push_back(PgReadSession(row));

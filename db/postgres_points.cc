@@ -86,8 +86,8 @@ StatusOr<AddPointsResult> PostgresStore::AddPoints(const std::string& cell_id, i
   JsonObject details = JsonObject().Add("points", n).Add("first_point", int64_t{0});
   std::string head = details.str();
   head.resize(head.size() - 2);  // "0}"
-  params.push_back(head);
-  params.push_back(
+  params.emplace_back(head);
+  params.emplace_back(
       details.Add("request_id", request_id).Add("source", source).str().substr(head.size() + 1));
   struct Outcome {
     int64_t outcome;
@@ -156,24 +156,20 @@ StatusOr<AddPointsResult> PostgresStore::ReplayPoints(PgTx& tx, const std::strin
 
 StatusOr<Page<Point>> PostgresStore::ListPoints(const std::string& cell_id, int64_t session_id,
                                                 int page_size, const std::string& page_token) {
-  StatusOr<int> size = EffectivePageSize(page_size);
-  if (!size.ok()) return size.status();
-  const std::string fingerprint = "points|" + cell_id + "|" + std::to_string(session_id);
-  int64_t after = 0;
-  if (!page_token.empty()) {
-    StatusOr<int64_t> cursor = ParseIntCursor(page_token, fingerprint);
-    if (!cursor.ok()) return cursor.status();
-    after = *cursor;
-  }
+  StatusOr<ListPosition> list =
+      StartList("points|" + cell_id + "|" + std::to_string(session_id), page_size, page_token, 0);
+  if (!list.ok()) return list.status();
+  const int64_t after = list->cursor;
   return Read<Page<Point>>(
       SessionName(cell_id, session_id), [&](PgTx& tx) -> StatusOr<Page<Point>> {
         StatusOr<Session> s = PgSelectSession(tx, cell_id, session_id);
         if (!s.ok()) return s.status();
         Page<Point> page;
-        for (const pqxx::row& row :
-             tx.Exec(kPgPointList, cell_id, session_id, after, static_cast<int64_t>(*size) + 1)) {
-          if (static_cast<int>(page.items.size()) == *size) {
-            page.next_page_token = MakePageToken(fingerprint, std::to_string(page.items.back().id));
+        for (const pqxx::row& row : tx.Exec(kPgPointList, cell_id, session_id, after,
+                                            static_cast<int64_t>(list->page_size) + 1)) {
+          if (static_cast<int>(page.items.size()) == list->page_size) {
+            page.next_page_token =
+                MakePageToken(list->fingerprint, std::to_string(page.items.back().id));
             break;
           }
           page.items.push_back(PgReadPoint(row));
