@@ -37,4 +37,10 @@ if(TARGET handclaspd AND TARGET handclasp_client)
   # it would skew.
   set_tests_properties(bench.write_scaling_check PROPERTIES LABELS bench-check TIMEOUT 120
                        RUN_SERIAL TRUE)
+  # A preload library that makes every fsync slower (a disk whose flush costs
+  # milliseconds), for measuring the benchmark where fsync dominates; README,
+  # "Write scaling". Linked into nothing.
+  add_library(slow_fsync MODULE ${PROJECT_SOURCE_DIR}/tests/bench/slow_fsync.cc)
+  target_link_libraries(slow_fsync PRIVATE ${CMAKE_DL_LIBS})
+  handclasp_warnings(slow_fsync)
 endif()
