@@ -131,20 +131,7 @@ StatusOr<Calibration> PgReadCalibration(const pqxx::row& row) {
   c.author = PgText(row[32]);
   c.create_time_us = PgInt64(row[33]);
   c.tool_offsets_json = PgText(row[38]);
-  switch (PgInt64(row[37])) {
-    case 2:
-      c.state = CalibrationState::kActive;
-      break;
-    case 3:
-      c.state = CalibrationState::kSuperseded;
-      break;
-    case 4:
-      c.state = CalibrationState::kRejected;
-      break;
-    default:
-      c.state = CalibrationState::kCandidate;
-      break;
-  }
+  c.state = CalibrationStateFromCode(PgInt64(row[37]));
   if (c.state == CalibrationState::kRejected) {
     c.rejection =
         Rejection{c.cell_id, c.version, PgInt64(row[34]), PgText(row[35]), PgText(row[36])};

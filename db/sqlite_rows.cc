@@ -99,20 +99,7 @@ StatusOr<Calibration> ReadCalibration(internal::Statement& st) {
   c.author = st.Text(32);
   c.create_time_us = st.Int64(33);
   c.tool_offsets_json = st.Text(38);
-  switch (st.Int64(37)) {
-    case 2:
-      c.state = CalibrationState::kActive;
-      break;
-    case 3:
-      c.state = CalibrationState::kSuperseded;
-      break;
-    case 4:
-      c.state = CalibrationState::kRejected;
-      break;
-    default:
-      c.state = CalibrationState::kCandidate;
-      break;
-  }
+  c.state = CalibrationStateFromCode(st.Int64(37));
   if (c.state == CalibrationState::kRejected) {
     Rejection r;
     r.cell_id = c.cell_id;

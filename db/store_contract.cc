@@ -127,6 +127,19 @@ std::string CalibrationListFingerprint(const std::string& cell_id,
          std::to_string(state) + "|" + (filter.view == CalibrationView::kFull ? "full" : "basic");
 }
 
+CalibrationState CalibrationStateFromCode(int64_t code) {
+  switch (code) {
+    case 2:
+      return CalibrationState::kActive;
+    case 3:
+      return CalibrationState::kSuperseded;
+    case 4:
+      return CalibrationState::kRejected;
+    default:
+      return CalibrationState::kCandidate;
+  }
+}
+
 Session WithCellSetup(Session session, const Cell& cell) {
   if (session.mount1.empty()) {
     session.mount1 = cell.robot1.mount;

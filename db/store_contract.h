@@ -58,6 +58,11 @@ StatusOr<ListPosition> StartList(std::string fingerprint, int page_size,
 // The fingerprint of a ListCalibrations call: its cell and its filter.
 std::string CalibrationListFingerprint(const std::string& cell_id, const CalibrationFilter& filter);
 
+// The state the queries derive from the logs, as they return it (2 ACTIVE,
+// 3 SUPERSEDED, 4 REJECTED, anything else CANDIDATE); both engines' SQL
+// computes the same code.
+CalibrationState CalibrationStateFromCode(int64_t code);
+
 // A new session as stored: a robot whose mount is empty takes the cell's
 // mount and tool offset.
 Session WithCellSetup(Session session, const Cell& cell);
