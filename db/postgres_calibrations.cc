@@ -35,13 +35,13 @@ constexpr PgQuery kLastVersionBefore{
     "last_version_before",
     "SELECT version FROM calibrations WHERE cell_id = $1 AND create_time < $2 "
     "ORDER BY create_time DESC, version DESC LIMIT 1"};
-// History, newest first: $1 cell, $2 active version, $3 full view, $4..$5
-// version range, $6 state (0 = any), $7 limit.
+// History, newest first: $1 cell, $2 full view, $3..$4 version range, $5
+// state (0 = any), $6 limit; the active version read in the same statement.
 constexpr PgQuery kListCalibrations{
     "list_calibrations",
-    "SELECT * FROM (" HC_PG_CALIBRATION_SELECT
-    "WHERE c.cell_id = $1 AND c.version BETWEEN $4 AND $5) x "
-    "WHERE ($6::int = 0 OR x.state = $6::int) ORDER BY x.version DESC LIMIT $7"};
+    "SELECT * FROM (" HC_PG_CALIBRATION_SELECT_FOR(HC_PG_ACTIVE_VERSION_OF_CELL, "$2::boolean")
+    "WHERE c.cell_id = $1 AND c.version BETWEEN $3 AND $4) x "
+    "WHERE ($5::int = 0 OR x.state = $5::int) ORDER BY x.version DESC LIMIT $6"};
 // "Active at T": $1 cell, $2 T.
 constexpr PgQuery kActiveAt{"active_at",
                             "SELECT " HC_PG_ACTIVATION_COLUMNS
@@ -180,29 +180,35 @@ StatusOr<Calibration> PostgresStore::InsertCalibration(const Calibration& record
 }
 
 StatusOr<Calibration> PostgresStore::GetCalibration(const std::string& cell_id, int64_t version) {
-  return Read<Calibration>(CalibrationName(cell_id, version),
-                           [&](PgTx& tx) { return PgSelectCalibration(tx, cell_id, version); });
+  return ReadStatement<Calibration>(CalibrationName(cell_id, version), [&](PgTx& tx) {
+    return PgSelectCalibration(tx, cell_id, version);
+  });
 }
 
 StatusOr<ActiveCalibration> PostgresStore::GetActiveCalibration(const std::string& cell_id,
                                                                 std::optional<int64_t> at_time_us) {
+  if (!at_time_us.has_value()) {
+    // The common call (what a robot program loads): one statement.
+    return ReadStatement<ActiveCalibration>(CellName(cell_id),
+                                            [&](PgTx& tx) -> StatusOr<ActiveCalibration> {
+                                              StatusOr<std::optional<ActiveCalibration>> active =
+                                                  PgSelectActiveCalibration(tx, cell_id);
+                                              if (!active.ok()) return active.status();
+                                              if (active->has_value()) return std::move(**active);
+                                              Status cell = PgRequireCell(tx, cell_id);
+                                              if (!cell.ok()) return cell;
+                                              return NoActiveCalibrationError(cell_id);
+                                            });
+  }
   return Read<ActiveCalibration>(CellName(cell_id), [&](PgTx& tx) -> StatusOr<ActiveCalibration> {
     Status cell = PgRequireCell(tx, cell_id);
     if (!cell.ok()) return cell;
-    std::optional<ActivationEvent> event;
-    if (!at_time_us.has_value()) {
-      StatusOr<std::optional<ActivationEvent>> latest = PgLatestActivation(tx, cell_id);
-      if (!latest.ok()) return latest.status();
-      event = std::move(*latest);
-      if (!event.has_value()) return NoActiveCalibrationError(cell_id);
-    } else {
-      const pqxx::result r = tx.Exec(kActiveAt, cell_id, *at_time_us);
-      if (r.empty()) return NothingActiveAtError(cell_id, *at_time_us);
-      event = PgReadActivation(r[0]);
-    }
-    StatusOr<Calibration> calibration = PgSelectCalibration(tx, cell_id, event->version);
+    const pqxx::result r = tx.Exec(kActiveAt, cell_id, *at_time_us);
+    if (r.empty()) return NothingActiveAtError(cell_id, *at_time_us);
+    const ActivationEvent event = PgReadActivation(r[0]);
+    StatusOr<Calibration> calibration = PgSelectCalibration(tx, cell_id, event.version);
     if (!calibration.ok()) return calibration.status();
-    return ActiveCalibration{std::move(*calibration), std::move(*event)};
+    return ActiveCalibration{std::move(*calibration), event};
   });
 }
 
@@ -215,41 +221,47 @@ StatusOr<Page<Calibration>> PostgresStore::ListCalibrations(const std::string& c
   if (!list.ok()) return list.status();
   const int64_t below = list->cursor;  // versions < below
   const int state = filter.state.has_value() ? static_cast<int>(*filter.state) : 0;
-  return Read<Page<Calibration>>(CellName(cell_id), [&](PgTx& tx) -> StatusOr<Page<Calibration>> {
-    Status cell = PgRequireCell(tx, cell_id);
-    if (!cell.ok()) return cell;
-    // Create times never decrease with the version, so the time window is
-    // a version range, found with two index seeks.
-    int64_t lo = 1;
-    int64_t hi = below - 1;
-    if (filter.since_us.has_value()) {
-      const std::optional<int64_t> v =
-          OptionalInt(tx.Exec(kFirstVersionAtOrAfter, cell_id, *filter.since_us));
-      lo = v.value_or(kMaxInt64);
-    }
-    if (filter.until_us.has_value()) {
-      const std::optional<int64_t> v =
-          OptionalInt(tx.Exec(kLastVersionBefore, cell_id, *filter.until_us));
-      hi = std::min(hi, v.value_or(0));
-    }
-    Page<Calibration> page;
-    if (lo > hi) return page;
-    StatusOr<std::optional<int64_t>> active = PgActiveVersion(tx, cell_id);
-    if (!active.ok()) return active.status();
-    const bool full = filter.view == CalibrationView::kFull;
-    for (const pqxx::row& row :
-         tx.Exec(kListCalibrations, cell_id, *active, full, lo, hi, state, list->page_size + 1)) {
-      if (static_cast<int>(page.items.size()) == list->page_size) {
-        page.next_page_token =
-            MakePageToken(list->fingerprint, std::to_string(page.items.back().version));
-        break;
-      }
-      StatusOr<Calibration> c = PgReadCalibration(row);
-      if (!c.ok()) return c.status();
-      page.items.push_back(std::move(*c));
-    }
-    return page;
-  });
+  // Outside a transaction: the list is one statement (its states and the
+  // active version in one snapshot); the version range before it comes from
+  // create times, which never change, and the cell check after it (only
+  // for an empty page) from a cell, which is never deleted.
+  return ReadStatement<Page<Calibration>>(
+      CellName(cell_id), [&](PgTx& tx) -> StatusOr<Page<Calibration>> {
+        // Create times never decrease with the version, so the time window
+        // is a version range, found with two index seeks.
+        int64_t lo = 1;
+        int64_t hi = below - 1;
+        if (filter.since_us.has_value()) {
+          const std::optional<int64_t> v =
+              OptionalInt(tx.Exec(kFirstVersionAtOrAfter, cell_id, *filter.since_us));
+          lo = v.value_or(kMaxInt64);
+        }
+        if (filter.until_us.has_value()) {
+          const std::optional<int64_t> v =
+              OptionalInt(tx.Exec(kLastVersionBefore, cell_id, *filter.until_us));
+          hi = std::min(hi, v.value_or(0));
+        }
+        Page<Calibration> page;
+        if (lo <= hi) {
+          const bool full = filter.view == CalibrationView::kFull;
+          for (const pqxx::row& row :
+               tx.Exec(kListCalibrations, cell_id, full, lo, hi, state, list->page_size + 1)) {
+            if (static_cast<int>(page.items.size()) == list->page_size) {
+              page.next_page_token =
+                  MakePageToken(list->fingerprint, std::to_string(page.items.back().version));
+              break;
+            }
+            StatusOr<Calibration> c = PgReadCalibration(row);
+            if (!c.ok()) return c.status();
+            page.items.push_back(std::move(*c));
+          }
+        }
+        if (page.items.empty()) {
+          Status cell = PgRequireCell(tx, cell_id);
+          if (!cell.ok()) return cell;
+        }
+        return page;
+      });
 }
 
 StatusOr<ActivationEvent> PostgresStore::Activate(const std::string& cell_id, int64_t version,

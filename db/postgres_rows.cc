@@ -22,8 +22,20 @@ constexpr PgQuery kLatestActivation{
 constexpr PgQuery kSelectActivation{"select_activation",
                                     "SELECT " HC_PG_ACTIVATION_COLUMNS
                                     " FROM activations WHERE cell_id = $1 AND seq = $2"};
+// $1 cell, $2 version; the active version in the same statement.
 constexpr PgQuery kSelectCalibration{
-    "select_calibration", HC_PG_CALIBRATION_SELECT "WHERE c.cell_id = $1 AND c.version = $4"};
+    "select_calibration",
+    HC_PG_CALIBRATION_SELECT_FOR(HC_PG_ACTIVE_VERSION_OF_CELL,
+                                 "true") "WHERE c.cell_id = $1 AND c.version = $2"};
+// $1 cell: the calibration of the latest activation, then that activation's
+// columns (kActivationColumns of them), in one statement.
+constexpr PgQuery kSelectActiveCalibration{
+    "select_active_calibration",
+    "WITH la AS (SELECT " HC_PG_ACTIVATION_COLUMNS
+    " FROM activations WHERE cell_id = $1 ORDER BY seq DESC LIMIT 1) "
+    "SELECT q.*, la.* FROM la JOIN (" HC_PG_CALIBRATION_SELECT_FOR(
+        "(SELECT version FROM la)", "true") "WHERE c.cell_id = $1) q ON q.version = la.version"};
+constexpr pqxx::row::size_type kActivationColumns = 7;
 constexpr PgQuery kFindRequest{"find_request",
                                "SELECT method, content_sha256, resource, result_key, create_time "
                                "FROM request_log WHERE cell_id = $1 AND request_id = $2"};
@@ -198,21 +210,24 @@ StatusOr<ActivationEvent> PgSelectActivation(PgTx& tx, const std::string& cell, 
   return PgReadActivation(r[0]);
 }
 
-StatusOr<std::optional<int64_t>> PgActiveVersion(PgTx& tx, const std::string& cell) {
-  StatusOr<std::optional<ActivationEvent>> latest = PgLatestActivation(tx, cell);
-  if (!latest.ok()) return latest.status();
-  if (!latest->has_value()) return std::optional<int64_t>();
-  return std::optional<int64_t>((*latest)->version);
-}
-
 StatusOr<Calibration> PgSelectCalibration(PgTx& tx, const std::string& cell, int64_t version) {
-  StatusOr<std::optional<int64_t>> active = PgActiveVersion(tx, cell);
-  if (!active.ok()) return active.status();
-  const pqxx::result r = tx.Exec(kSelectCalibration, cell, *active, true, version);
+  const pqxx::result r = tx.Exec(kSelectCalibration, cell, version);
   if (!r.empty()) return PgReadCalibration(r[0]);
   Status cell_exists = PgRequireCell(tx, cell);
   if (!cell_exists.ok()) return cell_exists;
   return NotFound(CalibrationName(cell, version));
+}
+
+StatusOr<std::optional<ActiveCalibration>> PgSelectActiveCalibration(PgTx& tx,
+                                                                     const std::string& cell) {
+  const pqxx::result r = tx.Exec(kSelectActiveCalibration, cell);
+  if (r.empty()) return std::optional<ActiveCalibration>();
+  const pqxx::row& row = r[0];
+  const pqxx::row::size_type split = row.size() - kActivationColumns;
+  StatusOr<Calibration> calibration = PgReadCalibration(row.slice(0, split));
+  if (!calibration.ok()) return calibration.status();
+  return std::optional<ActiveCalibration>(
+      ActiveCalibration{std::move(*calibration), PgReadActivation(row.slice(split, row.size()))});
 }
 
 StatusOr<std::optional<LoggedRequest>> PgFindLoggedRequest(PgTx& tx, const std::string& cell_id,

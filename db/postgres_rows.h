@@ -22,11 +22,15 @@ namespace handclasp::db::internal {
   "robot2_mount, robot2_tool_x, robot2_tool_y, robot2_tool_z, created_by, "  \
   "create_time"
 
+// The point count is the highest point id: ids are gapless 1..n per session
+// and points are never deleted (verify-store checks both), so it is one
+// index seek, where count(*) read every point of the session on every
+// AddPoints.
 #define HC_PG_SESSION_SELECT                                             \
   "SELECT s.cell_id, s.id, s.state, s.description, s.mount1, s.mount2, " \
   "s.tool1_x, s.tool1_y, s.tool1_z, s.tool2_x, s.tool2_y, s.tool2_z, "   \
   "s.opened_by, s.open_time, s.close_time, s.closed_by, "                \
-  "(SELECT count(*) FROM points p "                                      \
+  "(SELECT coalesce(max(p.id), 0) FROM points p "                        \
   "   WHERE p.cell_id = s.cell_id AND p.session_id = s.id), "            \
   "(SELECT count(*) FROM point_exclusions e "                            \
   "   WHERE e.cell_id = s.cell_id AND e.session_id = s.id) "             \
@@ -43,24 +47,31 @@ namespace handclasp::db::internal {
 #define HC_PG_ACTIVATION_COLUMNS \
   "cell_id, seq, version, activated_time, actor, reason, previous_version"
 
-// Derived state: $2 = the cell's active version (NULL if none).
-#define HC_PG_CALIBRATION_STATE                                          \
-  "(CASE WHEN r.version IS NOT NULL THEN 4 WHEN c.version = $2::bigint " \
-  "THEN 2 WHEN EXISTS (SELECT 1 FROM activations a WHERE a.cell_id = "   \
+// Derived state, given an SQL expression for the cell's active version
+// (NULL if none).
+#define HC_PG_CALIBRATION_STATE_FOR(active)                             \
+  "(CASE WHEN r.version IS NOT NULL THEN 4 WHEN c.version = " active    \
+  " THEN 2 WHEN EXISTS (SELECT 1 FROM activations a WHERE a.cell_id = " \
   "c.cell_id AND a.version = c.version) THEN 3 ELSE 1 END)"
+// The active version read in the same statement (so in the same snapshot)
+// from the cell's latest activation: $1 = the cell.
+#define HC_PG_ACTIVE_VERSION_OF_CELL                                              \
+  "(SELECT la.version FROM activations la WHERE la.cell_id = $1 ORDER BY la.seq " \
+  "DESC LIMIT 1)"
 
-// $1 cell, $2 active version, $3 true = the full view.
-#define HC_PG_CALIBRATION_SELECT                                                 \
+// The calibration columns PgReadCalibration reads, given SQL for the active
+// version and for "the full view" (false leaves the long columns empty).
+#define HC_PG_CALIBRATION_SELECT_FOR(active, full) \
   "SELECT c.cell_id, c.version, c.session_id, c.r11, c.r12, c.r13, c.r21, "      \
   "c.r22, c.r23, c.r31, c.r32, c.r33, c.tx, c.ty, c.tz, c.qw, c.qx, c.qy, "      \
   "c.qz, c.euler_z1_deg, c.euler_y_deg, c.euler_z2_deg, c.model, "               \
   "c.estimator, c.options, "                                                     \
-  "CASE WHEN $3::boolean THEN c.point_ids ELSE '[]' END, c.point_set_sha256, "   \
-  "CASE WHEN $3::boolean THEN c.residuals END, "                                 \
-  "CASE WHEN $3::boolean THEN c.uncertainty END, "                               \
-  "CASE WHEN $3::boolean THEN c.diagnostics END, "                               \
-  "CASE WHEN $3::boolean THEN c.solver_summary ELSE '' END, c.label, c.author, " \
-  "c.create_time, r.reject_time, r.actor, r.reason, " HC_PG_CALIBRATION_STATE    \
+  "CASE WHEN " full " THEN c.point_ids ELSE '[]' END, c.point_set_sha256, "   \
+  "CASE WHEN " full " THEN c.residuals END, "                                 \
+  "CASE WHEN " full " THEN c.uncertainty END, "                               \
+  "CASE WHEN " full " THEN c.diagnostics END, "                               \
+  "CASE WHEN " full " THEN c.solver_summary ELSE '' END, c.label, c.author, " \
+  "c.create_time, r.reject_time, r.actor, r.reason, " HC_PG_CALIBRATION_STATE_FOR(active) \
   " AS state, c.tool_offsets "                                                   \
   "FROM calibrations c LEFT JOIN rejections r ON r.cell_id = c.cell_id "         \
   "AND r.version = c.version "
@@ -89,8 +100,11 @@ StatusOr<Session> PgSelectSession(PgTx& tx, const std::string& cell, int64_t ses
 StatusOr<Point> PgSelectPoint(PgTx& tx, const std::string& cell, int64_t session, int64_t point);
 StatusOr<std::optional<ActivationEvent>> PgLatestActivation(PgTx& tx, const std::string& cell);
 StatusOr<ActivationEvent> PgSelectActivation(PgTx& tx, const std::string& cell, int64_t seq);
-StatusOr<std::optional<int64_t>> PgActiveVersion(PgTx& tx, const std::string& cell);
 StatusOr<Calibration> PgSelectCalibration(PgTx& tx, const std::string& cell, int64_t version);
+// The cell's active calibration with its activation, one statement (so one
+// snapshot even outside a transaction); nullopt when nothing was activated.
+StatusOr<std::optional<ActiveCalibration>> PgSelectActiveCalibration(PgTx& tx,
+                                                                     const std::string& cell);
 
 // The request log (store_contract.h has the comparison and its messages).
 StatusOr<std::optional<LoggedRequest>> PgFindLoggedRequest(PgTx& tx, const std::string& cell_id,

@@ -101,7 +101,7 @@ class PostgresStore final : public Store {
                                                      const RequestKey& request) override;
 
  private:
-  enum class TxKind { kRead, kWrite, kAutocommit };
+  enum class TxKind { kRead, kWrite, kAutocommit, kReadStatement };
 
   template <typename T, typename Body>
   StatusOr<T> Read(const std::string& what, Body&& body) {
@@ -110,6 +110,14 @@ class PostgresStore final : public Store {
   template <typename T, typename Body>
   StatusOr<T> Write(const std::string& what, Body&& body) {
     return Run<T>(TxKind::kWrite, what, body);
+  }
+  // body reads with ONE statement (one snapshot) outside a transaction block:
+  // one round trip instead of BEGIN, statement, COMMIT. A second statement
+  // is allowed only where it needs no common snapshot with the first (a
+  // NOT_FOUND that asks whether the cell exists: cells are never deleted).
+  template <typename T, typename Body>
+  StatusOr<T> ReadStatement(const std::string& what, Body&& body) {
+    return Run<T>(TxKind::kReadStatement, what, body);
   }
   // body runs ONE statement outside a transaction block: PostgreSQL runs it
   // as its own transaction and commits it before answering (one round trip
@@ -148,10 +156,10 @@ class PostgresStore final : public Store {
                              bool* conflict) {
     bool committing = false;
     try {
-      if (kind == TxKind::kAutocommit) {
+      if (kind == TxKind::kAutocommit || kind == TxKind::kReadStatement) {
         pqxx::nontransaction tx(c.raw());
         PgTx t(c, tx);
-        committing = true;  // the statement commits itself
+        committing = kind == TxKind::kAutocommit;  // the statement commits itself
         return body(t);
       }
       if (kind == TxKind::kRead) {

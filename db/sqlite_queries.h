@@ -11,11 +11,15 @@ namespace handclasp::db::internal {
   "robot2_mount, robot2_tool_x, robot2_tool_y, robot2_tool_z, created_by, "  \
   "create_time"
 
+// The point count is the highest point id: ids are gapless 1..n per session
+// and points are never deleted (verify-store checks both), so it is one
+// index seek, where count(*) read every point of the session on every
+// AddPoints.
 #define HC_SESSION_SELECT                                                \
   "SELECT s.cell_id, s.id, s.state, s.description, s.mount1, s.mount2, " \
   "s.tool1_x, s.tool1_y, s.tool1_z, s.tool2_x, s.tool2_y, s.tool2_z, "   \
   "s.opened_by, s.open_time, s.close_time, s.closed_by, "                \
-  "(SELECT count(*) FROM points p "                                      \
+  "(SELECT coalesce(max(p.id), 0) FROM points p "                        \
   "   WHERE p.cell_id = s.cell_id AND p.session_id = s.id), "            \
   "(SELECT count(*) FROM point_exclusions e "                            \
   "   WHERE e.cell_id = s.cell_id AND e.session_id = s.id) "             \
@@ -51,6 +55,9 @@ namespace handclasp::db::internal {
 
 #define HC_ACTIVATION_COLUMNS \
   "cell_id, seq, version, activated_time, actor, reason, previous_version"
+
+// One session: ?1 cell, ?2 session.
+inline constexpr char kSelectSessionSql[] = HC_SESSION_SELECT "WHERE s.cell_id = ?1 AND s.id = ?2";
 
 // Parameters: ?1 cell, ?2 active version (NULL if none), ?3 1 = full view,
 // ?4 version.

@@ -158,7 +158,7 @@ StatusOr<Cell> SelectCell(Connection& c, const std::string& cell) {
 // kNotFound names the cell when it is the cell that is missing.
 StatusOr<Session> SelectSession(Connection& c, const std::string& cell, int64_t session) {
   {
-    StatusOr<StatementRef> st = c.Prepare(HC_SESSION_SELECT "WHERE s.cell_id = ?1 AND s.id = ?2");
+    StatusOr<StatementRef> st = c.Prepare(kSelectSessionSql);
     if (!st.ok()) return st.status();
     Status bound = (*st)->BindAll(cell, session);
     if (!bound.ok()) return bound;

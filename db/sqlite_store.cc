@@ -43,30 +43,50 @@ Status SqliteStore::Ping() {
 // --- group commit (see sqlite_store.h) -----------------------------------------
 
 Status SqliteStore::GroupCommit(PendingWrite* write) {
-  std::unique_lock<std::mutex> lock(group_mu_);
-  group_queue_.push_back(write);
-  while (!write->done) {
-    if (group_leader_) {
-      group_cv_.wait(lock);
-      continue;
-    }
-    // Lead the next group: everything queued, in order (this write may not
-    // be in it when more than max_group_writes wait; it then loops).
-    group_leader_ = true;
-    std::vector<PendingWrite*> group;
+  bool lead = false;
+  {
+    std::lock_guard<std::mutex> lock(group_mu_);
+    group_queue_.push_back(write);
+    if (!group_leader_) lead = group_leader_ = true;  // the queue held only this write
+  }
+  if (!lead) {
+    std::unique_lock<std::mutex> lock(write->mu);
+    write->cv.wait(lock, [write] { return write->state != PendingWrite::State::kQueued; });
+    if (write->state == PendingWrite::State::kDone) return write->outcome;
+  }
+  // This write leads: it is the oldest queued (a new leader found the queue
+  // empty; a handed-over one is the front), so it is in the group it runs.
+  std::vector<PendingWrite*> group;
+  {
+    std::lock_guard<std::mutex> lock(group_mu_);
     const auto most = static_cast<size_t>(options_.max_group_writes);
     while (!group_queue_.empty() && group.size() < most) {
       group.push_back(group_queue_.front());
       group_queue_.pop_front();
     }
-    lock.unlock();
-    RunGroup(group);
-    lock.lock();
-    for (PendingWrite* w : group) w->done = true;
-    group_leader_ = false;
-    group_cv_.notify_all();
+  }
+  RunGroup(group);
+  PendingWrite* next = nullptr;
+  {
+    std::lock_guard<std::mutex> lock(group_mu_);
+    if (group_queue_.empty()) {
+      group_leader_ = false;
+    } else {
+      next = group_queue_.front();  // it takes itself and what queued behind it
+    }
+  }
+  // The next group starts before this one's writers are woken.
+  if (next != nullptr) Signal(*next, PendingWrite::State::kLead);
+  for (PendingWrite* w : group) {
+    if (w != write) Signal(*w, PendingWrite::State::kDone);
   }
   return write->outcome;
+}
+
+void SqliteStore::Signal(PendingWrite& w, PendingWrite::State state) {
+  std::lock_guard<std::mutex> lock(w.mu);
+  w.state = state;
+  w.cv.notify_one();
 }
 
 Status SqliteStore::EnsureWriter() {

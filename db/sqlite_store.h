@@ -169,12 +169,21 @@ class SqliteStore final : public Store {
     return std::move(*result);
   }
 
-  // One write of a group commit.
+  // One write of a group commit. Each has its own lock and condition, so
+  // that the end of a group wakes exactly its writers and the next leader
+  // (one condition for all woke every waiting writer, the next group's too,
+  // to fight over one mutex).
   struct PendingWrite {
+    enum class State { kQueued, kLead, kDone };
     std::function<Status(Connection&)> run;  // the write's body
-    Status outcome;                          // set by the leader
-    bool done = false;                       // under group_mu_
+    Status outcome;                          // set by the leader before kDone
+    std::mutex mu;
+    std::condition_variable cv;
+    State state = State::kQueued;  // guarded by mu
   };
+  // Sets w's state and wakes its thread (under w.mu, so that w, which lives
+  // on that thread's stack, outlives the call).
+  static void Signal(PendingWrite& w, PendingWrite::State state);
   // Queues `write` and returns its outcome once its group is done.
   Status GroupCommit(PendingWrite* write);
   // The leader's part: one transaction for `group` on the writer.
@@ -266,7 +275,7 @@ class SqliteStore final : public Store {
   std::unique_ptr<Connection> writer_;
 
   std::mutex group_mu_;
-  std::condition_variable group_cv_;
+  // Waiting writes, oldest first; empty whenever group_leader_ is false.
   std::deque<PendingWrite*> group_queue_;  // guarded by group_mu_
   bool group_leader_ = false;              // a group is being run; guarded by group_mu_
   // GetWriteStats; updated by the leader.

@@ -61,6 +61,7 @@ if(HANDCLASP_TEST_FAILPOINTS)
   target_compile_definitions(handclaspd PRIVATE HANDCLASP_TEST_FAILPOINTS=1)
 endif()
 target_link_libraries(handclaspd PRIVATE handclasp_server handclasp_daemon
-                      gRPC::grpc++_reflection spdlog::spdlog CLI11::CLI11 Threads::Threads)
+                      gRPC::grpc++_reflection spdlog::spdlog CLI11::CLI11 Threads::Threads
+                      absl::synchronization)
 handclasp_warnings(handclaspd)
 install(TARGETS handclaspd RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR} COMPONENT server)

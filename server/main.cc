@@ -32,6 +32,7 @@
 // re-reads it and the tokens file (server/config.h). Under systemd
 // (Type=notify) it reports READY=1 once it serves, RELOADING=1, STOPPING=1,
 // and pings the watchdog (server/systemd.h).
+#include <absl/synchronization/mutex.h>
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/health_check_service_interface.h>
@@ -150,6 +151,12 @@ int HashToken() {
 // (std::bad_alloc, std::system_error from a thread, spdlog) is logged and is
 // exit status 1, not std::terminate.
 int main(int argc, char** argv) try {
+  // Debian builds Abseil without NDEBUG, so every absl::Mutex (gRPC's locks)
+  // keeps a global lock-order graph for deadlock detection: a global lock
+  // and graph updates on every lock and every mutex destroyed. It is a
+  // debugging aid for Abseil's own users; here it cost several percent of
+  // the CPU of each call (perf, README "Write scaling").
+  absl::SetMutexDeadlockDetectionMode(absl::OnDeadlockCycle::kIgnore);
   if (argc >= 2 && std::string(argv[1]) == "hash-token") return HashToken();
   if (argc >= 2 && std::string(argv[1]) == "backup") {
     return handclasp::server::RunBackupCommand(argc, argv);
@@ -480,6 +487,14 @@ int main(int argc, char** argv) try {
   grpc::ResourceQuota quota("handclaspd");
   quota.SetMaxThreads(max_threads);
   builder.SetResourceQuota(quota);
+  // The synchronous server keeps at most MAX_POLLERS threads waiting for the
+  // next call (gRPC's default: 2) and ends any thread beyond that when its
+  // call returns. Calls that wait (a write waits for its group's fsync)
+  // return together, so under concurrent writes nearly every call created
+  // and ended a thread (clone, stack mmap/munmap, TLB shootdowns: a third
+  // of the server's CPU at 32 writers). Threads stay instead, up to
+  // --max-threads, which bounds them anyway.
+  builder.SetSyncServerOption(grpc::ServerBuilder::SyncServerOption::MAX_POLLERS, max_threads);
   builder.AddListeningPort(listen, credentials, &selected_port);
   builder.RegisterService(&gated_service);
   std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> interceptors;

@@ -12,11 +12,15 @@ if(TARGET handclaspd AND TARGET handclasp_client)
   target_compile_definitions(load_bench PRIVATE HANDCLASPD_PATH="$<TARGET_FILE:handclaspd>")
   add_dependencies(load_bench handclaspd)
   handclasp_warnings(load_bench)
+  # RUN_SERIAL: ratios of latencies within one run; a test beside it (the
+  # other engine's load check, a crash test) would add its own load to one
+  # method's calls and not to another's (in CI the two checks side by side
+  # once gave CompareCalibrations 7.2x the Check).
   add_test(NAME bench.load_check COMMAND load_bench --check)
-  set_tests_properties(bench.load_check PROPERTIES LABELS bench-check TIMEOUT 60)
+  set_tests_properties(bench.load_check PROPERTIES LABELS bench-check TIMEOUT 60 RUN_SERIAL TRUE)
   # The same mixed workload on PostgreSQL (deploy/test.sh's test cluster).
   add_test(NAME bench.load_check.pg COMMAND load_bench --check)
-  set_tests_properties(bench.load_check.pg PROPERTIES LABELS bench-check TIMEOUT 60
+  set_tests_properties(bench.load_check.pg PROPERTIES LABELS bench-check TIMEOUT 60 RUN_SERIAL TRUE
                        ENVIRONMENT "HANDCLASP_TEST_ENGINE=postgres")
 endif()
 # How durable writes scale with clients (group commit): 1-64 writers against

@@ -145,7 +145,15 @@ struct Connection {
   std::unique_ptr<grpc::health::v1::Health::Stub> health;
 };
 
-Connection Connect(const std::string& target, const std::string& actor) {
+// How long a client may take to connect before the run starts.
+constexpr auto kConnectTimeout = std::chrono::seconds(20);
+
+// Connects before the run's clock starts and waits until the connection is
+// READY (gRPC reconnects with its backoff meanwhile), so that the table
+// measures calls on established connections, as cell PCs that stay
+// connected make them, and not 32 TCP and HTTP/2 handshakes racing the
+// first calls. error: why the connection did not come up in time.
+Connection Connect(const std::string& target, const std::string& actor, std::string* error) {
   // Channels with equal arguments share one connection through gRPC's global
   // subchannel pool; 32 cell PCs have 32 connections, so each client gets a
   // pool of its own.
@@ -166,6 +174,11 @@ Connection Connect(const std::string& target, const std::string& actor) {
       std::shared_ptr<v1::HandclaspService::StubInterface>(v1::HandclaspService::NewStub(channel)),
       options);
   c.health = grpc::health::v1::Health::NewStub(channel);
+  if (!channel->WaitForConnected(std::chrono::system_clock::now() + kConnectTimeout)) {
+    *error = actor + ": not connected to " + target + " within " +
+             std::to_string(kConnectTimeout.count()) + " s (channel state " +
+             std::to_string(static_cast<int>(channel->GetState(false))) + ")";
+  }
   return c;
 }
 
@@ -254,10 +267,9 @@ struct Run {
 };
 
 // A cell PC on cell `index`: pushes points, solves, rotates sessions.
-void CellPc(const Run& run, int index, Recorder& rec) {
+void CellPc(const Run& run, int index, Connection& c, Recorder& rec) {
   std::mt19937_64 rng(run.flags.seed * 1000003u + static_cast<uint64_t>(index));
   const CellSpec& cell = run.cells[index];
-  Connection c = Connect(run.flags.target, "cell-pc-" + std::to_string(index));
   auto open_session = [&]() -> std::string {
     const auto start = Clock::now();
     auto s = c.client->CreateSession(cell.name, v1::Session());
@@ -351,9 +363,8 @@ void CellPc(const Run& run, int index, Recorder& rec) {
 // An engineer: reads history everywhere, activates on the cells it owns
 // (cells i with i % engineers == index, so that no two engineers race to
 // activate the same version, which would rightly fail with ALREADY_EXISTS).
-void Engineer(const Run& run, int index, int engineers, Recorder& rec) {
+void Engineer(const Run& run, int index, int engineers, Connection& c, Recorder& rec) {
   std::mt19937_64 rng(run.flags.seed * 7919u + 500009u + static_cast<uint64_t>(index));
-  Connection c = Connect(run.flags.target, "engineer-" + std::to_string(index));
   std::vector<int> owned;
   for (int i = index; i < static_cast<int>(run.cells.size()); i += engineers) owned.push_back(i);
   size_t next_owned = 0;
@@ -572,20 +583,50 @@ int main(int argc, char** argv) {
     return status;
   }
 
+  // Every client connected first (in parallel: each waits for READY).
+  std::vector<Connection> connections(flags.clients);
+  std::vector<std::string> connect_errors(flags.clients);
+  {
+    std::vector<std::thread> connecting;
+    for (int i = 0; i < flags.clients; ++i) {
+      const std::string actor = i < cell_pcs ? "cell-pc-" + std::to_string(i)
+                                             : "engineer-" + std::to_string(i - cell_pcs);
+      connecting.emplace_back([&connections, &connect_errors, &flags, i, actor] {
+        connections[i] = Connect(flags.target, actor, &connect_errors[i]);
+      });
+    }
+    for (auto& t : connecting) t.join();
+  }
+  for (const std::string& e : connect_errors) {
+    if (!e.empty()) {
+      std::fprintf(stderr, "connecting: %s\n", e.c_str());
+      status = 1;
+    }
+  }
+  if (status != 0) {
+    connections.clear();
+    setup.reset();
+    if (server) server->Terminate();
+    if (!dir.empty()) handclasp::testing::RemoveDir(dir);
+    return status;
+  }
+
   std::vector<Recorder> recorders(flags.clients);
   const auto start = Clock::now();
   run.end = start + std::chrono::milliseconds(static_cast<int64_t>(flags.seconds * 1000.0));
   std::vector<std::thread> threads;
   threads.reserve(cell_pcs);
   for (int i = 0; i < cell_pcs; ++i) {
-    threads.emplace_back([&run, &recorders, i] { CellPc(run, i, recorders[i]); });
+    threads.emplace_back(
+        [&run, &connections, &recorders, i] { CellPc(run, i, connections[i], recorders[i]); });
   }
   for (int e = 0; e < engineers; ++e) {
-    threads.emplace_back([&run, &recorders, e, engineers, cell_pcs] {
-      Engineer(run, e, engineers, recorders[cell_pcs + e]);
+    threads.emplace_back([&run, &connections, &recorders, e, engineers, cell_pcs] {
+      Engineer(run, e, engineers, connections[cell_pcs + e], recorders[cell_pcs + e]);
     });
   }
   for (auto& t : threads) t.join();
+  connections.clear();  // the server's graceful shutdown waits for clients to go
   const double elapsed_s = std::chrono::duration<double>(Clock::now() - start).count();
 
   Recorder all;
@@ -615,7 +656,10 @@ int main(int argc, char** argv) {
       "connection, closed loop, %.0f s, seed %llu, server %s%s\n\n",
       flags.clients, cell_pcs, cell_pcs, engineers, elapsed_s,
       static_cast<unsigned long long>(flags.seed), flags.target.c_str(),
-      server ? " (handclaspd started here, fresh SQLite file)" : "");
+      !server ? ""
+      : handclasp::testing::TestEngineIsPostgres()
+          ? " (handclaspd started here, fresh PostgreSQL database)"
+          : " (handclaspd started here, fresh SQLite file)");
   const std::vector<double>& check = all.latency_ms[kCheck];
   const double check_p50 = QuantileOfSorted(check, 0.50), check_p99 = QuantileOfSorted(check, 0.99);
   std::printf("%-26s %9s %7s %9s %9s %9s %10s %10s %9s\n", "method", "calls", "errors", "p50 ms",

@@ -475,6 +475,46 @@ TEST_F(SqliteStoreTest, HotQueriesUseIndexesNotScans) {
   }
 }
 
+// The virtual-machine steps SQLite takes to run `sql` once with ?1 = cell,
+// ?2 = session (a count of the work that does not depend on the machine),
+// and the point count (column 16) it read.
+int SessionSelectSteps(sqlite3* db, const char* sql, const char* cell, int64_t session,
+                       int64_t* point_count) {
+  sqlite3_stmt* st = nullptr;
+  EXPECT_EQ(sqlite3_prepare_v2(db, sql, -1, &st, nullptr), SQLITE_OK) << sqlite3_errmsg(db);
+  sqlite3_bind_text(st, 1, cell, -1, SQLITE_TRANSIENT);
+  sqlite3_bind_int64(st, 2, session);
+  EXPECT_EQ(sqlite3_step(st), SQLITE_ROW) << sqlite3_errmsg(db);
+  *point_count = sqlite3_column_int64(st, 16);
+  const int steps = sqlite3_stmt_status(st, SQLITE_STMTSTATUS_VM_STEP, 0);
+  sqlite3_finalize(st);
+  return steps;
+}
+
+// Every AddPoints reads its session (state, point count) first, so that read
+// must cost the same for a session of 3 points and one of 3,000: a count(*)
+// over the session's points made every AddPoints slower as the session grew.
+TEST_F(SqliteStoreTest, ReadingASessionDoesNotGrowWithItsPoints) {
+  MakeCellWithPoints("small", 3);
+  MakeCellWithPoints("large", 3);
+  for (int i = 0; i < 3; ++i) {
+    ASSERT_TRUE(
+        store_->AddPoints("large", 1, "big" + std::to_string(i), MakePoints(999), "alice", "peer")
+            .ok());
+  }
+  RawDb raw(path_);
+  int64_t small_count = 0, large_count = 0;
+  const int small_steps =
+      SessionSelectSteps(raw.get(), internal::kSelectSessionSql, "small", 1, &small_count);
+  const int large_steps =
+      SessionSelectSteps(raw.get(), internal::kSelectSessionSql, "large", 1, &large_count);
+  EXPECT_EQ(small_count, 3);
+  EXPECT_EQ(large_count, 3000);
+  EXPECT_GT(small_steps, 0);
+  EXPECT_EQ(large_steps, small_steps) << "reading a session of 3,000 points took " << large_steps
+                                      << " steps, one of 3 took " << small_steps;
+}
+
 // (StoreTest is instantiated on both engines in store_test.cc.)
 
 }  // namespace
