@@ -40,12 +40,6 @@ StatusOr<AddPointsResult> PostgresStore::AddPoints(const std::string& cell_id, i
                                                    const std::string& peer) {
   Status batch = CheckPointBatch(request_id, points);
   if (!batch.ok()) return batch;
-  for (size_t i = 0; i < points.size(); ++i) {
-    const std::string at = "points[" + std::to_string(i) + "].";
-    Status json = CheckJsonField(points[i].raw_pose1_json, at + "raw_pose1_json");
-    if (json.ok()) json = CheckJsonField(points[i].raw_pose2_json, at + "raw_pose2_json");
-    if (!json.ok()) return json;
-  }
   const std::string what = SessionName(cell_id, session_id);
   const auto n = static_cast<int64_t>(points.size());
   std::vector<std::vector<double>> columns(6);

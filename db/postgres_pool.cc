@@ -144,7 +144,23 @@ pqxx::result PgTx::ExecParams(const PgQuery& query, const std::vector<PgParam>& 
   return tx_.exec_prepared(query.name, pqxx::prepare::make_dynamic_params(values));
 }
 
-StatusOr<std::unique_ptr<pqxx::connection>> PgConnect(const PgConnectSettings& settings) {
+namespace {
+
+// True when the URI's query (after '?') sets `key`.
+bool UriSets(const std::string& uri, const std::string& key) {
+  const size_t query = uri.find('?');
+  if (query == std::string::npos) return false;
+  for (size_t at = query + 1; at < uri.size();) {
+    const size_t end = std::min(uri.find('&', at), uri.size());
+    if (uri.compare(at, key.size() + 1, key + "=") == 0) return true;
+    at = end + 1;
+  }
+  return false;
+}
+
+}  // namespace
+
+std::string PgConnInfo(const PgConnectSettings& settings) {
   // libpq takes whole seconds; it treats less than 2 as 2.
   const int connect_timeout_s = std::max(2, (settings.connect_timeout_ms + 999) / 1000);
   std::string conninfo = settings.uri;
@@ -152,6 +168,21 @@ StatusOr<std::unique_ptr<pqxx::connection>> PgConnect(const PgConnectSettings& s
   conninfo += "connect_timeout=" + std::to_string(connect_timeout_s) +
               "&application_name=" + PercentEncode(settings.application_name) +
               "&client_encoding=UTF8";
+  // A database host that vanishes without a reset (power, a partition)
+  // leaves an idle connection open for hours: the listener would wait on it
+  // for notifications that never come, a pooled connection would be handed
+  // out dead. TCP keepalives end it after about 25 s of silence, and
+  // tcp_user_timeout ends one whose sent data goes unacknowledged as long.
+  // (libpq ignores both on a Unix socket.) A URI that sets any of them
+  // keeps its own.
+  for (const auto& [key, value] : kPgKeepaliveDefaults) {
+    if (!UriSets(settings.uri, key)) conninfo += "&" + std::string(key) + "=" + value;
+  }
+  return conninfo;
+}
+
+StatusOr<std::unique_ptr<pqxx::connection>> PgConnect(const PgConnectSettings& settings) {
+  std::string conninfo = PgConnInfo(settings);
   if (!settings.password.empty()) conninfo += "&password=" + PercentEncode(settings.password);
   std::unique_ptr<pqxx::connection> c;
   try {

@@ -24,6 +24,7 @@
 #include <thread>
 #include <unordered_map>
 #include <unordered_set>
+#include <utility>
 #include <vector>
 
 #include "core/status.h"
@@ -112,6 +113,18 @@ struct PgConnectSettings {
   // What pg_stat_activity shows for the connection.
   std::string application_name = "handclaspd";
 };
+
+// libpq settings PgConnInfo adds unless the URI sets them: TCP keepalives
+// (first probe after 10 s idle, then every 5 s, dead after 3 unanswered)
+// and the same 25 s bound on unacknowledged data.
+inline constexpr std::pair<const char*, const char*> kPgKeepaliveDefaults[] = {
+    {"keepalives", "1"},       {"keepalives_idle", "10"},     {"keepalives_interval", "5"},
+    {"keepalives_count", "3"}, {"tcp_user_timeout", "25000"},
+};
+
+// The libpq URI PgConnect opens: settings.uri plus the connect timeout, the
+// application name, the encoding and kPgKeepaliveDefaults (not the password).
+std::string PgConnInfo(const PgConnectSettings& settings);
 
 // Opens and checks one connection (kUnavailable when the server cannot be
 // reached; the message never holds the password).

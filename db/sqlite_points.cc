@@ -18,14 +18,6 @@ StatusOr<AddPointsResult> SqliteStore::AddPoints(const std::string& cell_id, int
   Status batch = CheckPointBatch(request_id, points);
   if (!batch.ok()) return batch;
   return Write<AddPointsResult>([&](Connection& c) -> StatusOr<AddPointsResult> {
-    for (size_t i = 0; i < points.size(); ++i) {
-      const std::string at = "points[" + std::to_string(i) + "].";
-      Status json = CheckJson(c, points[i].raw_pose1_json, at + "raw_pose1_json");
-      if (json.ok()) {
-        json = CheckJson(c, points[i].raw_pose2_json, at + "raw_pose2_json");
-      }
-      if (!json.ok()) return json;
-    }
     StatusOr<Session> s = SelectSession(c, cell_id, session_id);
     if (!s.ok()) return s.status();
     if (!request_id.empty()) {

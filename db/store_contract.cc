@@ -444,6 +444,14 @@ Status CheckPointBatch(const std::string& request_id, const std::vector<NewPoint
     if (finite.ok()) finite = CheckFinite(points[i].p2_mm, at + "p2_mm");
     if (!finite.ok()) return finite;
   }
+  // Here, before any lock: SQLite's group commit would otherwise parse every
+  // raw pose of a 10,000-point batch inside the shared transaction.
+  for (size_t i = 0; i < points.size(); ++i) {
+    const std::string at = "points[" + std::to_string(i) + "].";
+    Status json = CheckJsonField(points[i].raw_pose1_json, at + "raw_pose1_json");
+    if (json.ok()) json = CheckJsonField(points[i].raw_pose2_json, at + "raw_pose2_json");
+    if (!json.ok()) return json;
+  }
   return OkStatus();
 }
 

@@ -119,7 +119,8 @@ inline int64_t NotBeforeUs(int64_t now_us, int64_t previous_us) {
 
 Status CheckNewCell(const Cell& cell);
 Status CheckNewSession(const Session& session);
-// AddPoints: request id length, batch size, finite coordinates.
+// AddPoints: request id length, batch size, finite coordinates, raw poses
+// valid JSON (all before any lock or transaction).
 Status CheckPointBatch(const std::string& request_id, const std::vector<NewPoint>& points);
 
 // --- the request log, engine-independent half --------------------------------

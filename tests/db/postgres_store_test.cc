@@ -7,12 +7,15 @@
 #include <arpa/inet.h>
 #include <gtest/gtest.h>
 #include <netinet/in.h>
+#include <netinet/tcp.h>
 #include <sys/socket.h>
 #include <unistd.h>
 
 #include <atomic>
+#include <cerrno>
 #include <chrono>
 #include <condition_variable>
+#include <cstring>
 #include <map>
 #include <mutex>
 #include <pqxx/pqxx>
@@ -22,6 +25,7 @@
 #include <vector>
 
 #include "db/postgres_migrations.h"
+#include "db/postgres_pool.h"
 #include "db/store.h"
 #include "tests/db/pg_test_db.h"
 #include "tests/db/test_util.h"
@@ -534,6 +538,43 @@ TEST(PostgresStoreTest, LostConnectionsAreUnavailableOnceThenReplaced) {
     EXPECT_TRUE(cell.ok()) << i << ": " << cell.status().ToString();
   }
   EXPECT_TRUE(store->AddPoints("c1", 1, "r", MakePoints(2), "a", "pc").ok());
+}
+
+// An int socket option of the connection's socket.
+int SocketOption(pqxx::connection& c, int level, int name) {
+  int value = -1;
+  socklen_t size = sizeof(value);
+  EXPECT_EQ(getsockopt(c.sock(), level, name, &value, &size), 0) << std::strerror(errno);
+  return value;
+}
+
+// Connections to the database (the pool's and the listener's: both come
+// from PgConnect) carry TCP keepalives and a bound on unacknowledged data,
+// so that a database host gone without a reset ends them in about 25 s
+// instead of leaving the listener waiting for good. Read back from the
+// kernel, on real connections to the test cluster (TCP on 127.0.0.1).
+TEST(PostgresStoreTest, ConnectionsCarryKeepalivesUnlessTheUriSetsThem) {
+  SKIP_WITHOUT_POSTGRES();
+  PgTestDatabase db;
+  internal::PgConnectSettings settings;
+  settings.uri = db.uri();
+  StatusOr<std::unique_ptr<pqxx::connection>> c = internal::PgConnect(settings);
+  ASSERT_TRUE(c.ok()) << c.status().ToString();
+  EXPECT_EQ(SocketOption(**c, SOL_SOCKET, SO_KEEPALIVE), 1);
+  EXPECT_EQ(SocketOption(**c, IPPROTO_TCP, TCP_KEEPIDLE), 10);
+  EXPECT_EQ(SocketOption(**c, IPPROTO_TCP, TCP_KEEPINTVL), 5);
+  EXPECT_EQ(SocketOption(**c, IPPROTO_TCP, TCP_KEEPCNT), 3);
+  EXPECT_EQ(SocketOption(**c, IPPROTO_TCP, TCP_USER_TIMEOUT), 25000);
+
+  // An operator's own value in the URI wins; the other defaults stay.
+  settings.uri += (settings.uri.find('?') == std::string::npos ? "?" : "&");
+  settings.uri += "keepalives_idle=42";
+  EXPECT_EQ(internal::PgConnInfo(settings).find("keepalives_idle=10"), std::string::npos)
+      << internal::PgConnInfo(settings);
+  StatusOr<std::unique_ptr<pqxx::connection>> own = internal::PgConnect(settings);
+  ASSERT_TRUE(own.ok()) << own.status().ToString();
+  EXPECT_EQ(SocketOption(**own, IPPROTO_TCP, TCP_KEEPIDLE), 42);
+  EXPECT_EQ(SocketOption(**own, IPPROTO_TCP, TCP_KEEPINTVL), 5);
 }
 
 TEST(PostgresStoreTest, TheListenerReconnectsAndAsksForAFullRepoll) {

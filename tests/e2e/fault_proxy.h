@@ -64,7 +64,6 @@ class FaultProxy {
     for (const auto& weak : links_) {
       if (auto link = weak.lock()) link->Cut();
     }
-    ++drops_;
   }
   int64_t connections() const { return accepted_.load(); }
 
@@ -123,7 +122,6 @@ class FaultProxy {
   std::atomic<bool> stalled_{false};
   std::atomic<bool> refuse_{false};
   std::atomic<int64_t> accepted_{0};
-  std::atomic<int64_t> drops_{0};
   std::thread accept_thread_;
   std::mutex mu_;
   std::vector<std::weak_ptr<ProxyLink>> links_;  // guarded by mu_
