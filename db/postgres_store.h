@@ -10,8 +10,10 @@
 //   and maps unique_violation to ALREADY_EXISTS), so writes to one cell run
 //   one at a time across all servers: `max + 1` numbering is gapless and a
 //   request-log lookup sees every earlier write of the cell;
-// - reads run in REPEATABLE READ READ ONLY: one snapshot (GetAllPoints, the
-//   lists, "active at T");
+// - reads of several statements run in REPEATABLE READ READ ONLY: one
+//   snapshot (GetAllPoints, the point and session lists, "active at T");
+//   reads of one statement (a calibration, the active one, a page of
+//   history) run outside a transaction (ReadStatement below);
 // - a serialization failure or deadlock runs the whole transaction again,
 //   up to PostgresOptions::max_conflict_retries times with a short jittered
 //   pause, then ABORTED;
