@@ -32,7 +32,9 @@ StatusOr<AddPointsResult> SqliteStore::AddPoints(const std::string& cell_id, int
     if (s->point_count + static_cast<int64_t>(points.size()) > kMaxPointsPerSession) {
       return SessionFullError(cell_id, session_id, s->point_count, points.size());
     }
-    return InsertPoints(c, cell_id, session_id, request_id, points, actor, source, peer);
+    // The session's point count is its highest id (HC_SESSION_SELECT).
+    return InsertPoints(c, cell_id, session_id, s->point_count + 1, request_id, points, actor,
+                        source, peer);
   });
 }
 

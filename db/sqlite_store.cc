@@ -237,24 +237,10 @@ StatusOr<std::optional<AddPointsResult>> SqliteStore::Replay(Connection& c, cons
   return std::optional<AddPointsResult>(std::move(result));
 }
 
-StatusOr<AddPointsResult> SqliteStore::InsertPoints(Connection& c, const std::string& cell,
-                                                    int64_t session, const std::string& request_id,
-                                                    const std::vector<NewPoint>& points,
-                                                    const std::string& actor,
-                                                    const std::string& source,
-                                                    const std::string& peer) {
-  int64_t first = 1;
-  {
-    StatusOr<StatementRef> st = c.Prepare(
-        "SELECT coalesce(max(id), 0) + 1 FROM points "
-        "WHERE cell_id = ?1 AND session_id = ?2");
-    if (!st.ok()) return st.status();
-    Status bound = (*st)->BindAll(cell, session);
-    if (!bound.ok()) return bound;
-    StatusOr<bool> row = (*st)->Step();
-    if (!row.ok()) return row.status();
-    first = (*st)->Int64(0);
-  }
+StatusOr<AddPointsResult> SqliteStore::InsertPoints(
+    Connection& c, const std::string& cell, int64_t session, int64_t first,
+    const std::string& request_id, const std::vector<NewPoint>& points, const std::string& actor,
+    const std::string& source, const std::string& peer) {
   const int64_t now = options_.clock_us();
   AddPointsResult result;
   StatusOr<StatementRef> st = c.Prepare(

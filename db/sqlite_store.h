@@ -233,8 +233,10 @@ class SqliteStore final : public Store {
                                                          const std::string& request_id,
                                                          const std::vector<NewPoint>& points);
 
+  // Inserts `points` as ids first, first + 1, ...: first is the session's
+  // point count + 1, read by the caller with the session in this transaction.
   StatusOr<AddPointsResult> InsertPoints(Connection& c, const std::string& cell, int64_t session,
-                                         const std::string& request_id,
+                                         int64_t first, const std::string& request_id,
                                          const std::vector<NewPoint>& points,
                                          const std::string& actor, const std::string& source,
                                          const std::string& peer);
