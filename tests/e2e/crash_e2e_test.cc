@@ -784,8 +784,11 @@ TEST_F(CrashE2e, AnswersLostAfterTheCommitAreRetriedAndLandExactlyOnce) {
     const int status = server_->WaitExit(std::chrono::seconds(30));
     ASSERT_EQ(status, 86) << "exit " << exit << ": handclaspd did not stop at the failpoint\n"
                           << shared.UnexpectedText() << server_->stderr_text();
+    // No WaitServing here: the pushers' retries are waiting for the port,
+    // and a fast host commits the next kExitEvery batches and exits again
+    // before a health check gets an answer. The next WaitExit's status 86
+    // proves the restarted server served them.
     ASSERT_TRUE(server_->Restart(&error)) << "restart " << exit << ": " << error;
-    ASSERT_TRUE(server_->WaitServing()) << server_->stderr_text();
   }
   // Let the retries of the last exit be answered, then stop before the next.
   server_->Kill9();

@@ -394,7 +394,12 @@ TEST_F(SolvePoolE2eTest, TheClientWaitsForABusyPoolWithinItsDeadline) {
 
 // (b) 16 clients solving at once on a 2-thread pool do not slow AddPoints
 // down: its p99 stays within 3x of its p99 on the idle server, measured first
-// in the same test (idle and loaded windows alternate, idle first). Each
+// in the same test (idle and loaded windows alternate, idle first), plus
+// kSlackMs. The slack is for what a shared 2-core host does to a 1 ms tail
+// when both cores are busy (the CI host once saw a little over 3x); what
+// the bound on the pool prevents is a call waiting for an RPC thread that a
+// solve holds, hundreds of milliseconds at least (without the bound every
+// AddPoints of the loaded window runs into its 10 s deadline). Each
 // solve is 1,000 points with the robust estimator (real CPU: today about
 // 0.3 s of it) after 300 ms of the failpoint, so that the pool stays full
 // and the test keeps its load when the core gets faster. --max-threads 16,
@@ -519,7 +524,8 @@ TEST_F(SolvePoolE2eTest, AddPointsKeepsItsLatencyWhileSixteenClientsSolve) {
   EXPECT_EQ(other.load(), 0) << other_message;
   EXPECT_GT(solved_while_loaded, 0) << "the solves did not run while loaded";
   EXPECT_GT(refused.load(), 0) << "16 clients on 2 threads + 2 queued: some must be refused";
-  EXPECT_LE(loaded_p99_ms, 3.0 * idle_p99_ms);
+  constexpr double kSlackMs = 5.0;
+  EXPECT_LE(loaded_p99_ms, 3.0 * idle_p99_ms + kSlackMs);
 }
 
 // (c) SIGTERM during a long solve: the grace period passes, the running
