@@ -4,6 +4,7 @@
 add_library(handclasp_db
   records.cc
   sqlite_connection.cc
+  sqlite_wal_buffer.cc
   sqlite_checkpointer.cc
   migrations.cc
   audit.cc

@@ -13,6 +13,7 @@
 #include <utility>
 
 #include "core/error_reason.h"
+#include "db/sqlite_wal_buffer.h"
 namespace handclasp::db::internal {
 namespace {
 
@@ -266,8 +267,17 @@ StatusOr<std::unique_ptr<Connection>> Connection::Open(const std::string& path,
                                                        const ConnectionOptions& options) {
   int flags = SQLITE_OPEN_READWRITE | SQLITE_OPEN_NOMUTEX;
   if (options.create_if_missing && !options.reader) flags |= SQLITE_OPEN_CREATE;
+  const char* vfs = nullptr;  // the default
+  if (options.gather_wal_writes) {
+    if (const int registered = RegisterWalBufferVfs(); registered != SQLITE_OK) {
+      return InternalError(std::string("register the WAL write-gathering VFS: ") +
+                           sqlite3_errstr(registered))
+          .set_engine_code(registered);
+    }
+    vfs = kWalBufferVfsName;
+  }
   sqlite3* db = nullptr;
-  const int rc = sqlite3_open_v2(path.c_str(), &db, flags, nullptr);
+  const int rc = sqlite3_open_v2(path.c_str(), &db, flags, vfs);
   if (rc != SQLITE_OK) {
     Status error = SqliteError(db, rc, "open database file " + path);
     // SQLite's errno here is the one of its read-only retry (ENOENT for a

@@ -107,6 +107,10 @@ struct ConnectionOptions {
   bool create_if_missing = true;
   // A reader runs with PRAGMA query_only=ON and does not set journal_mode.
   bool reader = false;
+  // Open through the WAL write-gathering VFS (sqlite_wal_buffer.h): a
+  // transaction's WAL frames reach the file in one write at its sync. Safe
+  // because every connection runs with synchronous=FULL (checked at open).
+  bool gather_wal_writes = false;
 };
 
 class Connection {

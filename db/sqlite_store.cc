@@ -95,6 +95,7 @@ Status SqliteStore::EnsureWriter() {
   ConnectionOptions copts;
   copts.busy_timeout_ms = options_.busy_timeout_ms;
   copts.create_if_missing = false;
+  copts.gather_wal_writes = true;
   StatusOr<std::unique_ptr<Connection>> opened = Connection::Open(path_, copts);
   if (!opened.ok()) return opened.status();
   writer_ = std::move(*opened);
@@ -318,6 +319,7 @@ StatusOr<std::unique_ptr<Store>> Store::OpenSqlite(const std::string& path,
   internal::ConnectionOptions copts;
   copts.busy_timeout_ms = options.busy_timeout_ms;
   copts.create_if_missing = options.create_if_missing;
+  copts.gather_wal_writes = true;  // the writer: its commits are the request path
   StatusOr<std::unique_ptr<internal::Connection>> writer = internal::Connection::Open(path, copts);
   if (!writer.ok()) return writer.status();
   Status migrated = internal::Migrate((*writer)->raw());

@@ -9,6 +9,7 @@
 #include <thread>
 #include <vector>
 
+#include "db/sqlite_wal_buffer.h"
 #include "tests/db/store_fixture.h"
 
 namespace handclasp::db {
@@ -120,6 +121,32 @@ TEST_F(GroupCommitTest, AFailingWriteFailsAloneInItsGroup) {
     }
     Open();
   }
+}
+
+// The writer's WAL writes are gathered (db/sqlite_wal_buffer.h): a
+// transaction that writes many frames reaches the file in a system call or
+// two, not two per frame, and what it wrote is read back whole by a reader
+// (another connection) right after the acknowledgement.
+TEST_F(GroupCommitTest, ATransactionsWalFramesReachTheFileInOneWrite) {
+  ASSERT_TRUE(store_->CreateCell(MakeCell("c1")).ok());
+  Session session;
+  session.cell_id = "c1";
+  session.opened_by = "alice";
+  ASSERT_TRUE(store_->CreateSession(session).ok());
+  constexpr int kPoints = 400;  // a few dozen pages: header + page writes for each
+  const internal::WalBufferCounts before = internal::GetWalBufferCounts();
+  auto added = store_->AddPoints("c1", 1, "big", MakePoints(kPoints, 7), "alice", "test", "peer");
+  ASSERT_TRUE(added.ok()) << added.status().ToString();
+  const internal::WalBufferCounts after = internal::GetWalBufferCounts();
+  const long long requested = after.requested_writes - before.requested_writes;
+  const long long system = after.system_writes - before.system_writes;
+  std::printf("one %d-point AddPoints: SQLite asked for %lld WAL writes, %lld system calls\n",
+              kPoints, requested, system);
+  EXPECT_GE(requested, 20) << "the writer's WAL does not go through the gathering VFS";
+  EXPECT_LE(system, 2);
+  StatusOr<std::vector<Point>> stored = store_->GetAllPoints("c1", 1);
+  ASSERT_TRUE(stored.ok()) << stored.status().ToString();
+  EXPECT_EQ(stored->size(), static_cast<size_t>(kPoints));
 }
 
 }  // namespace
