@@ -25,6 +25,13 @@ constexpr double kReportLevel = 0.95;
 // A spread axis shorter than this fraction of the longest makes the layout
 // "close to a line" or "close to a plane" in the plain-words note.
 constexpr double kThinSpread = 0.1;
+// The eigenvalues of the conditioning matrix are exact to about this many
+// times its largest: a smallest one below that, or below zero by rounding, is
+// zero as far as doubles tell, and the condition number is then reported as
+// kSingularCondition (finite, so that a client can print and compare it;
+// exactly collinear points gave infinity, found by fuzz_solve_request).
+constexpr double kRoundingEigen = 16 * std::numeric_limits<double>::epsilon();
+const double kSingularCondition = std::sqrt(1.0 / kRoundingEigen);  // 1.7e7
 
 std::string Vec(const Eigen::Vector3d& v) {
   char buf[64];
@@ -73,7 +80,8 @@ void Conditioning(const PointPairs& used, const RotationFamily& family, const Ei
   const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(h_w);
   const double min_w = eig.eigenvalues()(0), max_w = eig.eigenvalues().maxCoeff();
   const double lo = std::min(min_w, 1.0), hi = std::max(max_w, 1.0);  // t block: 1
-  d.condition_number = lo > 0 ? std::sqrt(hi / lo) : std::numeric_limits<double>::infinity();
+  const bool singular = !(lo > kRoundingEigen * hi);
+  d.condition_number = singular ? kSingularCondition : std::sqrt(hi / lo);
   if (!(d.condition_number > tol::kPoorCondition)) return;
 
   const Eigen::Vector3d axis = Canonical(g * eig.eigenvectors().col(0));
@@ -96,7 +104,7 @@ void Conditioning(const PointPairs& used, const RotationFamily& family, const Ei
   }
   d.weakest_direction = "rotation about the axis " + Vec(axis) +
                         " of robot 1's frame is weakly determined (condition number " +
-                        Num(d.condition_number) + "): " + shape +
+                        (singular ? "at least " : "") + Num(d.condition_number) + "): " + shape +
                         "; add handclasp points far from that " +
                         (sv[1] < kThinSpread * sv[0] ? "line" : "plane");
   warnings.push_back(*d.weakest_direction);
