@@ -89,14 +89,20 @@ void SqliteStore::Signal(PendingWrite& w, PendingWrite::State state) {
   w.cv.notify_one();
 }
 
+StatusOr<std::unique_ptr<Connection>> OpenWriter(const std::string& path, int busy_timeout_ms,
+                                                 bool create_if_missing) {
+  ConnectionOptions copts;
+  copts.busy_timeout_ms = busy_timeout_ms;
+  copts.create_if_missing = create_if_missing;
+  copts.gather_wal_writes = true;  // its commits are the request path
+  return Connection::Open(path, copts);
+}
+
 Status SqliteStore::EnsureWriter() {
   if (writer_ != nullptr && !writer_->broken()) return OkStatus();
   writer_.reset();
-  ConnectionOptions copts;
-  copts.busy_timeout_ms = options_.busy_timeout_ms;
-  copts.create_if_missing = false;
-  copts.gather_wal_writes = true;
-  StatusOr<std::unique_ptr<Connection>> opened = Connection::Open(path_, copts);
+  StatusOr<std::unique_ptr<Connection>> opened =
+      OpenWriter(path_, options_.busy_timeout_ms, /*create_if_missing=*/false);
   if (!opened.ok()) return opened.status();
   writer_ = std::move(*opened);
   checkpointer_->Attach(writer_->raw());
@@ -316,11 +322,8 @@ StatusOr<std::unique_ptr<Store>> Store::OpenSqlite(const std::string& path,
   if (options.busy_timeout_ms < 0) {
     return InvalidArgumentError("busy_timeout_ms must not be negative");
   }
-  internal::ConnectionOptions copts;
-  copts.busy_timeout_ms = options.busy_timeout_ms;
-  copts.create_if_missing = options.create_if_missing;
-  copts.gather_wal_writes = true;  // the writer: its commits are the request path
-  StatusOr<std::unique_ptr<internal::Connection>> writer = internal::Connection::Open(path, copts);
+  StatusOr<std::unique_ptr<internal::Connection>> writer =
+      internal::OpenWriter(path, options.busy_timeout_ms, options.create_if_missing);
   if (!writer.ok()) return writer.status();
   Status migrated = internal::Migrate((*writer)->raw());
   if (!migrated.ok()) return migrated.Annotated(path);

@@ -40,6 +40,11 @@
 
 namespace handclasp::db::internal {
 
+// The store's writer connection, at its first open and when a broken one is
+// replaced: WAL writes gathered (sqlite_wal_buffer.h), synchronous=FULL.
+StatusOr<std::unique_ptr<Connection>> OpenWriter(const std::string& path, int busy_timeout_ms,
+                                                 bool create_if_missing);
+
 class SqliteStore final : public Store {
  public:
   SqliteStore(std::string path, SqliteOptions options, std::unique_ptr<Connection> writer);

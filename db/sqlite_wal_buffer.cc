@@ -35,13 +35,13 @@ constexpr size_t kRealOffset = (sizeof(WalFile) + 7) & ~size_t{7};
 WalFile* AsWal(sqlite3_file* file) { return reinterpret_cast<WalFile*>(file); }
 const sqlite3_io_methods& RealMethods(const WalFile* f) { return *f->real->pMethods; }
 
-// Writes what is held. The buffer is empty afterwards whatever the outcome:
-// a failed write fails the transaction it belongs to, which SQLite then
-// writes again from its own pages.
-// In pieces: the unix VFS keeps only the low 17 bits of a write's size
-// (seekAndWriteFd: nBuf &= 0x1ffff), so one call must stay under 128 KiB.
+// The unix VFS keeps only the low 17 bits of a write's size (seekAndWriteFd:
+// nBuf &= 0x1ffff), so one call must stay under 128 KiB.
 constexpr size_t kMaxWriteBytes = 124 * 1024;
 
+// Writes what is held, in pieces of kMaxWriteBytes. The buffer is empty
+// afterwards whatever the outcome: a failed write fails the transaction it
+// belongs to, which SQLite then writes again from its own pages.
 int Flush(WalFile* f) {
   const size_t length = f->length;
   f->length = 0;
