@@ -364,21 +364,38 @@ int PgSqlStateCode(const std::string& sqlstate) {
   return code;
 }
 
+namespace {
+
+// The SQLSTATE of a libpqxx exception, "" when it has none.
+std::string PgSqlState(const std::exception& e) {
+  if (const auto* sql = dynamic_cast<const pqxx::sql_error*>(&e)) return sql->sqlstate();
+  // libpqxx 6 raises class 40 (transaction rollback) as its own exception
+  // family, beside sql_error and without the SQLSTATE: it is in the type.
+  if (dynamic_cast<const pqxx::serialization_failure*>(&e) != nullptr) return "40001";
+  if (dynamic_cast<const pqxx::deadlock_detected*>(&e) != nullptr) return "40P01";
+  if (dynamic_cast<const pqxx::statement_completion_unknown*>(&e) != nullptr) return "40003";
+  if (dynamic_cast<const pqxx::transaction_rollback*>(&e) != nullptr) return "40000";
+  return std::string();
+}
+
+}  // namespace
+
 bool IsPgConflict(const std::exception& e) {
-  const auto* sql = dynamic_cast<const pqxx::sql_error*>(&e);
-  if (sql == nullptr) return false;
-  return sql->sqlstate() == "40001" || sql->sqlstate() == "40P01";
+  const std::string state = PgSqlState(e);
+  return state == "40001" || state == "40P01";
 }
 
 Status PgError(const std::exception& e, const std::string& context, bool committing) {
-  const auto* sql = dynamic_cast<const pqxx::sql_error*>(&e);
-  const std::string state = sql != nullptr ? sql->sqlstate() : std::string();
+  const std::string state = PgSqlState(e);
   const std::string what = CleanMessage(e.what(), std::string());
-  const bool lost = dynamic_cast<const pqxx::in_doubt_error*>(&e) != nullptr ||
-                    dynamic_cast<const pqxx::broken_connection*>(&e) != nullptr ||
+  // statement_completion_unknown: the server itself cannot say whether the
+  // statement's effects stayed.
+  const bool in_doubt =
+      dynamic_cast<const pqxx::in_doubt_error*>(&e) != nullptr || state == "40003";
+  const bool lost = in_doubt || dynamic_cast<const pqxx::broken_connection*>(&e) != nullptr ||
                     IsLostConnectionState(state);
   const int engine_code = PgSqlStateCode(state);
-  if (lost && (committing || dynamic_cast<const pqxx::in_doubt_error*>(&e) != nullptr)) {
+  if (lost && (committing || in_doubt)) {
     return UnavailableError(
                "the database connection was lost while committing (" + context +
                "): the outcome of the commit is unknown, the change may or may not have been "
@@ -395,8 +412,8 @@ Status PgError(const std::exception& e, const std::string& context, bool committ
   }
   const std::string message = context + ": " + what;
   auto make = [&](StatusCode code) { return Status(code, message).set_engine_code(engine_code); };
-  if (sql == nullptr) return make(StatusCode::kInternal);
-  if (state == "40001" || state == "40P01") return make(StatusCode::kAborted);
+  if (state.empty()) return make(StatusCode::kInternal);
+  if (state.compare(0, 2, "40") == 0) return make(StatusCode::kAborted);
   if (state == "57014") {
     return Status(StatusCode::kDeadlineExceeded,
                   context + ": the database cancelled the statement (statement_timeout): " + what)

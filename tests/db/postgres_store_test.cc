@@ -401,6 +401,89 @@ TEST(PostgresStoreTest, RetriesRacingAcrossTwoStoresLandOnceWithoutGaps) {
   EXPECT_EQ(RawInt(db, "SELECT count(*) FROM audit_events WHERE action = 'AddPoints'"), kBatches);
 }
 
+// Makes the next `failures` INSERT statements into `table` fail with
+// SQLSTATE `sqlstate` (a serialization failure or a deadlock, as PostgreSQL
+// reports them), by a trigger in the test's database. The attempts are
+// counted by a sequence, which a rollback does not undo.
+void InjectConflicts(const PgTestDatabase& db, const std::string& table,
+                     const std::string& sqlstate, int failures) {
+  pqxx::connection c(db.uri());
+  pqxx::work tx(c);
+  tx.exec("DROP TRIGGER IF EXISTS injected_conflict ON " + table);
+  tx.exec("DROP SEQUENCE IF EXISTS injected_attempts");
+  tx.exec("CREATE SEQUENCE injected_attempts");
+  tx.exec(
+      "CREATE OR REPLACE FUNCTION injected_conflict() RETURNS trigger LANGUAGE plpgsql AS $$ "
+      "BEGIN IF nextval('injected_attempts') <= " +
+      std::to_string(failures) + " THEN RAISE EXCEPTION 'injected conflict' USING ERRCODE = '" +
+      sqlstate + "'; END IF; RETURN NULL; END $$");
+  tx.exec("CREATE TRIGGER injected_conflict BEFORE INSERT ON " + table +
+          " FOR EACH STATEMENT EXECUTE FUNCTION injected_conflict()");
+  tx.commit();
+}
+
+int64_t InjectedAttempts(const PgTestDatabase& db) {
+  return RawInt(db, "SELECT last_value FROM injected_attempts");
+}
+
+// Write conflicts between instances are the store's to retry: a statement
+// that fails with a serialization failure (40001) or a deadlock (40P01) is
+// run again, the whole transaction, and the caller sees only the success;
+// when conflicts go on past PostgresOptions::max_conflict_retries, ABORTED
+// and nothing written. Covers both kinds of write: AddPoints (one statement
+// that commits itself) and a transaction of several statements (Activate).
+TEST(PostgresStoreTest, SerializationFailuresAndDeadlocksAreRetriedInsideTheStore) {
+  SKIP_WITHOUT_POSTGRES();
+  PgTestDatabase db;
+  PostgresOptions options;
+  options.max_conflict_retries = 3;
+  std::unique_ptr<Store> store = Open(db, options);
+  ASSERT_NE(store, nullptr);
+  ASSERT_TRUE(store->CreateCell(MakeCell("c1")).ok());
+  Session s;
+  s.cell_id = "c1";
+  ASSERT_TRUE(store->CreateSession(s).ok());
+
+  // Two serialization failures, then success: one batch, stored once.
+  InjectConflicts(db, "points", "40001", 2);
+  StatusOr<AddPointsResult> added = store->AddPoints("c1", 1, "r1", MakePoints(3), "a", "pc");
+  ASSERT_TRUE(added.ok()) << added.status().ToString();
+  EXPECT_EQ(added->point_ids, (std::vector<int64_t>{1, 2, 3}));
+  EXPECT_FALSE(added->replayed);
+  EXPECT_EQ(InjectedAttempts(db), 3);
+  EXPECT_EQ(RawInt(db, "SELECT count(*) FROM points"), 3);
+  EXPECT_EQ(RawInt(db, "SELECT count(*) FROM point_requests"), 1);
+  EXPECT_EQ(RawInt(db, "SELECT count(*) FROM audit_events WHERE action = 'AddPoints'"), 1);
+
+  // Two deadlocks in a transaction of several statements, then success.
+  RequestKey key{"close-1", testing::kHash, {}};
+  ASSERT_TRUE(store->CloseSession("c1", 1, "a", "", key).ok());
+  ASSERT_TRUE(store->InsertCalibration(MakeCalibration("c1", 1, {1, 2, 3})).ok());
+  InjectConflicts(db, "activations", "40P01", 2);
+  StatusOr<ActivationEvent> activated = store->Activate("c1", 1, "bob", "first");
+  ASSERT_TRUE(activated.ok()) << activated.status().ToString();
+  EXPECT_EQ(InjectedAttempts(db), 3);
+  EXPECT_EQ(RawInt(db, "SELECT count(*) FROM activations"), 1);
+  EXPECT_EQ(RawInt(db, "SELECT count(*) FROM audit_events WHERE action = 'ActivateCalibration'"),
+            1);
+
+  // Conflicts that do not end: 1 + max_conflict_retries attempts, then
+  // ABORTED (the caller may retry later) and nothing written.
+  Session s2;
+  s2.cell_id = "c1";
+  ASSERT_TRUE(store->CreateSession(s2).ok());
+  InjectConflicts(db, "points", "40001", 1000);
+  StatusOr<AddPointsResult> refused = store->AddPoints("c1", 2, "r2", MakePoints(2), "a", "pc");
+  ASSERT_FALSE(refused.ok());
+  EXPECT_EQ(refused.status().code(), StatusCode::kAborted) << refused.status().ToString();
+  EXPECT_NE(refused.status().message().find("conflicted with concurrent ones 4 times"),
+            std::string::npos)
+      << refused.status().ToString();
+  EXPECT_EQ(InjectedAttempts(db), 4);
+  EXPECT_EQ(RawInt(db, "SELECT count(*) FROM points"), 3);
+  EXPECT_EQ(RawInt(db, "SELECT count(*) FROM point_requests"), 1);
+}
+
 TEST(PostgresStoreTest, ConcurrentActivationsFromTwoStoresKeepTheChain) {
   SKIP_WITHOUT_POSTGRES();
   PgTestDatabase db;

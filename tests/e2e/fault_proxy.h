@@ -10,6 +10,19 @@
 //                     answering, e.g. mid-COMMIT); the kernel still ACKs, so
 //                     TCP keepalives do not notice
 //   refuse(true)      closes new connections at once (the database is gone)
+//   CutAt(needle, Cut::kBeforeIt)
+//                     the next chunk from the client that contains `needle`
+//                     (e.g. the name of a prepared statement) is not
+//                     forwarded and its connection is cut: the request never
+//                     reached the database
+//   CutAt(needle, Cut::kAnswerLost)
+//                     that chunk is forwarded, and the connection is cut when
+//                     the database's answer arrives, which is dropped: the
+//                     request ran (a statement that commits itself did
+//                     commit) and its sender cannot know
+//                     Both fire once. A needle split across two reads is not
+//                     seen; the messages the tests look for are short and sent
+//                     in one write.
 // Listens on 127.0.0.1 (a port the kernel picks); its threads stop in the
 // destructor.
 #pragma once
@@ -21,6 +34,7 @@
 #include <atomic>
 #include <chrono>
 #include <cstdint>
+#include <cstring>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -67,6 +81,15 @@ class FaultProxy {
   }
   int64_t connections() const { return accepted_.load(); }
 
+  enum class Cut { kBeforeIt, kAnswerLost };
+  void CutAt(const std::string& needle, Cut how) {
+    std::lock_guard<std::mutex> lock(mu_);
+    cut_needle_ = needle;
+    cut_how_ = how;
+  }
+  // True once the armed CutAt has fired.
+  bool cut_fired() const { return cut_fired_.load(); }
+
  private:
   void AcceptLoop() {
     while (!stop_) {
@@ -109,9 +132,26 @@ class FaultProxy {
       if (const int delay = delay_ms_.load(); delay > 0) {
         std::this_thread::sleep_for(std::chrono::milliseconds(delay));
       }
+      if (from == link->server_fd && link->lose_answer) break;  // the answer is dropped
+      if (from == link->client_fd && ArmedCutMatches(buffer, static_cast<size_t>(n), link)) break;
       if (!WriteAll(to, buffer, static_cast<size_t>(n))) break;
     }
     link->Cut();
+  }
+
+  // True when the chunk must not be forwarded (Cut::kBeforeIt); for
+  // Cut::kAnswerLost it marks the link so that its answer is dropped.
+  bool ArmedCutMatches(const char* data, size_t size, const std::shared_ptr<ProxyLink>& link) {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (cut_needle_.empty() ||
+        memmem(data, size, cut_needle_.data(), cut_needle_.size()) == nullptr) {
+      return false;
+    }
+    cut_needle_.clear();
+    cut_fired_ = true;
+    if (cut_how_ == Cut::kBeforeIt) return true;
+    link->lose_answer = true;
+    return false;
   }
 
   const int server_port_;
@@ -126,6 +166,9 @@ class FaultProxy {
   std::mutex mu_;
   std::vector<std::weak_ptr<ProxyLink>> links_;  // guarded by mu_
   std::vector<std::thread> pumps_;               // guarded by mu_
+  std::string cut_needle_;                       // guarded by mu_; empty: none armed
+  Cut cut_how_ = Cut::kBeforeIt;                 // guarded by mu_
+  std::atomic<bool> cut_fired_{false};
 };
 
 }  // namespace handclasp::testing

@@ -297,6 +297,116 @@ TEST(PgFaultE2e, FaultsOnTheDatabaseLinkLoseNothingAndHangNoCall) {
   testing::RemoveDir(dir);
 }
 
+// A connection lost exactly at the commit. AddPoints is one statement that
+// commits itself, so "at the commit" is when that statement is on the wire:
+//   - cut before it reaches the database: nothing is stored;
+//   - run and committed by the database, and its answer lost on the way back.
+// handclaspd cannot tell these apart and must not guess: both are UNAVAILABLE
+// saying the outcome is unknown and that a retry with the same request_id is
+// safe. The retry then stores the batch (first case) or replays the stored
+// one with its ids (second case): exactly once either way.
+TEST(PgFaultE2e, ACommitCutInFlightIsReportedUnknownAndItsRetryLandsOnce) {
+  if (std::getenv("HANDCLASP_TEST_PG_URI") == nullptr) {
+    GTEST_SKIP() << "no PostgreSQL test cluster (deploy/pg-cluster.sh start DIR; . DIR/env)";
+  }
+  const char* pg_dir = std::getenv("HANDCLASP_TEST_PG_DIR");
+  ASSERT_NE(pg_dir, nullptr) << "HANDCLASP_TEST_PG_DIR (deploy/pg-cluster.sh's env) is not set";
+  const std::string database = testing::PostgresDatabaseFor("pg-commit-cut");
+  ASSERT_FALSE(database.empty());
+  FaultProxy proxy(PortOf(database));
+  ASSERT_TRUE(proxy.ok());
+  const std::string dir = testing::MakeTempDir();
+  ServerProcess server(dir, WithPort(database, proxy.port()));
+  server.set_extra_args({"--db-password-file", std::string(pg_dir) + "/password", "--db-timeout-ms",
+                         std::to_string(kDbTimeout_ms)});
+  std::string error;
+  ASSERT_TRUE(server.Start(&error)) << error;
+  ASSERT_TRUE(server.WaitServing()) << server.stderr_text();
+  const std::string target = server.target();
+
+  auto setup = testing::MakeQuickReconnectClient(target, "setup", std::chrono::seconds(10));
+  v1::Cell cell;
+  cell.mutable_robot1()->set_mount("floor");
+  cell.mutable_robot2()->set_mount("floor");
+  ASSERT_TRUE(setup->CreateCell("cut1", cell).ok());
+  auto session = setup->CreateSession("cells/cut1", v1::Session());
+  ASSERT_TRUE(session.ok()) << session.status().message();
+  auto batch = [&](const std::string& request_id) {
+    v1::AddPointsRequest request;
+    request.set_parent(session->name());
+    request.set_request_id(request_id);
+    for (int i = 0; i < kPointsPerBatch; ++i) {
+      v1::Point* p = request.add_points();
+      p->mutable_b1_p_mm()->set_x(10.0 * i);
+      p->mutable_b1_p_mm()->set_y(request_id.size());
+      p->mutable_b2_p_mm()->set_x(-10.0 * i);
+    }
+    return request;
+  };
+  auto stored_names = [&](const std::string& request_id, int64_t* total) {
+    std::vector<v1::Point> stored;
+    EXPECT_TRUE(testing::ListAllPoints(*setup, session->name(), &stored).ok());
+    std::vector<std::string> names;
+    for (size_t i = 0; i < stored.size(); ++i) {
+      EXPECT_EQ(stored[i].name(), session->name() + "/points/" + std::to_string(i + 1))
+          << "point ids are not gapless";
+      if (stored[i].request_id() == request_id) names.push_back(stored[i].name());
+    }
+    *total = static_cast<int64_t>(stored.size());
+    return names;
+  };
+  // Every pool connection has run (and prepared) the statement before the
+  // cuts: a cut then hits its execution, not its preparation.
+  for (int i = 0; i < 20; ++i) {
+    ASSERT_TRUE(setup->AddPoints(batch("warm-" + std::to_string(i))).ok());
+  }
+
+  client::RetryPolicy once;
+  once.max_attempts = 1;
+  auto pusher = testing::MakeQuickReconnectClient(target, "pusher", kCallTimeout, once);
+  int64_t expected_total = 20 * kPointsPerBatch;
+  for (const FaultProxy::Cut how : {FaultProxy::Cut::kBeforeIt, FaultProxy::Cut::kAnswerLost}) {
+    const bool committed = how == FaultProxy::Cut::kAnswerLost;
+    const std::string request_id = committed ? "cut-answer-lost" : "cut-before-it";
+    SCOPED_TRACE(request_id);
+    // The statement's name is in the message that executes it.
+    proxy.CutAt("add_points", how);
+    auto cut = pusher->AddPoints(batch(request_id));
+    ASSERT_FALSE(cut.ok());
+    EXPECT_EQ(cut.status().code(), StatusCode::kUnavailable) << cut.status().message();
+    EXPECT_EQ(cut.status().reason(), "STORE_UNAVAILABLE") << cut.status().message();
+    EXPECT_NE(cut.status().message().find("the outcome of the commit is unknown"),
+              std::string::npos)
+        << cut.status().message();
+    EXPECT_NE(cut.status().message().find("a retry with the same request_id is safe"),
+              std::string::npos)
+        << cut.status().message();
+    ASSERT_TRUE(proxy.cut_fired()) << "the cut never happened: the test would prove nothing";
+    proxy.CutAt("", how);  // disarmed (it fires once anyway)
+
+    int64_t total = 0;
+    const std::vector<std::string> before_retry = stored_names(request_id, &total);
+    EXPECT_EQ(static_cast<int>(before_retry.size()), committed ? kPointsPerBatch : 0)
+        << (committed ? "the committed batch is not stored whole"
+                      : "a batch that never reached the database was stored");
+    // The pusher's retry, with the same request_id.
+    auto retried = pusher->AddPoints(batch(request_id));
+    ASSERT_TRUE(retried.ok()) << retried.status().message();
+    EXPECT_EQ(retried->replayed(), committed);
+    std::vector<std::string> answered;
+    for (const auto& p : retried->points()) answered.push_back(p.name());
+    if (committed) {
+      EXPECT_EQ(answered, before_retry) << "the replay names other points";
+    }
+    expected_total += kPointsPerBatch;
+    const std::vector<std::string> after_retry = stored_names(request_id, &total);
+    EXPECT_EQ(after_retry, answered) << "the batch is not stored exactly once";
+    EXPECT_EQ(total, expected_total);
+  }
+  EXPECT_EQ(server.Terminate(), 0) << server.stderr_text();
+  testing::RemoveDir(dir);
+}
+
 // The start on PostgreSQL: a password in the URI is refused before anything
 // connects (and is not echoed), an unreachable database is exit 1 with a
 // clear error, and a good start logs the engine and the database, never the

@@ -19,6 +19,9 @@ struct ProxyLink {
   int client_fd = -1;
   int server_fd = -1;
   std::atomic<bool> cut{false};
+  // Set by FaultProxy::CutAt(..., kAnswerLost): the server's next data ends
+  // the link instead of being forwarded.
+  std::atomic<bool> lose_answer{false};
   ProxyLink() = default;
   ProxyLink(const ProxyLink&) = delete;
   ProxyLink& operator=(const ProxyLink&) = delete;
