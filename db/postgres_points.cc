@@ -83,19 +83,12 @@ StatusOr<AddPointsResult> PostgresStore::AddPoints(const std::string& cell_id, i
   params.emplace_back(head);
   params.emplace_back(
       details.Add("request_id", request_id).Add("source", source).str().substr(head.size() + 1));
-  struct Outcome {
-    int64_t outcome;
-    int64_t first;
-    int64_t count;
-  };
-  StatusOr<Outcome> done = Autocommit<Outcome>(what, [&](PgTx& tx) -> StatusOr<Outcome> {
-    params[14] = ToPgParam(options_.clock_us());
-    const pqxx::result r = tx.ExecParams(kAddPoints, params);
-    if (r.size() != 1) return InternalError(what + ": handclasp_add_points returned no row");
-    return Outcome{PgInt64(r[0][0]), PgOptionalInt64(r[0][1]).value_or(0),
-                   PgOptionalInt64(r[0][2]).value_or(0)};
-  });
-  if (!done.ok()) return done.status();
+  PointsWrite write;
+  write.cell_id = cell_id;
+  write.what = what;
+  write.params = &params;
+  if (Status s = SubmitPoints(&write); !s.ok()) return s;
+  const AddPointsOutcome* done = &write.result;
   switch (done->outcome) {
     case kPointsAdded: {
       AddPointsResult result;
@@ -122,6 +115,88 @@ StatusOr<AddPointsResult> PostgresStore::AddPoints(const std::string& cell_id, i
       return InternalError(what + ": handclasp_add_points answered " +
                            std::to_string(done->outcome));
   }
+}
+
+Status PostgresStore::SubmitPoints(PointsWrite* write) {
+  CellQueue* cell = nullptr;
+  {
+    std::lock_guard<std::mutex> lock(cell_queues_mu_);
+    std::unique_ptr<CellQueue>& slot = cell_queues_[write->cell_id];
+    if (slot == nullptr) slot = std::make_unique<CellQueue>();
+    cell = slot.get();
+    ++cell->users;
+  }
+  Status outcome =
+      cell->queue.Submit(write, static_cast<size_t>(options_.max_group_writes),
+                         [this](const std::vector<PointsWrite*>& group) { RunPointsGroup(group); });
+  {
+    // No write of the cell is queued or running once the last user is out
+    // (its leader counts as one until it has woken its group), so the entry
+    // goes: the map holds only cells being written now.
+    std::lock_guard<std::mutex> lock(cell_queues_mu_);
+    if (--cell->users == 0) cell_queues_.erase(write->cell_id);
+  }
+  return outcome;
+}
+
+StatusOr<PostgresStore::AddPointsOutcome> PostgresStore::CallAddPoints(PgTx& tx,
+                                                                       PointsWrite& write) {
+  (*write.params)[14] = ToPgParam(options_.clock_us());
+  const pqxx::result r = tx.ExecParams(kAddPoints, *write.params);
+  if (r.size() != 1) return InternalError(write.what + ": handclasp_add_points returned no row");
+  return AddPointsOutcome{PgInt64(r[0][0]), PgOptionalInt64(r[0][1]).value_or(0),
+                          PgOptionalInt64(r[0][2]).value_or(0)};
+}
+
+void PostgresStore::RunPointsGroup(const std::vector<PointsWrite*>& group) {
+  const auto size = static_cast<int64_t>(group.size());
+  ++group_transactions_;
+  group_writes_ += size;
+  if (size > largest_group_.load()) largest_group_ = size;  // one leader at a time per cell
+  auto alone = [this](PointsWrite& w) {
+    StatusOr<AddPointsOutcome> done = Autocommit<AddPointsOutcome>(
+        w.what, [&](PgTx& tx) -> StatusOr<AddPointsOutcome> { return CallAddPoints(tx, w); });
+    w.outcome = done.status();
+    if (done.ok()) w.result = *done;
+  };
+  if (group.size() == 1) {
+    alone(*group.front());
+    return;
+  }
+  // One transaction: the cell's row lock is taken by the first call and held
+  // to the one commit and flush. A conflict runs the whole group again (Run).
+  StatusOr<std::vector<AddPointsOutcome>> all = Write<std::vector<AddPointsOutcome>>(
+      CellName(group.front()->cell_id) + " (" + std::to_string(size) +
+          " AddPoints in one transaction)",
+      [&](PgTx& tx) -> StatusOr<std::vector<AddPointsOutcome>> {
+        std::vector<AddPointsOutcome> outcomes;
+        outcomes.reserve(group.size());
+        for (PointsWrite* w : group) {
+          StatusOr<AddPointsOutcome> o = CallAddPoints(tx, *w);
+          if (!o.ok()) return o.status();
+          outcomes.push_back(*o);
+        }
+        return outcomes;
+      });
+  if (all.ok()) {
+    for (size_t i = 0; i < group.size(); ++i) {
+      group[i]->outcome = OkStatus();
+      group[i]->result = (*all)[i];
+    }
+    return;
+  }
+  const StatusCode code = all.status().code();
+  if (code == StatusCode::kUnavailable || code == StatusCode::kAborted ||
+      code == StatusCode::kDeadlineExceeded) {
+    // The database, not a write, failed: nothing was committed, or (a lost
+    // COMMIT) the whole group may have been; each write is told so.
+    for (PointsWrite* w : group) w->outcome = all.status();
+    return;
+  }
+  // A write the database refused (a value a constraint caught) failed the
+  // transaction: each runs alone again, so that only it fails.
+  group_transactions_ += size;
+  for (PointsWrite* w : group) alone(*w);
 }
 
 StatusOr<AddPointsResult> PostgresStore::ReplayPoints(PgTx& tx, const std::string& cell,

@@ -38,6 +38,14 @@ bool PostgresStore::SubscribeActivations(
   return true;
 }
 
+WriteStats PostgresStore::GetWriteStats() const {
+  WriteStats stats;
+  stats.transactions = group_transactions_.load();
+  stats.writes = group_writes_.load();
+  stats.largest_group = largest_group_.load();
+  return stats;
+}
+
 void PostgresStore::PauseBeforeRetry(int attempt) {
   // 1, 2, 4 ... ms up to 32 ms, times a random factor in [0.5, 1.5), so
   // transactions that collided do not collide again in lockstep.
@@ -64,9 +72,11 @@ StatusOr<std::unique_ptr<Store>> Store::OpenPostgres(const std::string& uri,
     return InvalidArgumentError("a PostgreSQL database is given as postgresql://... ");
   }
   if (options.pool_size < 1 || options.acquire_timeout_ms < 0 || options.connect_timeout_ms < 0 ||
-      options.statement_timeout_ms < 0 || options.max_conflict_retries < 0) {
+      options.statement_timeout_ms < 0 || options.max_conflict_retries < 0 ||
+      options.max_group_writes < 1) {
     return InvalidArgumentError(
-        "PostgresOptions: pool_size must be at least 1 and the timeouts and retries not negative");
+        "PostgresOptions: pool_size and max_group_writes must be at least 1 and the timeouts and "
+        "retries not negative");
   }
   internal::PgConnectSettings settings;
   settings.uri = uri;

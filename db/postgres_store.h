@@ -23,7 +23,12 @@
 // - AddPoints is one call of a PL/pgSQL function (handclasp_add_points,
 //   schema 2) in autocommit: the one statement is the whole transaction,
 //   cell row lock included, and commits before its answer arrives, so a
-//   connection lost during it is an unknown outcome too.
+//   connection lost during it is an unknown outcome too;
+// - concurrent AddPoints to one cell through one server share a transaction
+//   (a group commit per cell, write_group.h): the cell's row lock is held
+//   until the commit has flushed, so without it they would commit one flush
+//   at a time. The group's leader runs the calls one after another in one
+//   transaction; a group of one is the autocommitted statement above.
 #pragma once
 
 #include <atomic>
@@ -34,12 +39,14 @@
 #include <random>
 #include <string>
 #include <thread>
+#include <unordered_map>
 #include <vector>
 
 #include "core/status.h"
 #include "db/postgres_listener.h"
 #include "db/postgres_pool.h"
 #include "db/store.h"
+#include "db/write_group.h"
 
 namespace handclasp::db::internal {
 
@@ -52,6 +59,7 @@ class PostgresStore final : public Store {
   std::string Describe() const override { return description_; }
   Status Ping() override;
   bool SubscribeActivations(std::function<void(const std::string& cell_id)> on_activation) override;
+  WriteStats GetWriteStats() const override;
 
   // --- cells -----------------------------------------------------------------
   StatusOr<Cell> CreateCell(const Cell& cell, const std::string& peer) override;
@@ -190,6 +198,31 @@ class PostgresStore final : public Store {
 
   void PauseBeforeRetry(int attempt);
 
+  // What handclasp_add_points answers (postgres_points.cc).
+  struct AddPointsOutcome {
+    int64_t outcome = 0;
+    int64_t first = 0;
+    int64_t count = 0;
+  };
+  // One AddPoints waiting for its cell's group.
+  struct PointsWrite : PendingWrite {
+    std::string cell_id;
+    std::string what;                        // the session's name, for messages
+    std::vector<PgParam>* params = nullptr;  // $15 (the time) is set per attempt
+    AddPointsOutcome result;                 // when outcome is OK
+  };
+  // A cell's queue, kept while a write of the cell uses it.
+  struct CellQueue {
+    WriteQueue<PointsWrite> queue;
+    int users = 0;  // guarded by cell_queues_mu_
+  };
+  // Queues `write` behind the writes of its cell; returns its outcome.
+  Status SubmitPoints(PointsWrite* write);
+  // The leader's part: `group` (one cell's writes) in one transaction.
+  void RunPointsGroup(const std::vector<PointsWrite*>& group);
+  // One handclasp_add_points call inside `tx`.
+  StatusOr<AddPointsOutcome> CallAddPoints(PgTx& tx, PointsWrite& write);
+
   // The earlier result of this AddPoints request_id: the stored batch
   // first .. first + count - 1 compared with `points`.
   static StatusOr<AddPointsResult> ReplayPoints(PgTx& tx, const std::string& cell, int64_t session,
@@ -204,6 +237,13 @@ class PostgresStore final : public Store {
 
   std::mutex jitter_mu_;
   std::minstd_rand jitter_;  // guarded by jitter_mu_
+
+  std::mutex cell_queues_mu_;
+  std::unordered_map<std::string, std::unique_ptr<CellQueue>> cell_queues_;  // cell_queues_mu_
+  // GetWriteStats; updated by the groups' leaders.
+  std::atomic<int64_t> group_transactions_{0};
+  std::atomic<int64_t> group_writes_{0};
+  std::atomic<int64_t> largest_group_{0};
 
   std::mutex listener_mu_;
   std::unique_ptr<PgActivationListener> listener_;  // guarded by listener_mu_

@@ -42,51 +42,9 @@ Status SqliteStore::Ping() {
 
 // --- group commit (see sqlite_store.h) -----------------------------------------
 
-Status SqliteStore::GroupCommit(PendingWrite* write) {
-  bool lead = false;
-  {
-    std::lock_guard<std::mutex> lock(group_mu_);
-    group_queue_.push_back(write);
-    if (!group_leader_) lead = group_leader_ = true;  // the queue held only this write
-  }
-  if (!lead) {
-    std::unique_lock<std::mutex> lock(write->mu);
-    write->cv.wait(lock, [write] { return write->state != PendingWrite::State::kQueued; });
-    if (write->state == PendingWrite::State::kDone) return write->outcome;
-  }
-  // This write leads: it is the oldest queued (a new leader found the queue
-  // empty; a handed-over one is the front), so it is in the group it runs.
-  std::vector<PendingWrite*> group;
-  {
-    std::lock_guard<std::mutex> lock(group_mu_);
-    const auto most = static_cast<size_t>(options_.max_group_writes);
-    while (!group_queue_.empty() && group.size() < most) {
-      group.push_back(group_queue_.front());
-      group_queue_.pop_front();
-    }
-  }
-  RunGroup(group);
-  PendingWrite* next = nullptr;
-  {
-    std::lock_guard<std::mutex> lock(group_mu_);
-    if (group_queue_.empty()) {
-      group_leader_ = false;
-    } else {
-      next = group_queue_.front();  // it takes itself and what queued behind it
-    }
-  }
-  // The next group starts before this one's writers are woken.
-  if (next != nullptr) Signal(*next, PendingWrite::State::kLead);
-  for (PendingWrite* w : group) {
-    if (w != write) Signal(*w, PendingWrite::State::kDone);
-  }
-  return write->outcome;
-}
-
-void SqliteStore::Signal(PendingWrite& w, PendingWrite::State state) {
-  std::lock_guard<std::mutex> lock(w.mu);
-  w.state = state;
-  w.cv.notify_one();
+Status SqliteStore::GroupCommit(SqliteWrite* write) {
+  return write_queue_.Submit(write, static_cast<size_t>(options_.max_group_writes),
+                             [this](const std::vector<SqliteWrite*>& group) { RunGroup(group); });
 }
 
 StatusOr<std::unique_ptr<Connection>> OpenWriter(const std::string& path, int busy_timeout_ms,
@@ -119,7 +77,7 @@ WriteStats SqliteStore::GetWriteStats() const {
   return stats;
 }
 
-void SqliteStore::RunGroup(const std::vector<PendingWrite*>& group) {
+void SqliteStore::RunGroup(const std::vector<SqliteWrite*>& group) {
   const auto size = static_cast<int64_t>(group.size());
   ++group_transactions_;
   group_writes_ += size;
@@ -127,7 +85,7 @@ void SqliteStore::RunGroup(const std::vector<PendingWrite*>& group) {
   // Every write of the group that has succeeded so far, or not run yet,
   // fails with `s`: its changes are gone with the transaction.
   auto fail_succeeded = [&](const Status& s) {
-    for (PendingWrite* w : group) {
+    for (SqliteWrite* w : group) {
       if (w->outcome.ok()) w->outcome = s;
     }
   };
@@ -142,14 +100,14 @@ void SqliteStore::RunGroup(const std::vector<PendingWrite*>& group) {
     return;
   }
   if (group.size() == 1) {  // alone: no savepoint needed
-    PendingWrite& w = *group.front();
+    SqliteWrite& w = *group.front();
     w.outcome = w.run(c);
     if (w.outcome.ok()) w.outcome = tx->Commit();
     return;  // ~Transaction rolls back what was not committed
   }
   bool any_succeeded = false;
   for (size_t i = 0; i < group.size(); ++i) {
-    PendingWrite& w = *group[i];
+    SqliteWrite& w = *group[i];
     if (Status s = c.Exec("SAVEPOINT group_write", "group commit: savepoint"); !s.ok()) {
       for (size_t j = i; j < group.size(); ++j) group[j]->outcome = s;
       break;  // the writes before it still commit

@@ -15,16 +15,16 @@
 // its outcome. Nothing is answered before its COMMIT returned, and a COMMIT
 // that fails fails every write of the group: a group is whole or absent.
 // While one group commits, the next one queues up, so the batch size follows
-// the load (1 when writes come one at a time). A connection is leased to one thread for a
-// whole transaction, so statements are never shared across threads; each
-// connection caches its prepared statements. WAL checkpoints run on a thread
+// the load (1 when writes come one at a time; the queue is write_group.h). A
+// connection is leased to one thread for a whole transaction, so statements
+// are never shared across threads; each connection caches its prepared
+// statements. WAL checkpoints run on a thread
 // of their own (sqlite_checkpointer.h), never inside a COMMIT.
 #pragma once
 
 #include <atomic>
 #include <condition_variable>
 #include <cstdint>
-#include <deque>
 #include <functional>
 #include <memory>
 #include <mutex>
@@ -37,6 +37,7 @@
 #include "db/sqlite_connection.h"
 #include "db/sqlite_queries.h"
 #include "db/store.h"
+#include "db/write_group.h"
 
 namespace handclasp::db::internal {
 
@@ -165,7 +166,7 @@ class SqliteStore final : public Store {
   template <typename T, typename Body>
   StatusOr<T> Write(Body&& body) {
     std::optional<StatusOr<T>> result;
-    PendingWrite write;
+    SqliteWrite write;
     write.run = [&](Connection& c) -> Status {
       result.emplace(body(c));
       return result->ok() ? OkStatus() : result->status();
@@ -174,25 +175,14 @@ class SqliteStore final : public Store {
     return std::move(*result);
   }
 
-  // One write of a group commit. Each has its own lock and condition, so
-  // that the end of a group wakes exactly its writers and the next leader
-  // (one condition for all woke every waiting writer, the next group's too,
-  // to fight over one mutex).
-  struct PendingWrite {
-    enum class State { kQueued, kLead, kDone };
+  // One write of a group commit (write_group.h).
+  struct SqliteWrite : PendingWrite {
     std::function<Status(Connection&)> run;  // the write's body
-    Status outcome;                          // set by the leader before kDone
-    std::mutex mu;
-    std::condition_variable cv;
-    State state = State::kQueued;  // guarded by mu
   };
-  // Sets w's state and wakes its thread (under w.mu, so that w, which lives
-  // on that thread's stack, outlives the call).
-  static void Signal(PendingWrite& w, PendingWrite::State state);
   // Queues `write` and returns its outcome once its group is done.
-  Status GroupCommit(PendingWrite* write);
+  Status GroupCommit(SqliteWrite* write);
   // The leader's part: one transaction for `group` on the writer.
-  void RunGroup(const std::vector<PendingWrite*>& group);
+  void RunGroup(const std::vector<SqliteWrite*>& group);
   // The writer connection, opened again if it is missing or broken.
   Status EnsureWriter();
 
@@ -278,13 +268,10 @@ class SqliteStore final : public Store {
 
   // Declared before writer_, so that it outlives the writer's WAL hook.
   std::unique_ptr<WalCheckpointer> checkpointer_;
-  // Used by the group's leader only (group_leader_ makes it one at a time).
+  // Used by the group's leader only (write_queue_ makes it one at a time).
   std::unique_ptr<Connection> writer_;
 
-  std::mutex group_mu_;
-  // Waiting writes, oldest first; empty whenever group_leader_ is false.
-  std::deque<PendingWrite*> group_queue_;  // guarded by group_mu_
-  bool group_leader_ = false;              // a group is being run; guarded by group_mu_
+  WriteQueue<SqliteWrite> write_queue_;
   // GetWriteStats; updated by the leader.
   std::atomic<int64_t> group_transactions_{0};
   std::atomic<int64_t> group_writes_{0};

@@ -329,6 +329,10 @@ struct PostgresOptions {
   // A write that fails with a serialization failure or a deadlock is run
   // again, up to this many times, before kAborted.
   int max_conflict_retries = 8;
+  // Concurrent AddPoints to one cell share a transaction (postgres_store.h):
+  // the most one transaction carries; 1 = a transaction per write. Each is a
+  // statement and a round trip, all within one statement_timeout.
+  int max_group_writes = 32;
   // The password (handclaspd --db-password-file); empty: libpq's own
   // (PGPASSFILE, ~/.pgpass). Never logged, never part of Describe().
   std::string password;

@@ -256,11 +256,14 @@ int main(int argc, char** argv) try {
                      "the server's, which is a quarter of --max-threads; needs --tokens)")
           ->capture_default_str()
           ->check(CLI::Range(0, 100000));
-  // Group commit: concurrent writes share one transaction and one fsync
-  // (db/sqlite_store.h), at most this many; 1 commits each write alone.
+  // Group commit: concurrent writes share one transaction and one flush, at
+  // most this many; 1 commits each write alone. SQLite: all writes
+  // (db/sqlite_store.h); PostgreSQL: AddPoints to one cell
+  // (db/postgres_store.h).
   int max_group_writes = 256;
   app.add_option("--max-group-writes", max_group_writes,
-                 "most writes one database commit carries (1: a commit per write)")
+                 "most writes one database commit carries (1: a commit per write; PostgreSQL: "
+                 "AddPoints to one cell)")
       ->capture_default_str()
       ->check(CLI::Range(1, 4096));
   std::string metrics_listen, log_format = "text";

@@ -81,6 +81,7 @@ StatusOr<std::unique_ptr<db::Store>> OpenStore(const StoreFlags& flags) {
     db::PostgresOptions options;
     options.pool_size = flags.pool_size;
     options.statement_timeout_ms = flags.timeout_ms;
+    options.max_group_writes = flags.max_group_writes;
     if (!flags.password_file.empty()) {
       StatusOr<std::string> password = ReadPasswordFile(flags.password_file);
       if (!password.ok()) return password.status();

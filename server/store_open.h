@@ -20,7 +20,7 @@ struct StoreFlags {
   // --db-timeout-ms (PostgreSQL only): the longest a statement may run in the
   // database (statement_timeout), and so the longest a call waits on it.
   int timeout_ms = 30000;
-  int max_group_writes = 256;  // --max-group-writes (SQLite only)
+  int max_group_writes = 256;  // --max-group-writes
 };
 
 // INVALID_ARGUMENT, naming the flag: a URI with a password in it, a password

@@ -401,6 +401,19 @@ TEST(PostgresStoreTest, RetriesRacingAcrossTwoStoresLandOnceWithoutGaps) {
   EXPECT_EQ(RawInt(db, "SELECT count(*) FROM audit_events WHERE action = 'AddPoints'"), kBatches);
 }
 
+// A store on `db` with cell c1 and its session 1.
+std::unique_ptr<Store> OpenWithSession(const PgTestDatabase& db, const PostgresOptions& options) {
+  std::unique_ptr<Store> store = Open(db, options);
+  if (store == nullptr) return nullptr;
+  Session session;
+  session.cell_id = "c1";
+  if (!store->CreateCell(MakeCell("c1")).ok() || !store->CreateSession(session).ok()) {
+    ADD_FAILURE() << "cannot create cell c1 and its session";
+    return nullptr;
+  }
+  return store;
+}
+
 // Makes the next `failures` INSERT statements into `table` fail with
 // SQLSTATE `sqlstate` (a serialization failure or a deadlock, as PostgreSQL
 // reports them), by a trigger in the test's database. The attempts are
@@ -437,12 +450,8 @@ TEST(PostgresStoreTest, SerializationFailuresAndDeadlocksAreRetriedInsideTheStor
   PgTestDatabase db;
   PostgresOptions options;
   options.max_conflict_retries = 3;
-  std::unique_ptr<Store> store = Open(db, options);
+  std::unique_ptr<Store> store = OpenWithSession(db, options);
   ASSERT_NE(store, nullptr);
-  ASSERT_TRUE(store->CreateCell(MakeCell("c1")).ok());
-  Session s;
-  s.cell_id = "c1";
-  ASSERT_TRUE(store->CreateSession(s).ok());
 
   // Two serialization failures, then success: one batch, stored once.
   InjectConflicts(db, "points", "40001", 2);
@@ -482,6 +491,129 @@ TEST(PostgresStoreTest, SerializationFailuresAndDeadlocksAreRetriedInsideTheStor
   EXPECT_EQ(InjectedAttempts(db), 4);
   EXPECT_EQ(RawInt(db, "SELECT count(*) FROM points"), 3);
   EXPECT_EQ(RawInt(db, "SELECT count(*) FROM point_requests"), 1);
+}
+
+// Concurrent AddPoints to one cell share a transaction (one commit and
+// flush for the group, the cell's row lock taken once), and each still lands
+// exactly once with gapless ids; with max_group_writes = 1 every write is
+// its own transaction. A write the database refuses fails alone: its group
+// runs again write by write, and the others commit.
+TEST(PostgresStoreTest, ConcurrentAddPointsToOneCellShareATransaction) {
+  SKIP_WITHOUT_POSTGRES();
+  PgTestDatabase db;
+  PostgresOptions options;
+  options.pool_size = 8;
+  std::unique_ptr<Store> store = OpenWithSession(db, options);
+  ASSERT_NE(store, nullptr);
+  // Every insert of a point whose request_id starts with "refused" fails as
+  // a check constraint would (23514); the sequence counts those attempts.
+  {
+    pqxx::connection c(db.uri());
+    pqxx::work tx(c);
+    tx.exec("CREATE SEQUENCE refused_attempts");
+    tx.exec(
+        "CREATE FUNCTION refuse_marked() RETURNS trigger LANGUAGE plpgsql AS $$ BEGIN "
+        "IF NEW.request_id LIKE 'refused%' THEN PERFORM nextval('refused_attempts'); "
+        "RAISE EXCEPTION 'refused by the test' USING ERRCODE = '23514'; END IF; "
+        "RETURN NEW; END $$");
+    tx.exec(
+        "CREATE TRIGGER refuse_marked BEFORE INSERT ON points FOR EACH ROW "
+        "EXECUTE FUNCTION refuse_marked()");
+    tx.commit();
+  }
+
+  constexpr int kThreads = 16;
+  constexpr int kBatchesPerThread = 25;
+  constexpr int kPointsPerBatch = 2;
+  std::mutex mu;
+  std::map<std::string, std::vector<int64_t>> ids;  // request id -> point ids
+  std::atomic<int> refused{0};
+  std::vector<std::thread> threads;
+  threads.reserve(kThreads);
+  for (int t = 0; t < kThreads; ++t) {
+    threads.emplace_back([&, t] {
+      for (int j = 0; j < kBatchesPerThread; ++j) {
+        // Thread 0 sends every fifth batch marked: in a group with others.
+        const bool marked = t == 0 && j % 5 == 0;
+        const std::string id =
+            (marked ? "refused-" : "t") + std::to_string(t) + "-" + std::to_string(j);
+        StatusOr<AddPointsResult> r =
+            store->AddPoints("c1", 1, id, MakePoints(kPointsPerBatch, 100.0 * t + j), "a", "pc");
+        if (marked) {
+          EXPECT_FALSE(r.ok()) << id;
+          if (!r.ok()) {
+            EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument) << r.status().ToString();
+            ++refused;
+          }
+          continue;
+        }
+        ASSERT_TRUE(r.ok()) << id << ": " << r.status().ToString();
+        std::lock_guard<std::mutex> lock(mu);
+        ids[id] = r->point_ids;
+      }
+    });
+  }
+  for (std::thread& t : threads) t.join();
+  const int kRefused = kBatchesPerThread / 5;
+  EXPECT_EQ(refused.load(), kRefused);
+  const int kAccepted = kThreads * kBatchesPerThread - kRefused;
+  ASSERT_EQ(static_cast<int>(ids.size()), kAccepted);
+  const int64_t total = int64_t{kAccepted} * kPointsPerBatch;
+  EXPECT_EQ(RawInt(db, "SELECT count(*) FROM points"), total);
+  EXPECT_EQ(RawInt(db, "SELECT max(id) FROM points"), total);  // 1..total, no gap
+  EXPECT_EQ(RawInt(db, "SELECT count(*) FROM point_requests"), kAccepted);
+  EXPECT_EQ(RawInt(db, "SELECT count(*) FROM audit_events WHERE action = 'AddPoints'"), kAccepted);
+  // Each refused batch ran at least once alone; more attempts than refused
+  // batches means some ran in a group first, which then ran write by write.
+  const int64_t refused_attempts = RawInt(db, "SELECT last_value FROM refused_attempts");
+  EXPECT_GE(refused_attempts, kRefused);
+
+  const WriteStats stats = store->GetWriteStats();
+  EXPECT_EQ(stats.writes, kThreads * kBatchesPerThread);
+  EXPECT_LT(stats.transactions, stats.writes) << "no two writes shared a transaction";
+  EXPECT_GT(stats.largest_group, 1);
+  std::printf(
+      "16 writers on one cell: %lld writes in %lld transactions, largest group %lld; "
+      "refused batches tried %lld times\n",
+      static_cast<long long>(stats.writes), static_cast<long long>(stats.transactions),
+      static_cast<long long>(stats.largest_group), static_cast<long long>(refused_attempts));
+
+  // Every accepted batch, sent again with its request_id, replays its ids.
+  for (const auto& [id, point_ids] : ids) {
+    StatusOr<AddPointsResult> again =
+        store->AddPoints("c1", 1, id,
+                         MakePoints(kPointsPerBatch, 100.0 * std::stoi(id.substr(1)) +
+                                                         std::stoi(id.substr(id.find('-') + 1))),
+                         "a", "pc");
+    ASSERT_TRUE(again.ok()) << id << ": " << again.status().ToString();
+    EXPECT_TRUE(again->replayed) << id;
+    EXPECT_EQ(again->point_ids, point_ids) << id;
+  }
+  EXPECT_EQ(RawInt(db, "SELECT count(*) FROM points"), total);
+
+  // One transaction per write when groups are turned off.
+  PgTestDatabase db1;
+  PostgresOptions single = options;
+  single.max_group_writes = 1;
+  std::unique_ptr<Store> alone = OpenWithSession(db1, single);
+  ASSERT_NE(alone, nullptr);
+  std::vector<std::thread> more;
+  more.reserve(8);
+  for (int t = 0; t < 8; ++t) {
+    more.emplace_back([&, t] {
+      for (int j = 0; j < 5; ++j) {
+        EXPECT_TRUE(alone
+                        ->AddPoints("c1", 1, "u" + std::to_string(t) + "-" + std::to_string(j),
+                                    MakePoints(1), "a", "pc")
+                        .ok());
+      }
+    });
+  }
+  for (std::thread& t : more) t.join();
+  const WriteStats one_each = alone->GetWriteStats();
+  EXPECT_EQ(one_each.writes, 40);
+  EXPECT_EQ(one_each.transactions, 40);
+  EXPECT_EQ(one_each.largest_group, 1);
 }
 
 TEST(PostgresStoreTest, ConcurrentActivationsFromTwoStoresKeepTheChain) {
