@@ -88,12 +88,12 @@ StatusOr<AddPointsResult> PostgresStore::AddPoints(const std::string& cell_id, i
   write.what = what;
   write.params = &params;
   if (Status s = SubmitPoints(&write); !s.ok()) return s;
-  const AddPointsOutcome* done = &write.result;
-  switch (done->outcome) {
+  const AddPointsOutcome& done = write.result;
+  switch (done.outcome) {
     case kPointsAdded: {
       AddPointsResult result;
       result.point_ids.reserve(points.size());
-      for (int64_t i = 0; i < n; ++i) result.point_ids.push_back(done->first + i);
+      for (int64_t i = 0; i < n; ++i) result.point_ids.push_back(done.first + i);
       return result;
     }
     case kNoCell:
@@ -101,19 +101,19 @@ StatusOr<AddPointsResult> PostgresStore::AddPoints(const std::string& cell_id, i
     case kNoSession:
       return NotFound(what);
     case kRequestSeen:
-      if (done->count != n) return AddPointsReusedIdError(cell_id, session_id, request_id);
+      if (done.count != n) return AddPointsReusedIdError(cell_id, session_id, request_id);
       // The batch and its points never change: a read of them now is what
       // the function saw.
       return Read<AddPointsResult>(what, [&](PgTx& tx) -> StatusOr<AddPointsResult> {
-        return ReplayPoints(tx, cell_id, session_id, request_id, points, done->first, done->count);
+        return ReplayPoints(tx, cell_id, session_id, request_id, points, done.first, done.count);
       });
     case kSessionClosed:
       return SessionClosedForPointsError(cell_id, session_id);
     case kSessionFull:
-      return SessionFullError(cell_id, session_id, done->count, points.size());
+      return SessionFullError(cell_id, session_id, done.count, points.size());
     default:
       return InternalError(what + ": handclasp_add_points answered " +
-                           std::to_string(done->outcome));
+                           std::to_string(done.outcome));
   }
 }
 
@@ -150,9 +150,7 @@ StatusOr<PostgresStore::AddPointsOutcome> PostgresStore::CallAddPoints(PgTx& tx,
 
 void PostgresStore::RunPointsGroup(const std::vector<PointsWrite*>& group) {
   const auto size = static_cast<int64_t>(group.size());
-  ++group_transactions_;
-  group_writes_ += size;
-  if (size > largest_group_.load()) largest_group_ = size;  // one leader at a time per cell
+  group_counters_.Count(size);
   auto alone = [this](PointsWrite& w) {
     StatusOr<AddPointsOutcome> done = Autocommit<AddPointsOutcome>(
         w.what, [&](PgTx& tx) -> StatusOr<AddPointsOutcome> { return CallAddPoints(tx, w); });
@@ -195,7 +193,7 @@ void PostgresStore::RunPointsGroup(const std::vector<PointsWrite*>& group) {
   }
   // A write the database refused (a value a constraint caught) failed the
   // transaction: each runs alone again, so that only it fails.
-  group_transactions_ += size;
+  group_counters_.CountTransactions(size);
   for (PointsWrite* w : group) alone(*w);
 }
 

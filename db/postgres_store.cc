@@ -40,9 +40,7 @@ bool PostgresStore::SubscribeActivations(
 
 WriteStats PostgresStore::GetWriteStats() const {
   WriteStats stats;
-  stats.transactions = group_transactions_.load();
-  stats.writes = group_writes_.load();
-  stats.largest_group = largest_group_.load();
+  group_counters_.Fill(&stats);
   return stats;
 }
 

@@ -240,10 +240,7 @@ class PostgresStore final : public Store {
 
   std::mutex cell_queues_mu_;
   std::unordered_map<std::string, std::unique_ptr<CellQueue>> cell_queues_;  // cell_queues_mu_
-  // GetWriteStats; updated by the groups' leaders.
-  std::atomic<int64_t> group_transactions_{0};
-  std::atomic<int64_t> group_writes_{0};
-  std::atomic<int64_t> largest_group_{0};
+  GroupCounters group_counters_;                                             // GetWriteStats
 
   std::mutex listener_mu_;
   std::unique_ptr<PgActivationListener> listener_;  // guarded by listener_mu_

@@ -69,19 +69,14 @@ Status SqliteStore::EnsureWriter() {
 
 WriteStats SqliteStore::GetWriteStats() const {
   WriteStats stats;
-  stats.transactions = group_transactions_.load();
-  stats.writes = group_writes_.load();
-  stats.largest_group = largest_group_.load();
+  group_counters_.Fill(&stats);
   stats.checkpoints = checkpointer_->checkpoints();
   stats.checkpoint_failures = checkpointer_->failures();
   return stats;
 }
 
 void SqliteStore::RunGroup(const std::vector<SqliteWrite*>& group) {
-  const auto size = static_cast<int64_t>(group.size());
-  ++group_transactions_;
-  group_writes_ += size;
-  if (size > largest_group_.load()) largest_group_ = size;  // only the leader writes it
+  group_counters_.Count(static_cast<int64_t>(group.size()));
   // Every write of the group that has succeeded so far, or not run yet,
   // fails with `s`: its changes are gone with the transaction.
   auto fail_succeeded = [&](const Status& s) {

@@ -272,10 +272,7 @@ class SqliteStore final : public Store {
   std::unique_ptr<Connection> writer_;
 
   WriteQueue<SqliteWrite> write_queue_;
-  // GetWriteStats; updated by the leader.
-  std::atomic<int64_t> group_transactions_{0};
-  std::atomic<int64_t> group_writes_{0};
-  std::atomic<int64_t> largest_group_{0};
+  GroupCounters group_counters_;  // GetWriteStats
 
   std::mutex readers_mu_;
   std::condition_variable readers_cv_;

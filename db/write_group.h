@@ -13,13 +13,16 @@
 // every waiting writer, the next group's too, to fight over one mutex).
 #pragma once
 
+#include <atomic>
 #include <condition_variable>
 #include <cstddef>
+#include <cstdint>
 #include <deque>
 #include <mutex>
 #include <vector>
 
 #include "core/status.h"
+#include "db/store.h"
 
 namespace handclasp::db::internal {
 
@@ -31,6 +34,33 @@ struct PendingWrite {
   std::mutex mu;
   std::condition_variable cv;
   State state = State::kQueued;  // guarded by mu
+};
+
+// What the groups carried, for Store::GetWriteStats. Safe from several
+// leaders at once (PostgreSQL runs one group per cell concurrently).
+class GroupCounters {
+ public:
+  // One transaction that carried `writes` writes.
+  void Count(int64_t writes) {
+    ++transactions_;
+    writes_ += writes;
+    int64_t largest = largest_.load();
+    while (writes > largest && !largest_.compare_exchange_weak(largest, writes)) {
+    }
+  }
+  // Transactions that carried writes already counted (a group run again).
+  void CountTransactions(int64_t transactions) { transactions_ += transactions; }
+  // transactions, writes and largest_group of `stats`.
+  void Fill(WriteStats* stats) const {
+    stats->transactions = transactions_.load();
+    stats->writes = writes_.load();
+    stats->largest_group = largest_.load();
+  }
+
+ private:
+  std::atomic<int64_t> transactions_{0};
+  std::atomic<int64_t> writes_{0};
+  std::atomic<int64_t> largest_{0};
 };
 
 // W derives from PendingWrite.

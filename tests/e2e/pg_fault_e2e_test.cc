@@ -157,42 +157,68 @@ void Pusher(int thread, const std::string& target, const std::string& session, S
   }
 }
 
-TEST(PgFaultE2e, FaultsOnTheDatabaseLinkLoseNothingAndHangNoCall) {
-  if (std::getenv("HANDCLASP_TEST_PG_URI") == nullptr) {
-    GTEST_SKIP() << "no PostgreSQL test cluster (deploy/pg-cluster.sh start DIR; . DIR/env)";
+// handclaspd on a fresh database of the test cluster, reached through a
+// FaultProxy, with one cell and an open session; the tests below start it.
+class PgFaultE2e : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    if (std::getenv("HANDCLASP_TEST_PG_URI") == nullptr) {
+      GTEST_SKIP() << "no PostgreSQL test cluster (deploy/pg-cluster.sh start DIR; . DIR/env)";
+    }
   }
-  const char* pg_dir = std::getenv("HANDCLASP_TEST_PG_DIR");
-  ASSERT_NE(pg_dir, nullptr) << "HANDCLASP_TEST_PG_DIR (deploy/pg-cluster.sh's env) is not set";
-  const std::string database = testing::PostgresDatabaseFor("pg-fault");
-  ASSERT_FALSE(database.empty());
-  FaultProxy proxy(PortOf(database));
-  ASSERT_TRUE(proxy.ok());
+  void TearDown() override {
+    server_.reset();  // before the proxy it talks through
+    proxy_.reset();
+    if (!dir_.empty()) testing::RemoveDir(dir_);
+  }
 
-  const std::string dir = testing::MakeTempDir();
-  ServerProcess server(dir, WithPort(database, proxy.port()));
-  // Through the proxy the address differs from PGPASSFILE's entry: the
-  // password comes from the file an operator would give.
-  server.set_extra_args({"--db-password-file", std::string(pg_dir) + "/password", "--db-timeout-ms",
-                         std::to_string(kDbTimeout_ms)});
-  std::string error;
-  ASSERT_TRUE(server.Start(&error)) << error;
-  ASSERT_TRUE(server.WaitServing()) << server.stderr_text();
-  const std::string target = server.target();
+  void StartThroughProxy(const std::string& database_key, const std::string& cell_id) {
+    const char* pg_dir = std::getenv("HANDCLASP_TEST_PG_DIR");
+    ASSERT_NE(pg_dir, nullptr) << "HANDCLASP_TEST_PG_DIR (deploy/pg-cluster.sh's env) is not set";
+    const std::string database = testing::PostgresDatabaseFor(database_key);
+    ASSERT_FALSE(database.empty());
+    proxy_ = std::make_unique<FaultProxy>(PortOf(database));
+    ASSERT_TRUE(proxy_->ok());
+    dir_ = testing::MakeTempDir();
+    server_ = std::make_unique<ServerProcess>(dir_, WithPort(database, proxy_->port()));
+    // Through the proxy the address differs from PGPASSFILE's entry: the
+    // password comes from the file an operator would give.
+    server_->set_extra_args({"--db-password-file", std::string(pg_dir) + "/password",
+                             "--db-timeout-ms", std::to_string(kDbTimeout_ms)});
+    std::string error;
+    ASSERT_TRUE(server_->Start(&error)) << error;
+    ASSERT_TRUE(server_->WaitServing()) << server_->stderr_text();
+    target_ = server_->target();
+    setup_ = testing::MakeQuickReconnectClient(target_, "setup", std::chrono::seconds(10));
+    v1::Cell cell;
+    cell.mutable_robot1()->set_mount("floor");
+    cell.mutable_robot2()->set_mount("floor");
+    ASSERT_TRUE(setup_->CreateCell(cell_id, cell).ok());
+    auto session = setup_->CreateSession("cells/" + cell_id, v1::Session());
+    ASSERT_TRUE(session.ok()) << session.status().message();
+    session_ = session->name();
+  }
 
-  auto setup = testing::MakeQuickReconnectClient(target, "setup", std::chrono::seconds(10));
-  v1::Cell cell;
-  cell.mutable_robot1()->set_mount("floor");
-  cell.mutable_robot2()->set_mount("floor");
-  ASSERT_TRUE(setup->CreateCell("f1", cell).ok());
-  auto session = setup->CreateSession("cells/f1", v1::Session());
-  ASSERT_TRUE(session.ok()) << session.status().message();
+  std::unique_ptr<FaultProxy> proxy_;
+  std::unique_ptr<ServerProcess> server_;
+  std::string dir_;
+  std::string target_;
+  std::string session_;                    // cells/CELL/sessions/1
+  std::unique_ptr<client::Client> setup_;  // default retries, 10 s deadline
+};
+
+TEST_F(PgFaultE2e, FaultsOnTheDatabaseLinkLoseNothingAndHangNoCall) {
+  ASSERT_NO_FATAL_FAILURE(StartThroughProxy("pg-fault", "f1"));
+  FaultProxy& proxy = *proxy_;
+  ServerProcess& server = *server_;
+  const std::string& target = target_;
 
   Shared shared;
   std::vector<std::vector<Batch>> batches(kPushers);
   std::vector<std::thread> threads;
   threads.reserve(kPushers);
   for (int t = 0; t < kPushers; ++t) {
-    threads.emplace_back(Pusher, t, target, session->name(), &shared, &batches[t]);
+    threads.emplace_back(Pusher, t, target, session_, &shared, &batches[t]);
   }
   struct Joiner {
     Shared* shared;
@@ -273,11 +299,11 @@ TEST(PgFaultE2e, FaultsOnTheDatabaseLinkLoseNothingAndHangNoCall) {
     }
   }
   std::vector<v1::Point> stored;
-  ASSERT_TRUE(testing::ListAllPoints(*check, session->name(), &stored).ok());
+  ASSERT_TRUE(testing::ListAllPoints(*check, session_, &stored).ok());
   ASSERT_EQ(static_cast<int64_t>(stored.size()), expected_points) << "points stored twice or lost";
   std::map<std::string, int> per_request;
   for (size_t i = 0; i < stored.size(); ++i) {
-    ASSERT_EQ(stored[i].name(), session->name() + "/points/" + std::to_string(i + 1))
+    ASSERT_EQ(stored[i].name(), session_ + "/points/" + std::to_string(i + 1))
         << "point ids are not gapless";
     ++per_request[stored[i].request_id()];
   }
@@ -294,7 +320,6 @@ TEST(PgFaultE2e, FaultsOnTheDatabaseLinkLoseNothingAndHangNoCall) {
       static_cast<long long>(shared.longest_call_ms.load()),
       static_cast<long long>(kCallTimeout.count()), static_cast<long long>(proxy.connections()));
   EXPECT_EQ(server.Terminate(), 0) << server.stderr_text();
-  testing::RemoveDir(dir);
 }
 
 // A connection lost exactly at the commit. AddPoints is one statement that
@@ -305,35 +330,14 @@ TEST(PgFaultE2e, FaultsOnTheDatabaseLinkLoseNothingAndHangNoCall) {
 // saying the outcome is unknown and that a retry with the same request_id is
 // safe. The retry then stores the batch (first case) or replays the stored
 // one with its ids (second case): exactly once either way.
-TEST(PgFaultE2e, ACommitCutInFlightIsReportedUnknownAndItsRetryLandsOnce) {
-  if (std::getenv("HANDCLASP_TEST_PG_URI") == nullptr) {
-    GTEST_SKIP() << "no PostgreSQL test cluster (deploy/pg-cluster.sh start DIR; . DIR/env)";
-  }
-  const char* pg_dir = std::getenv("HANDCLASP_TEST_PG_DIR");
-  ASSERT_NE(pg_dir, nullptr) << "HANDCLASP_TEST_PG_DIR (deploy/pg-cluster.sh's env) is not set";
-  const std::string database = testing::PostgresDatabaseFor("pg-commit-cut");
-  ASSERT_FALSE(database.empty());
-  FaultProxy proxy(PortOf(database));
-  ASSERT_TRUE(proxy.ok());
-  const std::string dir = testing::MakeTempDir();
-  ServerProcess server(dir, WithPort(database, proxy.port()));
-  server.set_extra_args({"--db-password-file", std::string(pg_dir) + "/password", "--db-timeout-ms",
-                         std::to_string(kDbTimeout_ms)});
-  std::string error;
-  ASSERT_TRUE(server.Start(&error)) << error;
-  ASSERT_TRUE(server.WaitServing()) << server.stderr_text();
-  const std::string target = server.target();
-
-  auto setup = testing::MakeQuickReconnectClient(target, "setup", std::chrono::seconds(10));
-  v1::Cell cell;
-  cell.mutable_robot1()->set_mount("floor");
-  cell.mutable_robot2()->set_mount("floor");
-  ASSERT_TRUE(setup->CreateCell("cut1", cell).ok());
-  auto session = setup->CreateSession("cells/cut1", v1::Session());
-  ASSERT_TRUE(session.ok()) << session.status().message();
+TEST_F(PgFaultE2e, ACommitCutInFlightIsReportedUnknownAndItsRetryLandsOnce) {
+  ASSERT_NO_FATAL_FAILURE(StartThroughProxy("pg-commit-cut", "cut1"));
+  FaultProxy& proxy = *proxy_;
+  ServerProcess& server = *server_;
+  const std::string& target = target_;
   auto batch = [&](const std::string& request_id) {
     v1::AddPointsRequest request;
-    request.set_parent(session->name());
+    request.set_parent(session_);
     request.set_request_id(request_id);
     for (int i = 0; i < kPointsPerBatch; ++i) {
       v1::Point* p = request.add_points();
@@ -345,10 +349,10 @@ TEST(PgFaultE2e, ACommitCutInFlightIsReportedUnknownAndItsRetryLandsOnce) {
   };
   auto stored_names = [&](const std::string& request_id, int64_t* total) {
     std::vector<v1::Point> stored;
-    EXPECT_TRUE(testing::ListAllPoints(*setup, session->name(), &stored).ok());
+    EXPECT_TRUE(testing::ListAllPoints(*setup_, session_, &stored).ok());
     std::vector<std::string> names;
     for (size_t i = 0; i < stored.size(); ++i) {
-      EXPECT_EQ(stored[i].name(), session->name() + "/points/" + std::to_string(i + 1))
+      EXPECT_EQ(stored[i].name(), session_ + "/points/" + std::to_string(i + 1))
           << "point ids are not gapless";
       if (stored[i].request_id() == request_id) names.push_back(stored[i].name());
     }
@@ -358,7 +362,7 @@ TEST(PgFaultE2e, ACommitCutInFlightIsReportedUnknownAndItsRetryLandsOnce) {
   // Every pool connection has run (and prepared) the statement before the
   // cuts: a cut then hits its execution, not its preparation.
   for (int i = 0; i < 20; ++i) {
-    ASSERT_TRUE(setup->AddPoints(batch("warm-" + std::to_string(i))).ok());
+    ASSERT_TRUE(setup_->AddPoints(batch("warm-" + std::to_string(i))).ok());
   }
 
   client::RetryPolicy once;
@@ -404,7 +408,6 @@ TEST(PgFaultE2e, ACommitCutInFlightIsReportedUnknownAndItsRetryLandsOnce) {
     EXPECT_EQ(total, expected_total);
   }
   EXPECT_EQ(server.Terminate(), 0) << server.stderr_text();
-  testing::RemoveDir(dir);
 }
 
 // The start on PostgreSQL: a password in the URI is refused before anything
